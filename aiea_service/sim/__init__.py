@@ -1,0 +1,1 @@
+"""Batched Taichi re-implementation of EvoGym's soft-body physics."""

@@ -1,0 +1,196 @@
+"""Pack many instances (world + body) into padded arrays for the batched kernels.
+
+Each instance simulates only its *dynamic* objects (robot, packages, beams, blocks, terrain
+pieces that contain non-fixed voxels). Objects made only of FIXED voxels never move, so they
+are not integrated at all: their surface voxels go into a per-world grid lookup used by the
+contact pass (design.md: static terrain is data). FIXED voxels of dynamic objects go into that
+grid too, with the ids of their (pinned) points so that forces on them are still applied.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from .mechanics import ObjectMechanics, actuated_edges, build_world
+from .voxels import FIXED, RIGID
+from .world import World
+
+COUNT_FIELDS = (
+    "n_points", "n_springs", "n_dyn_voxels", "n_robot_surface", "n_rigid_edges",
+    "n_act_edges", "n_actuators", "world", "n_robot_points",
+)
+C = {name: i for i, name in enumerate(COUNT_FIELDS)}
+
+
+@dataclass
+class InstanceLayout:
+    """Host-side description of one instance (numpy, unpadded)."""
+
+    objects: list[ObjectMechanics]
+    dynamic: list[int]  # indices into objects of the simulated ones (robot first)
+    point_offset: dict[str, int]  # object name -> first point id (dynamic objects)
+    pos0: np.ndarray
+    fixed: np.ndarray
+    springs: np.ndarray
+    rest0: np.ndarray
+    stiffness: np.ndarray
+    dyn_voxels: np.ndarray  # (n, 8): 4 corner ids, mask, object index, row, col
+    rigid_edges: np.ndarray
+    act_edges: np.ndarray
+    act_slots: np.ndarray
+    n_actuators: int
+    n_robot_points: int
+    n_robot_surface: int
+    world_key: tuple
+    static_cells: list[tuple[int, int, int, int, list[int], list[float]]] = field(default_factory=list)
+
+    def object_range(self, name: str) -> tuple[int, int]:
+        for i in self.dynamic:
+            if self.objects[i].name == name:
+                start = self.point_offset[name]
+                return start, start + self.objects[i].n_points
+        raise KeyError(name)
+
+
+def _world_key(world: World) -> tuple:
+    """Identity of the non-robot part of a world (instances with equal keys share a grid)."""
+    return tuple(
+        (o.name, o.x, o.y, o.structure.tobytes(), o.structure.shape, tuple(sorted(o.links)))
+        for o in world.load_order() if not o.is_robot
+    )
+
+
+def build_instance(world: World) -> InstanceLayout:
+    objects = build_world(world)
+    robots = [i for i, o in enumerate(objects) if o.is_robot]
+    if len(robots) != 1:
+        raise ValueError(f"a task world needs exactly one robot, found {len(robots)}")
+    dynamic = [i for i, o in enumerate(objects) if not np.all(o.voxel_type == FIXED)]
+    offset, n = {}, 0
+    for i in dynamic:
+        offset[objects[i].name] = n
+        n += objects[i].n_points
+    pos0, fixed, springs, rest0, k, dvox, rigid = [], [], [], [], [], [], []
+    s_off = 0
+    static_cells = []
+    for i in dynamic:
+        o = objects[i]
+        p_off = offset[o.name]
+        pos0.append(o.pos)
+        fixed.append(o.fixed)
+        springs.append(o.springs + p_off)
+        rest0.append(o.rest0)
+        k.append(o.stiffness)
+        for v in range(len(o.voxel_type)):
+            if o.voxel_type[v] == RIGID:
+                rigid.extend(int(e) + s_off for e in o.edges[v])  # top, right, bottom, left
+            if not o.surface_mask[v]:
+                continue
+            ids = [int(c) + p_off for c in o.corners[v]]
+            if o.voxel_type[v] == FIXED:
+                static_cells.append((int(o.voxel_cell[v, 0]), int(o.voxel_cell[v, 1]), int(o.surface_mask[v]), i,
+                                     ids, o.pos[o.corners[v]].ravel().tolist()))
+            else:
+                r, c = o.voxel_rc[v]
+                dvox.append(ids + [int(o.surface_mask[v]), i, int(r), int(c)])
+        s_off += len(o.springs)
+    for i, o in enumerate(objects):
+        if i in dynamic:
+            continue
+        for v in np.nonzero(o.surface_mask)[0]:
+            static_cells.append((int(o.voxel_cell[v, 0]), int(o.voxel_cell[v, 1]), int(o.surface_mask[v]), i,
+                                 [-1, -1, -1, -1], o.pos[o.corners[v]].ravel().tolist()))
+    robot = objects[robots[0]]
+    act_ids, act_slots = actuated_edges(robot)
+    return InstanceLayout(
+        objects=objects,
+        dynamic=dynamic,
+        point_offset=offset,
+        pos0=np.concatenate(pos0),
+        fixed=np.concatenate(fixed),
+        springs=np.concatenate(springs),
+        rest0=np.concatenate(rest0),
+        stiffness=np.concatenate(k),
+        dyn_voxels=np.array(dvox, dtype=np.int32).reshape(-1, 8),
+        rigid_edges=np.array(rigid, dtype=np.int32),
+        act_edges=act_ids,  # robot is the first dynamic object: its spring ids need no offset
+        act_slots=act_slots,
+        n_actuators=int(np.isin(robot.voxel_type, (3, 4)).sum()),
+        n_robot_points=robot.n_points,
+        n_robot_surface=int(robot.is_surface.sum()),
+        world_key=_world_key(world),
+        static_cells=static_cells,
+    )
+
+
+@dataclass
+class BatchArrays:
+    """Padded numpy arrays for a batch; uploaded to Taichi ndarrays by the simulator."""
+
+    counts: np.ndarray  # (B, len(COUNT_FIELDS)) int32
+    pos0: np.ndarray  # (B, NP, 2)
+    fixed: np.ndarray  # (B, NP) int32
+    spring_ab: np.ndarray  # (B, NS, 2) int32
+    spring_f: np.ndarray  # (B, NS, 2): L0, k
+    dyn_voxels: np.ndarray  # (B, NV, 8) int32
+    rigid_edges: np.ndarray  # (B, NR) int32
+    act_edges: np.ndarray  # (B, NE, 3) int32: spring id, slot, slot or -1
+    static_i: np.ndarray  # (W, GH, GW, 6) int32: mask, object, 4 corner point ids (-1: not simulated)
+    static_f: np.ndarray  # (W, GH, GW, 8) corner coordinates TL, TR, BR, BL
+
+
+def _pad(arrays: list[np.ndarray], shape_tail: tuple, dtype, fill=0) -> np.ndarray:
+    n = max([len(a) for a in arrays] + [1])
+    out = np.full((len(arrays), n) + shape_tail, fill, dtype=dtype)
+    for i, a in enumerate(arrays):
+        if len(a):
+            out[i, : len(a)] = a
+    return out
+
+
+def pack(instances: list[InstanceLayout]) -> BatchArrays:
+    worlds: dict[tuple, int] = {}
+    world_cells: list[list] = []
+    for inst in instances:
+        if inst.world_key not in worlds:
+            worlds[inst.world_key] = len(worlds)
+            world_cells.append(inst.static_cells)
+    gw = max([c[0] for cells in world_cells for c in cells] + [0]) + 1
+    gh = max([c[1] for cells in world_cells for c in cells] + [0]) + 1
+    static_i = np.zeros((len(world_cells), gh, gw, 6), dtype=np.int32)
+    static_i[..., 2:] = -1
+    static_f = np.zeros((len(world_cells), gh, gw, 8), dtype=np.float64)
+    for w, cells in enumerate(world_cells):
+        for x, y, mask, obj, ids, coords in cells:
+            static_i[w, y, x, 0] = mask
+            static_i[w, y, x, 1] = obj
+            static_i[w, y, x, 2:] = ids
+            static_f[w, y, x] = coords
+    # Static ids of dynamic non-robot objects are instance-relative; every instance of one
+    # world has the same non-robot objects, so store them relative to the robot's points.
+    for inst in instances:
+        w = worlds[inst.world_key]
+        for x, y, _m, _o, ids, _c in inst.static_cells:
+            static_i[w, y, x, 2:] = [i - inst.n_robot_points if i >= 0 else -1 for i in ids]
+    counts = np.zeros((len(instances), len(COUNT_FIELDS)), dtype=np.int32)
+    for b, inst in enumerate(instances):
+        counts[b] = [
+            len(inst.pos0), len(inst.springs), len(inst.dyn_voxels), inst.n_robot_surface,
+            len(inst.rigid_edges), len(inst.act_edges), inst.n_actuators, worlds[inst.world_key],
+            inst.n_robot_points,
+        ]
+    act = [np.concatenate([i.act_edges[:, None], i.act_slots], axis=1) for i in instances]
+    return BatchArrays(
+        counts=counts,
+        pos0=_pad([i.pos0 for i in instances], (2,), np.float64),
+        fixed=_pad([i.fixed.astype(np.int32) for i in instances], (), np.int32),
+        spring_ab=_pad([i.springs for i in instances], (2,), np.int32),
+        spring_f=_pad([np.stack([i.rest0, i.stiffness], axis=1) for i in instances], (2,), np.float64),
+        dyn_voxels=_pad([i.dyn_voxels for i in instances], (8,), np.int32),
+        rigid_edges=_pad([i.rigid_edges for i in instances], (), np.int32),
+        act_edges=_pad(act, (3,), np.int32, fill=-1),
+        static_i=static_i,
+        static_f=static_f,
+    )
