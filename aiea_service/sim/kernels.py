@@ -68,10 +68,19 @@ def init(arch: str = "cpu", threads: int | None = None) -> str:
 
 
 vec2 = ti.types.vector(2, ti.f64)
-mat42 = ti.types.matrix(4, 2, ti.f64)
-ivec4 = ti.types.vector(4, ti.i32)
 
-NP, NS, NV, NW, NR, NE, NACT, WLD, NRP = range(9)  # columns of the counts array
+# Per-instance packed arrays: every instance owns one row of F (float state and constants),
+# one row of I (topology, counts) and one row of IO (actions in; status and snapshot out).
+# Few kernel arguments keep the launch cheap (Taichi pays per array argument).
+F_REGIONS = ("pos", "vel", "vt", "plast", "fc", "frc", "ps", "vs", "accp", "accv", "pos0",
+             "l0", "k", "goal", "rest", "bbox", "sc")
+I_REGIONS = ("cnt", "fixed", "sab", "dv", "rigid", "act", "sci")
+IO_REGIONS = ("actions", "live", "status", "done", "snap_pos", "snap_vel")
+OFF = {name: i for i, name in enumerate(F_REGIONS + I_REGIONS + IO_REGIONS)}
+N_OFF = len(OFF)
+# columns of the counts region
+NP, NS, NV, NW, NR, NE, NACT, WLD, NRP = range(9)
+N_COUNTS = 9
 
 
 @ti.func
@@ -123,51 +132,50 @@ def edge_ends(e: ti.i32, mask: ti.i32):
 
 
 @ti.func
-def sc_pos(sc: ti.template(), bi: ti.i32, v: ti.i32, c: ti.i32) -> vec2:
-    return vec2(sc[bi, v, c, 0], sc[bi, v, c, 1])
+def get2(F: ti.template(), bi: ti.i32, o: ti.i32, i: ti.i32) -> vec2:
+    return vec2(F[bi, o + 2 * i], F[bi, o + 2 * i + 1])
 
 
 @ti.func
-def sc_vel(sc: ti.template(), bi: ti.i32, v: ti.i32, c: ti.i32) -> vec2:
-    return vec2(sc[bi, v, c, 2], sc[bi, v, c, 3])
+def add2(F: ti.template(), bi: ti.i32, o: ti.i32, i: ti.i32, v: vec2):
+    F[bi, o + 2 * i] += v[0]
+    F[bi, o + 2 * i + 1] += v[1]
 
 
 @ti.func
-def add_force(fc: ti.template(), bi: ti.i32, pid: ti.i32, f: vec2):
-    if pid >= 0:
-        fc[bi, pid, 0] += f[0]
-        fc[bi, pid, 1] += f[1]
-
-
-@ti.func
-def resolve_pair(fc: ti.template(), sc: ti.template(), sci: ti.template(), bi: ti.i32,
-                 m: ti.i32, r: ti.i32, mmask: ti.i32, rmask: ti.i32, w: ti.f64):
+def resolve_pair(F: ti.template(), I: ti.template(), bi: ti.i32, o_fc: ti.i32, o_sc: ti.i32, o_sci: ti.i32,
+                 m: ti.i32, r: ti.i32, mmask: ti.i32, rmask: ti.i32, w: ti.f64,
+                 rx0: ti.f64, ry0: ti.f64, rx1: ti.f64, ry1: ti.f64):
     """Penalty contact of the corners of voxel M (scratch slot m) against voxel R (slot r).
 
-    Scratch slots hold each voxel's corners (TL, TR, BR, BL): position, true velocity, point
-    id (-1 for points that are not simulated). Spec §3.1.
+    Scratch slot v holds a voxel's corners (TL, TR, BR, BL): position (x, y) and true
+    velocity (vx, vy) as 16 floats in F, and the point ids (-1: not simulated) in I.
+    (rx0, ry0, rx1, ry1) is R's box: a corner outside it is not inside R (spec §3.1).
     """
     for ci in range(4):
-        pid = sci[bi, m, ci]
-        shared = False
-        if pid >= 0:
-            for cj in range(4):
-                if sci[bi, r, cj] == pid:
-                    shared = True
-        p = sc_pos(sc, bi, m, ci)
+        base_m = o_sc + 16 * m + 4 * ci
+        p = vec2(F[bi, base_m], F[bi, base_m + 1])
+        pid = I[bi, o_sci + 4 * m + ci]
         inside = False
-        if not shared:
-            # EvoGym's Boxel::point_in_boxel, in its sign-product form (boundaries count).
-            tl = sc_pos(sc, bi, r, 0) - p
-            tr = sc_pos(sc, bi, r, 1) - p
-            br = sc_pos(sc, bi, r, 2) - p
-            bl = sc_pos(sc, bi, r, 3) - p
-            ca = cross2(tl, tr)
-            cb = cross2(tr, br)
-            cc = cross2(br, tl)
-            inside = cc * ca >= 0.0 and cc * cb >= 0.0
-            if not inside:
-                inside = cc * cross2(tl, bl) >= 0.0 and cc * cross2(bl, br) >= 0.0
+        if rx0 <= p[0] and p[0] <= rx1 and ry0 <= p[1] and p[1] <= ry1:
+            shared = False
+            if pid >= 0:
+                for cj in range(4):
+                    if I[bi, o_sci + 4 * r + cj] == pid:
+                        shared = True
+            if not shared:
+                # EvoGym's Boxel::point_in_boxel, in its sign-product form (boundaries count).
+                base_r = o_sc + 16 * r
+                tl = vec2(F[bi, base_r], F[bi, base_r + 1]) - p
+                tr = vec2(F[bi, base_r + 4], F[bi, base_r + 5]) - p
+                br = vec2(F[bi, base_r + 8], F[bi, base_r + 9]) - p
+                bl = vec2(F[bi, base_r + 12], F[bi, base_r + 13]) - p
+                ca = cross2(tl, tr)
+                cb = cross2(tr, br)
+                cc = cross2(br, tl)
+                inside = cc * ca >= 0.0 and cc * cb >= 0.0
+                if not inside:
+                    inside = cc * cross2(tl, bl) >= 0.0 and cc * cross2(bl, br) >= 0.0
         if inside:
             # Edges of M incident to corner ci: TL top+left, TR top+right, BR bottom+right, BL bottom+left.
             e1 = 0
@@ -178,17 +186,20 @@ def resolve_pair(fc: ti.template(), sc: ti.template(), sci: ti.template(), bi: t
                 e2 = 3
             m1a, m1b = edge_ends(e1, mmask)
             m2a, m2b = edge_ends(e2, mmask)
-            a1 = sc_pos(sc, bi, m, m1a)
-            b1 = sc_pos(sc, bi, m, m1b)
-            a2 = sc_pos(sc, bi, m, m2a)
-            b2 = sc_pos(sc, bi, m, m2b)
+            bm = o_sc + 16 * m
+            a1 = vec2(F[bi, bm + 4 * m1a], F[bi, bm + 4 * m1a + 1])
+            b1 = vec2(F[bi, bm + 4 * m1b], F[bi, bm + 4 * m1b + 1])
+            a2 = vec2(F[bi, bm + 4 * m2a], F[bi, bm + 4 * m2a + 1])
+            b2 = vec2(F[bi, bm + 4 * m2b], F[bi, bm + 4 * m2b + 1])
+            br_ = o_sc + 16 * r
             best = -1
             best_d = 0.0
             for e in range(4):
                 if (rmask >> e) & 1:
                     # A surface edge of R runs from corner e to corner e+1 (TL, TR, BR, BL order).
-                    ra = sc_pos(sc, bi, r, e)
-                    rb = sc_pos(sc, bi, r, (e + 1) % 4)
+                    e_next = (e + 1) % 4
+                    ra = vec2(F[bi, br_ + 4 * e], F[bi, br_ + 4 * e + 1])
+                    rb = vec2(F[bi, br_ + 4 * e_next], F[bi, br_ + 4 * e_next + 1])
                     if segments_intersect(a1, b1, ra, rb) or segments_intersect(a2, b2, ra, rb):
                         d = dist_point_line(p, ra, rb)
                         if best < 0 or d < best_d:
@@ -197,15 +208,15 @@ def resolve_pair(fc: ti.template(), sc: ti.template(), sci: ti.template(), bi: t
             if best >= 0:
                 ia = best
                 ib = (best + 1) % 4
-                ra = sc_pos(sc, bi, r, ia)
-                rb = sc_pos(sc, bi, r, ib)
+                ra = vec2(F[bi, br_ + 4 * ia], F[bi, br_ + 4 * ia + 1])
+                rb = vec2(F[bi, br_ + 4 * ib], F[bi, br_ + 4 * ib + 1])
                 slope = rb - ra
                 nraw = vec2(-slope[1], slope[0])
                 n = nraw / ti.sqrt(nraw[0] * nraw[0] + nraw[1] * nraw[1])
                 normal_force = n * K_OBJ * (D_OFFSET + best_d)
-                vp = sc_vel(sc, bi, m, ci)
-                va = sc_vel(sc, bi, r, ia)
-                vb = sc_vel(sc, bi, r, ib)
+                vp = vec2(F[bi, base_m + 2], F[bi, base_m + 3])
+                va = vec2(F[bi, br_ + 4 * ia + 2], F[bi, br_ + 4 * ia + 3])
+                vb = vec2(F[bi, br_ + 4 * ib + 2], F[bi, br_ + 4 * ib + 3])
                 damp_p = n * (-1.0) * (n[0] * vp[0] + n[1] * vp[1]) * C_DAMP
                 damp_a = n * (n[0] * va[0] + n[1] * va[1]) * C_DAMP
                 damp_b = n * (n[0] * vb[0] + n[1] * vb[1]) * C_DAMP
@@ -216,141 +227,178 @@ def resolve_pair(fc: ti.template(), sc: ti.template(), sci: ti.template(), bi: t
                     s = -s
                     tangent = -tangent
                 friction = FRICTION * tangent * (-1.0) * MU * nmag * ti.tanh(s / (MU * nmag))
-                add_force(fc, bi, pid, w * (normal_force + damp_p + friction))
-                add_force(fc, bi, sci[bi, r, ia], -w * (normal_force / 2 + damp_a / 2 + friction / 2))
-                add_force(fc, bi, sci[bi, r, ib], -w * (normal_force / 2 + damp_b / 2 + friction / 2))
+                if pid >= 0:
+                    add2(F, bi, o_fc, pid, w * (normal_force + damp_p + friction))
+                pa = I[bi, o_sci + 4 * r + ia]
+                pb = I[bi, o_sci + 4 * r + ib]
+                if pa >= 0:
+                    add2(F, bi, o_fc, pa, -w * (normal_force / 2 + damp_a / 2 + friction / 2))
+                if pb >= 0:
+                    add2(F, bi, o_fc, pb, -w * (normal_force / 2 + damp_b / 2 + friction / 2))
 
 
 @ti.func
-def load_dyn(sc: ti.template(), sci: ti.template(), pos: ti.template(), vt: ti.template(),
-             dv: ti.template(), bi: ti.i32, slot: ti.i32, i: ti.i32):
+def load_dyn(F: ti.template(), I: ti.template(), bi: ti.i32, o_pos: ti.i32, o_vt: ti.i32, o_sc: ti.i32,
+             o_sci: ti.i32, o_dv: ti.i32, slot: ti.i32, i: ti.i32):
     for c in range(4):
-        pid = dv[bi, i, c]
-        sci[bi, slot, c] = pid
-        sc[bi, slot, c, 0] = pos[bi, pid, 0]
-        sc[bi, slot, c, 1] = pos[bi, pid, 1]
-        sc[bi, slot, c, 2] = vt[bi, pid, 0]
-        sc[bi, slot, c, 3] = vt[bi, pid, 1]
+        pid = I[bi, o_dv + 8 * i + c]
+        I[bi, o_sci + 4 * slot + c] = pid
+        base = o_sc + 16 * slot + 4 * c
+        F[bi, base] = F[bi, o_pos + 2 * pid]
+        F[bi, base + 1] = F[bi, o_pos + 2 * pid + 1]
+        F[bi, base + 2] = F[bi, o_vt + 2 * pid]
+        F[bi, base + 3] = F[bi, o_vt + 2 * pid + 1]
 
 
 @ti.func
-def stage_forces(bi: ti.i32, n_points: ti.i32, n_springs: ti.i32,
-                 ps: ti.template(), vs: ti.template(), frc: ti.template(), fc: ti.template(),
-                 sab: ti.template(), srest: ti.template(), sf: ti.template()):
-    """Force on every point at an RK4 stage state (spec §3.3)."""
-    for i in range(n_points):
-        frc[bi, i, 0] = 0.0
-        frc[bi, i, 1] = 0.0
+def boxes_overlap(F: ti.template(), bi: ti.i32, o_bb: ti.i32, i: ti.i32, j: ti.i32) -> bool:
+    a = o_bb + 4 * i
+    b = o_bb + 4 * j
+    return not (F[bi, a] > F[bi, b + 2] or F[bi, a + 2] < F[bi, b]
+                or F[bi, a + 1] > F[bi, b + 3] or F[bi, a + 3] < F[bi, b + 1])
+
+
+@ti.func
+def stage_forces(F: ti.template(), I: ti.template(), bi: ti.i32, n_points: ti.i32, n_springs: ti.i32,
+                 O: ti.template()):
+    """Force on every point at an RK4 stage state (ps, vs) into frc (spec §3.3)."""
+    o_ps = O[OFF["ps"]]
+    o_vs = O[OFF["vs"]]
+    o_frc = O[OFF["frc"]]
+    o_fc = O[OFF["fc"]]
+    o_sab = O[OFF["sab"]]
+    o_rest = O[OFF["rest"]]
+    o_k = O[OFF["k"]]
+    for i in range(2 * n_points):
+        F[bi, o_frc + i] = 0.0
     for s in range(n_springs):
-        a = sab[bi, s, 0]
-        b = sab[bi, s, 1]
-        dx = ps[bi, a, 0] - ps[bi, b, 0]
-        dy = ps[bi, a, 1] - ps[bi, b, 1]
+        a = I[bi, o_sab + 2 * s]
+        b = I[bi, o_sab + 2 * s + 1]
+        dx = F[bi, o_ps + 2 * a] - F[bi, o_ps + 2 * b]
+        dy = F[bi, o_ps + 2 * a + 1] - F[bi, o_ps + 2 * b + 1]
         dist = ti.sqrt(dx * dx + dy * dy)
-        mag = (dist - srest[bi, s]) * sf[bi, s, 1] / dist
-        frc[bi, a, 0] -= dx * mag
-        frc[bi, a, 1] -= dy * mag
-        frc[bi, b, 0] += dx * mag
-        frc[bi, b, 1] += dy * mag
+        mag = (dist - F[bi, o_rest + s]) * F[bi, o_k + s] / dist
+        F[bi, o_frc + 2 * a] -= dx * mag
+        F[bi, o_frc + 2 * a + 1] -= dy * mag
+        F[bi, o_frc + 2 * b] += dx * mag
+        F[bi, o_frc + 2 * b + 1] += dy * mag
     for i in range(n_points):
-        fx = frc[bi, i, 0] + vs[bi, i, 0] * (-DRAG) + fc[bi, i, 0]
-        fy = frc[bi, i, 1] + vs[bi, i, 1] * (-DRAG) + (-GRAVITY) + fc[bi, i, 1]
-        y = ps[bi, i, 1]
+        fx = F[bi, o_frc + 2 * i] + F[bi, o_vs + 2 * i] * (-DRAG) + F[bi, o_fc + 2 * i]
+        fy = F[bi, o_frc + 2 * i + 1] + F[bi, o_vs + 2 * i + 1] * (-DRAG) + (-GRAVITY) + F[bi, o_fc + 2 * i + 1]
+        y = F[bi, o_ps + 2 * i + 1]
         if y < 0:
             ng = y * (-K_GROUND)
             fy += ng
-            fx += (-10.0 * MU) * (ng * ti.tanh(vs[bi, i, 0] * ng * MU))
-        frc[bi, i, 0] = fx
-        frc[bi, i, 1] = fy
+            fx += (-10.0 * MU) * (ng * ti.tanh(F[bi, o_vs + 2 * i] * ng * MU))
+        F[bi, o_frc + 2 * i] = fx
+        F[bi, o_frc + 2 * i + 1] = fy
 
 
 @ti.kernel
-def reset_kernel(mask: ti.types.ndarray(), counts: ti.types.ndarray(), pos0: ti.types.ndarray(),
-                 pos: ti.types.ndarray(), vel: ti.types.ndarray(), vt: ti.types.ndarray(),
-                 plast: ti.types.ndarray(), snap_pos: ti.types.ndarray(), snap_vel: ti.types.ndarray(),
-                 status: ti.types.ndarray(), sf: ti.types.ndarray(), sgoal: ti.types.ndarray()):
-    for bi in range(mask.shape[0]):
+def reset_kernel(F: ti.types.ndarray(), I: ti.types.ndarray(), O: ti.types.ndarray(), IO: ti.types.ndarray(),
+                 mask: ti.types.ndarray()):
+    for bi in range(F.shape[0]):
         if mask[bi] != 0:
-            for i in range(counts[bi, NP]):
-                for k in ti.static(range(2)):
-                    pos[bi, i, k] = pos0[bi, i, k]
-                    plast[bi, i, k] = pos0[bi, i, k]
-                    snap_pos[bi, i, k] = pos0[bi, i, k]
-                    vel[bi, i, k] = 0.0
-                    vt[bi, i, k] = 0.0
-                    snap_vel[bi, i, k] = 0.0
-            for s in range(counts[bi, NS]):
-                sgoal[bi, s] = sf[bi, s, 0]
-            status[bi] = OK
+            o_cnt = O[OFF["cnt"]]
+            n2 = 2 * I[bi, o_cnt + NP]
+            for i in range(n2):
+                x = F[bi, O[OFF["pos0"]] + i]
+                F[bi, O[OFF["pos"]] + i] = x
+                F[bi, O[OFF["plast"]] + i] = x
+                F[bi, O[OFF["vel"]] + i] = 0.0
+                F[bi, O[OFF["vt"]] + i] = 0.0
+                IO[bi, O[OFF["snap_pos"]] + i] = x
+                IO[bi, O[OFF["snap_vel"]] + i] = 0.0
+            for s in range(I[bi, o_cnt + NS]):
+                F[bi, O[OFF["goal"]] + s] = F[bi, O[OFF["l0"]] + s]
+            IO[bi, O[OFF["status"]]] = OK
 
 
 @ti.kernel
-def step_kernel(n_sub: ti.i32, live: ti.types.ndarray(), counts: ti.types.ndarray(),
-                actions: ti.types.ndarray(),
-                pos: ti.types.ndarray(), vel: ti.types.ndarray(), vt: ti.types.ndarray(),
-                plast: ti.types.ndarray(), snap_pos: ti.types.ndarray(), snap_vel: ti.types.ndarray(),
-                fixed: ti.types.ndarray(), sab: ti.types.ndarray(), sf: ti.types.ndarray(),
-                sgoal: ti.types.ndarray(), srest: ti.types.ndarray(), dv: ti.types.ndarray(),
-                rigid: ti.types.ndarray(), act: ti.types.ndarray(),
-                st_i: ti.types.ndarray(), st_f: ti.types.ndarray(),
-                fc: ti.types.ndarray(), frc: ti.types.ndarray(), ps: ti.types.ndarray(),
-                vs: ti.types.ndarray(), acc_p: ti.types.ndarray(), acc_v: ti.types.ndarray(),
-                bbox: ti.types.ndarray(), sc: ti.types.ndarray(), sci: ti.types.ndarray(),
-                status: ti.types.ndarray(), substeps_done: ti.types.ndarray()):
-    ti.loop_config(block_dim=1)  # one instance per task: fair split across threads at any batch
-    for bi in range(live.shape[0]):
-        if live[bi] != 0 and status[bi] == OK:
-            n_points = counts[bi, NP]
-            n_springs = counts[bi, NS]
-            n_dyn = counts[bi, NV]
-            n_rsurf = counts[bi, NW]
-            wid = counts[bi, WLD]
-            rp_off = counts[bi, NRP]
+def step_kernel(n_sub: ti.i32, F: ti.types.ndarray(), I: ti.types.ndarray(), O: ti.types.ndarray(),
+                IO: ti.types.ndarray(), st_i: ti.types.ndarray(), st_f: ti.types.ndarray()):
+    for bi in range(F.shape[0]):
+        o_cnt = O[OFF["cnt"]]
+        o_status = O[OFF["status"]]
+        if IO[bi, O[OFF["live"]]] != 0.0 and IO[bi, o_status] == OK:
+            o_pos = O[OFF["pos"]]
+            o_vel = O[OFF["vel"]]
+            o_vt = O[OFF["vt"]]
+            o_plast = O[OFF["plast"]]
+            o_fc = O[OFF["fc"]]
+            o_frc = O[OFF["frc"]]
+            o_ps = O[OFF["ps"]]
+            o_vs = O[OFF["vs"]]
+            o_accp = O[OFF["accp"]]
+            o_accv = O[OFF["accv"]]
+            o_l0 = O[OFF["l0"]]
+            o_goal = O[OFF["goal"]]
+            o_rest = O[OFF["rest"]]
+            o_bb = O[OFF["bbox"]]
+            o_sc = O[OFF["sc"]]
+            o_fixed = O[OFF["fixed"]]
+            o_sab = O[OFF["sab"]]
+            o_dv = O[OFF["dv"]]
+            o_rigid = O[OFF["rigid"]]
+            o_act = O[OFF["act"]]
+            o_sci = O[OFF["sci"]]
+            o_actions = O[OFF["actions"]]
+            n_points = I[bi, o_cnt + NP]
+            n_springs = I[bi, o_cnt + NS]
+            n_dyn = I[bi, o_cnt + NV]
+            n_rsurf = I[bi, o_cnt + NW]
+            wid = I[bi, o_cnt + WLD]
+            rp_off = I[bi, o_cnt + NRP]
             gh = st_i.shape[1]
             gw = st_i.shape[2]
-            # Actuation (spec §4): L_goal = L0 * mean of the actions driving the edge.
-            for e in range(counts[bi, NE]):
-                sid = act[bi, e, 0]
-                a1 = act[bi, e, 1]
-                a2 = act[bi, e, 2]
-                total = 0.0 + ti.min(ti.max(actions[bi, a1], 0.6), 1.6)
+            # Actuation (spec §4): L_goal = L0 * mean of the (clipped) actions driving the edge.
+            for e in range(I[bi, o_cnt + NE]):
+                sid = I[bi, o_act + 3 * e]
+                a1 = I[bi, o_act + 3 * e + 1]
+                a2 = I[bi, o_act + 3 * e + 2]
+                total = 0.0 + ti.min(ti.max(IO[bi, o_actions + a1], 0.6), 1.6)
                 cnt = 1.0
                 if a2 >= 0:
-                    total += ti.min(ti.max(actions[bi, a2], 0.6), 1.6)
+                    total += ti.min(ti.max(IO[bi, o_actions + a2], 0.6), 1.6)
                     cnt = 2.0
-                sgoal[bi, sid] = total * (sf[bi, sid, 0] / cnt)
+                F[bi, o_goal + sid] = total * (F[bi, o_l0 + sid] / cnt)
             done = 0
             unstable = False
             for _sub in range(n_sub):
                 if not unstable:
                     # 1. contacts from positions and true velocities at the start of the substep
-                    for i in range(n_points):
-                        fc[bi, i, 0] = 0.0
-                        fc[bi, i, 1] = 0.0
+                    for i in range(2 * n_points):
+                        F[bi, o_fc + i] = 0.0
                     for i in range(n_dyn):
-                        x0 = pos[bi, dv[bi, i, 0], 0]
-                        y0 = pos[bi, dv[bi, i, 0], 1]
+                        p0 = I[bi, o_dv + 8 * i]
+                        x0 = F[bi, o_pos + 2 * p0]
+                        y0 = F[bi, o_pos + 2 * p0 + 1]
                         x1, y1 = x0, y0
-                        for c in ti.static(range(1, 4)):
-                            px = pos[bi, dv[bi, i, c], 0]
-                            py = pos[bi, dv[bi, i, c], 1]
+                        for c in range(1, 4):
+                            pc = I[bi, o_dv + 8 * i + c]
+                            px = F[bi, o_pos + 2 * pc]
+                            py = F[bi, o_pos + 2 * pc + 1]
                             x0 = ti.min(x0, px)
                             x1 = ti.max(x1, px)
                             y0 = ti.min(y0, py)
                             y1 = ti.max(y1, py)
-                        bbox[bi, i, 0] = x0
-                        bbox[bi, i, 1] = y0
-                        bbox[bi, i, 2] = x1
-                        bbox[bi, i, 3] = y1
+                        F[bi, o_bb + 4 * i] = x0
+                        F[bi, o_bb + 4 * i + 1] = y0
+                        F[bi, o_bb + 4 * i + 2] = x1
+                        F[bi, o_bb + 4 * i + 3] = y1
                     for i in range(n_dyn):
-                        load_dyn(sc, sci, pos, vt, dv, bi, 0, i)
-                        mask_i = dv[bi, i, 4]
-                        obj_i = dv[bi, i, 5]
+                        load_dyn(F, I, bi, o_pos, o_vt, o_sc, o_sci, o_dv, 0, i)
+                        mask_i = I[bi, o_dv + 8 * i + 4]
+                        obj_i = I[bi, o_dv + 8 * i + 5]
+                        bx0 = F[bi, o_bb + 4 * i]
+                        by0 = F[bi, o_bb + 4 * i + 1]
+                        bx1 = F[bi, o_bb + 4 * i + 2]
+                        by1 = F[bi, o_bb + 4 * i + 3]
                         # Candidates: later dynamic voxels, then static grid cells near this box.
-                        cx0 = ti.max(ti.cast(ti.floor(bbox[bi, i, 0] * 10.0), ti.i32) - 1, 0)
-                        cx1 = ti.min(ti.cast(ti.floor(bbox[bi, i, 2] * 10.0), ti.i32) + 1, gw - 1)
-                        cy0 = ti.max(ti.cast(ti.floor(bbox[bi, i, 1] * 10.0), ti.i32) - 1, 0)
-                        cy1 = ti.min(ti.cast(ti.floor(bbox[bi, i, 3] * 10.0), ti.i32) + 1, gh - 1)
+                        cx0 = ti.max(ti.cast(ti.floor(bx0 * 10.0), ti.i32) - 1, 0)
+                        cx1 = ti.min(ti.cast(ti.floor(bx1 * 10.0), ti.i32) + 1, gw - 1)
+                        cy0 = ti.max(ti.cast(ti.floor(by0 * 10.0), ti.i32) - 1, 0)
+                        cy1 = ti.min(ti.cast(ti.floor(by1 * 10.0), ti.i32) + 1, gh - 1)
                         ncx = ti.max(cx1 - cx0 + 1, 0)
                         ncy = ti.max(cy1 - cy0 + 1, 0)
                         n_later = n_dyn - i - 1
@@ -358,13 +406,20 @@ def step_kernel(n_sub: ti.i32, live: ti.types.ndarray(), counts: ti.types.ndarra
                             hit = False
                             mask_j = 0
                             obj_j = -1
+                            sx0 = 0.0
+                            sy0 = 0.0
+                            sx1 = 0.0
+                            sy1 = 0.0
                             if q < n_later:
                                 j = i + 1 + q
-                                if not (bbox[bi, i, 0] > bbox[bi, j, 2] or bbox[bi, i, 2] < bbox[bi, j, 0]
-                                        or bbox[bi, i, 1] > bbox[bi, j, 3] or bbox[bi, i, 3] < bbox[bi, j, 1]):
-                                    load_dyn(sc, sci, pos, vt, dv, bi, 1, j)
-                                    mask_j = dv[bi, j, 4]
-                                    obj_j = dv[bi, j, 5]
+                                if boxes_overlap(F, bi, o_bb, i, j):
+                                    load_dyn(F, I, bi, o_pos, o_vt, o_sc, o_sci, o_dv, 1, j)
+                                    mask_j = I[bi, o_dv + 8 * j + 4]
+                                    obj_j = I[bi, o_dv + 8 * j + 5]
+                                    sx0 = F[bi, o_bb + 4 * j]
+                                    sy0 = F[bi, o_bb + 4 * j + 1]
+                                    sx1 = F[bi, o_bb + 4 * j + 2]
+                                    sy1 = F[bi, o_bb + 4 * j + 3]
                                     hit = True
                             else:
                                 cell = q - n_later
@@ -381,78 +436,70 @@ def step_kernel(n_sub: ti.i32, live: ti.types.ndarray(), counts: ti.types.ndarra
                                         sx1 = ti.max(sx1, st_f[wid, cy, cx, 2 * c])
                                         sy0 = ti.min(sy0, st_f[wid, cy, cx, 2 * c + 1])
                                         sy1 = ti.max(sy1, st_f[wid, cy, cx, 2 * c + 1])
-                                    if not (bbox[bi, i, 0] > sx1 or bbox[bi, i, 2] < sx0
-                                            or bbox[bi, i, 1] > sy1 or bbox[bi, i, 3] < sy0):
+                                    if not (bx0 > sx1 or bx1 < sx0 or by0 > sy1 or by1 < sy0):
                                         for c in range(4):
                                             sid = st_i[wid, cy, cx, 2 + c]
                                             if sid >= 0:
                                                 sid += rp_off
-                                            sci[bi, 1, c] = sid
-                                            sc[bi, 1, c, 0] = st_f[wid, cy, cx, 2 * c]
-                                            sc[bi, 1, c, 1] = st_f[wid, cy, cx, 2 * c + 1]
-                                            sc[bi, 1, c, 2] = 0.0
-                                            sc[bi, 1, c, 3] = 0.0
+                                            I[bi, o_sci + 4 + c] = sid
+                                            base = o_sc + 16 + 4 * c
+                                            F[bi, base] = st_f[wid, cy, cx, 2 * c]
+                                            F[bi, base + 1] = st_f[wid, cy, cx, 2 * c + 1]
+                                            F[bi, base + 2] = 0.0
+                                            F[bi, base + 3] = 0.0
                                         obj_j = st_i[wid, cy, cx, 1]
                                         hit = True
                             if hit:
                                 w = 1.0
                                 if obj_i == obj_j:
                                     w = 2.0  # EvoGym's tree traversal visits same-object pairs twice
-                                for d in range(2):
-                                    mm = mask_i
-                                    rm = mask_j
-                                    if d == 1:
-                                        mm = mask_j
-                                        rm = mask_i
-                                    resolve_pair(fc, sc, sci, bi, d, 1 - d, mm, rm, w)
+                                resolve_pair(F, I, bi, o_fc, o_sc, o_sci, 0, 1, mask_i, mask_j, w, sx0, sy0, sx1, sy1)
+                                resolve_pair(F, I, bi, o_fc, o_sc, o_sci, 1, 0, mask_j, mask_i, w, bx0, by0, bx1, by1)
                     # 2. rest-length relaxation (this is how actuation acts)
                     for s in range(n_springs):
-                        a = sab[bi, s, 0]
-                        b = sab[bi, s, 1]
-                        dx = pos[bi, a, 0] - pos[bi, b, 0]
-                        dy = pos[bi, a, 1] - pos[bi, b, 1]
+                        a = I[bi, o_sab + 2 * s]
+                        b = I[bi, o_sab + 2 * s + 1]
+                        dx = F[bi, o_pos + 2 * a] - F[bi, o_pos + 2 * b]
+                        dy = F[bi, o_pos + 2 * a + 1] - F[bi, o_pos + 2 * b + 1]
                         dist = ti.sqrt(dx * dx + dy * dy)
-                        srest[bi, s] = dist + (sgoal[bi, s] - dist) * RELAX
+                        F[bi, o_rest + s] = dist + (F[bi, o_goal + s] - dist) * RELAX
                     # 3. RK4 over dt with contact forces and rest lengths frozen
-                    for i in range(n_points):
-                        for k in ti.static(range(2)):
-                            ps[bi, i, k] = pos[bi, i, k]
-                            vs[bi, i, k] = vel[bi, i, k]
+                    for i in range(2 * n_points):
+                        F[bi, o_ps + i] = F[bi, o_pos + i]
+                        F[bi, o_vs + i] = F[bi, o_vel + i]
                     for stage in range(4):
-                        stage_forces(bi, n_points, n_springs, ps, vs, frc, fc, sab, srest, sf)
+                        stage_forces(F, I, bi, n_points, n_springs, O)
                         weight = 1.0
                         if stage == 1 or stage == 2:
                             weight = 2.0
                         nxt = 0.5
                         if stage >= 2:
                             nxt = 1.0
-                        for i in range(n_points):
-                            for k in ti.static(range(2)):
-                                kp = vs[bi, i, k] * DT
-                                kv = frc[bi, i, k] * DT
-                                if stage == 0:
-                                    acc_p[bi, i, k] = kp
-                                    acc_v[bi, i, k] = kv
-                                else:
-                                    acc_p[bi, i, k] = acc_p[bi, i, k] + weight * kp
-                                    acc_v[bi, i, k] = acc_v[bi, i, k] + weight * kv
-                                ps[bi, i, k] = pos[bi, i, k] + kp * nxt
-                                vs[bi, i, k] = vel[bi, i, k] + kv * nxt
+                        for i in range(2 * n_points):
+                            kp = F[bi, o_vs + i] * DT
+                            kv = F[bi, o_frc + i] * DT
+                            if stage == 0:
+                                F[bi, o_accp + i] = kp
+                                F[bi, o_accv + i] = kv
+                            else:
+                                F[bi, o_accp + i] = F[bi, o_accp + i] + weight * kp
+                                F[bi, o_accv + i] = F[bi, o_accv + i] + weight * kv
+                            F[bi, o_ps + i] = F[bi, o_pos + i] + kp * nxt
+                            F[bi, o_vs + i] = F[bi, o_vel + i] + kv * nxt
                     for i in range(n_points):
-                        if fixed[bi, i] == 0:
+                        if I[bi, o_fixed + i] == 0:
                             for k in ti.static(range(2)):
-                                pos[bi, i, k] += acc_p[bi, i, k] / 6
-                                vel[bi, i, k] += acc_v[bi, i, k] / 6
+                                F[bi, o_pos + 2 * i + k] += F[bi, o_accp + 2 * i + k] / 6
+                                F[bi, o_vel + 2 * i + k] += F[bi, o_accv + 2 * i + k] / 6
                     # 4a. strain limiting of every spring (Jacobi: corrections from the same positions)
-                    for i in range(n_points):
-                        frc[bi, i, 0] = 0.0
-                        frc[bi, i, 1] = 0.0
+                    for i in range(2 * n_points):
+                        F[bi, o_frc + i] = 0.0
                     for s in range(n_springs):
-                        a = sab[bi, s, 0]
-                        b = sab[bi, s, 1]
-                        l0 = sf[bi, s, 0]
-                        dx = pos[bi, a, 0] - pos[bi, b, 0]
-                        dy = pos[bi, a, 1] - pos[bi, b, 1]
+                        a = I[bi, o_sab + 2 * s]
+                        b = I[bi, o_sab + 2 * s + 1]
+                        l0 = F[bi, o_l0 + s]
+                        dx = F[bi, o_pos + 2 * a] - F[bi, o_pos + 2 * b]
+                        dy = F[bi, o_pos + 2 * a + 1] - F[bi, o_pos + 2 * b + 1]
                         dist = ti.sqrt(dx * dx + dy * dy)
                         stress = dist / l0
                         mag = 0.0
@@ -463,23 +510,22 @@ def step_kernel(n_sub: ti.i32, live: ti.types.ndarray(), counts: ti.types.ndarra
                         if mag != 0.0:
                             cx = dx * mag * 0.8
                             cy = dy * mag * 0.8
-                            if fixed[bi, a] == 0:
-                                frc[bi, a, 0] -= cx
-                                frc[bi, a, 1] -= cy
-                            if fixed[bi, b] == 0:
-                                frc[bi, b, 0] += cx
-                                frc[bi, b, 1] += cy
-                    for i in range(n_points):
-                        pos[bi, i, 0] += frc[bi, i, 0]
-                        pos[bi, i, 1] += frc[bi, i, 1]
+                            if I[bi, o_fixed + a] == 0:
+                                F[bi, o_frc + 2 * a] -= cx
+                                F[bi, o_frc + 2 * a + 1] -= cy
+                            if I[bi, o_fixed + b] == 0:
+                                F[bi, o_frc + 2 * b] += cx
+                                F[bi, o_frc + 2 * b + 1] += cy
+                    for i in range(2 * n_points):
+                        F[bi, o_pos + i] += F[bi, o_frc + i]
                     # 4b. rigid voxels' edges, sequentially (ignores fixed flags, as EvoGym does)
-                    for r in range(counts[bi, NR]):
-                        s = rigid[bi, r]
-                        a = sab[bi, s, 0]
-                        b = sab[bi, s, 1]
-                        l0 = sf[bi, s, 0]
-                        dx = pos[bi, a, 0] - pos[bi, b, 0]
-                        dy = pos[bi, a, 1] - pos[bi, b, 1]
+                    for r in range(I[bi, o_cnt + NR]):
+                        s = I[bi, o_rigid + r]
+                        a = I[bi, o_sab + 2 * s]
+                        b = I[bi, o_sab + 2 * s + 1]
+                        l0 = F[bi, o_l0 + s]
+                        dx = F[bi, o_pos + 2 * a] - F[bi, o_pos + 2 * b]
+                        dy = F[bi, o_pos + 2 * a + 1] - F[bi, o_pos + 2 * b + 1]
                         dist = ti.sqrt(dx * dx + dy * dy)
                         stress = dist / l0
                         mag = 0.0
@@ -488,41 +534,39 @@ def step_kernel(n_sub: ti.i32, live: ti.types.ndarray(), counts: ti.types.ndarra
                         if not stress > 1 - STRAIN_RIGID:
                             mag = mag + (dist - l0 * (1 - STRAIN_RIGID)) / (dist * 2)
                         if mag != 0.0:
-                            pos[bi, a, 0] -= dx * mag * 0.5
-                            pos[bi, a, 1] -= dy * mag * 0.5
-                            pos[bi, b, 0] += dx * mag * 0.5
-                            pos[bi, b, 1] += dy * mag * 0.5
+                            F[bi, o_pos + 2 * a] -= dx * mag * 0.5
+                            F[bi, o_pos + 2 * a + 1] -= dy * mag * 0.5
+                            F[bi, o_pos + 2 * b] += dx * mag * 0.5
+                            F[bi, o_pos + 2 * b + 1] += dy * mag * 0.5
                     # 5. finite-difference ("true") velocity, used only by contacts
-                    for i in range(n_points):
-                        for k in ti.static(range(2)):
-                            vt[bi, i, k] = (pos[bi, i, k] - plast[bi, i, k]) / DT
-                            plast[bi, i, k] = pos[bi, i, k]
+                    for i in range(2 * n_points):
+                        F[bi, o_vt + i] = (F[bi, o_pos + i] - F[bi, o_plast + i]) / DT
+                        F[bi, o_plast + i] = F[bi, o_pos + i]
                     # 6. robot self-intersection check on the start-of-substep boxes (spec §3.6)
                     hits = 0
                     for i in range(n_rsurf):
                         for j in range(i + 1, n_rsurf):
-                            if not (bbox[bi, i, 0] > bbox[bi, j, 2] or bbox[bi, i, 2] < bbox[bi, j, 0]
-                                    or bbox[bi, i, 1] > bbox[bi, j, 3] or bbox[bi, i, 3] < bbox[bi, j, 1]):
-                                if ti.abs(dv[bi, i, 6] - dv[bi, j, 6]) > 1 or ti.abs(dv[bi, i, 7] - dv[bi, j, 7]) > 1:
+                            if boxes_overlap(F, bi, o_bb, i, j):
+                                if (ti.abs(I[bi, o_dv + 8 * i + 6] - I[bi, o_dv + 8 * j + 6]) > 1
+                                        or ti.abs(I[bi, o_dv + 8 * i + 7] - I[bi, o_dv + 8 * j + 7]) > 1):
                                     hits += 2
                     if hits > n_rsurf:
                         unstable = True
                     else:
                         done += 1
-            substeps_done[bi] = done
+            IO[bi, O[OFF["done"]]] = done
             if unstable:
-                status[bi] = UNSTABLE
+                IO[bi, o_status] = UNSTABLE
             else:
                 finite = True
-                for i in range(n_points):
-                    for k in ti.static(range(2)):
-                        x = pos[bi, i, k]
-                        if not (ti.abs(x) < 1e6) or not (ti.abs(vel[bi, i, k]) < 1e9):
-                            finite = False
+                for i in range(2 * n_points):
+                    if not (ti.abs(F[bi, o_pos + i]) < 1e6) or not (ti.abs(F[bi, o_vel + i]) < 1e9):
+                        finite = False
                 if finite:
-                    for i in range(n_points):
-                        for k in ti.static(range(2)):
-                            snap_pos[bi, i, k] = pos[bi, i, k]
-                            snap_vel[bi, i, k] = vel[bi, i, k]
+                    o_sp = O[OFF["snap_pos"]]
+                    o_sv = O[OFF["snap_vel"]]
+                    for i in range(2 * n_points):
+                        IO[bi, o_sp + i] = F[bi, o_pos + i]
+                        IO[bi, o_sv + i] = F[bi, o_vel + i]
                 else:
-                    status[bi] = FAILED
+                    IO[bi, o_status] = FAILED

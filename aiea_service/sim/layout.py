@@ -127,70 +127,82 @@ def build_instance(world: World) -> InstanceLayout:
 
 @dataclass
 class BatchArrays:
-    """Padded numpy arrays for a batch; uploaded to Taichi ndarrays by the simulator."""
+    """Packed per-instance rows (see kernels.F_REGIONS / I_REGIONS / IO_REGIONS)."""
 
-    counts: np.ndarray  # (B, len(COUNT_FIELDS)) int32
-    pos0: np.ndarray  # (B, NP, 2)
-    fixed: np.ndarray  # (B, NP) int32
-    spring_ab: np.ndarray  # (B, NS, 2) int32
-    spring_f: np.ndarray  # (B, NS, 2): L0, k
-    dyn_voxels: np.ndarray  # (B, NV, 8) int32
-    rigid_edges: np.ndarray  # (B, NR) int32
-    act_edges: np.ndarray  # (B, NE, 3) int32: spring id, slot, slot or -1
+    F: np.ndarray  # (B, LF) float64: state, scratch and float constants
+    I: np.ndarray  # (B, LI) int32: counts and topology
+    IO: np.ndarray  # (B, LIO) float64: actions, live, status, snapshot
+    offsets: np.ndarray  # (N_OFF,) int32 column offsets of every region
+    sizes: dict[str, int]  # region sizes (per instance)
     static_i: np.ndarray  # (W, GH, GW, 6) int32: mask, object, 4 corner point ids (-1: not simulated)
     static_f: np.ndarray  # (W, GH, GW, 8) corner coordinates TL, TR, BR, BL
-
-
-def _pad(arrays: list[np.ndarray], shape_tail: tuple, dtype, fill=0) -> np.ndarray:
-    n = max([len(a) for a in arrays] + [1])
-    out = np.full((len(arrays), n) + shape_tail, fill, dtype=dtype)
-    for i, a in enumerate(arrays):
-        if len(a):
-            out[i, : len(a)] = a
-    return out
+    capacity: dict[str, int]  # NP, NS, NV, NR, NE, NA
 
 
 def pack(instances: list[InstanceLayout]) -> BatchArrays:
+    from .kernels import F_REGIONS, I_REGIONS, IO_REGIONS, N_COUNTS, OFF
+
     worlds: dict[tuple, int] = {}
-    world_cells: list[list] = []
+    cells_of: list[list] = []
     for inst in instances:
         if inst.world_key not in worlds:
             worlds[inst.world_key] = len(worlds)
-            world_cells.append(inst.static_cells)
-    gw = max([c[0] for cells in world_cells for c in cells] + [0]) + 1
-    gh = max([c[1] for cells in world_cells for c in cells] + [0]) + 1
-    static_i = np.zeros((len(world_cells), gh, gw, 6), dtype=np.int32)
+            cells_of.append((inst.static_cells, inst.n_robot_points))
+    gw = max([c[0] for cells, _ in cells_of for c in cells] + [0]) + 1
+    gh = max([c[1] for cells, _ in cells_of for c in cells] + [0]) + 1
+    static_i = np.zeros((len(cells_of), gh, gw, 6), dtype=np.int32)
     static_i[..., 2:] = -1
-    static_f = np.zeros((len(world_cells), gh, gw, 8), dtype=np.float64)
-    for w, cells in enumerate(world_cells):
+    static_f = np.zeros((len(cells_of), gh, gw, 8), dtype=np.float64)
+    for w, (cells, n_robot) in enumerate(cells_of):
         for x, y, mask, obj, ids, coords in cells:
             static_i[w, y, x, 0] = mask
             static_i[w, y, x, 1] = obj
-            static_i[w, y, x, 2:] = ids
+            # Simulated static points belong to non-robot objects: store them relative to the
+            # robot's point count, which differs between instances sharing the world.
+            static_i[w, y, x, 2:] = [i - n_robot if i >= 0 else -1 for i in ids]
             static_f[w, y, x] = coords
-    # Static ids of dynamic non-robot objects are instance-relative; every instance of one
-    # world has the same non-robot objects, so store them relative to the robot's points.
-    for inst in instances:
-        w = worlds[inst.world_key]
-        for x, y, _m, _o, ids, _c in inst.static_cells:
-            static_i[w, y, x, 2:] = [i - inst.n_robot_points if i >= 0 else -1 for i in ids]
-    counts = np.zeros((len(instances), len(COUNT_FIELDS)), dtype=np.int32)
+
+    cap = {
+        "NP": max(len(i.pos0) for i in instances),
+        "NS": max(len(i.springs) for i in instances),
+        "NV": max(max(len(i.dyn_voxels) for i in instances), 1),
+        "NR": max(max(len(i.rigid_edges) for i in instances), 1),
+        "NE": max(max(len(i.act_edges) for i in instances), 1),
+        "NA": max(i.n_actuators for i in instances),
+    }
+    np_, ns, nv = cap["NP"], cap["NS"], cap["NV"]
+    sizes = {r: 2 * np_ for r in ("pos", "vel", "vt", "plast", "fc", "frc", "ps", "vs", "accp", "accv", "pos0",
+                                  "snap_pos", "snap_vel")}
+    sizes.update(l0=ns, k=ns, goal=ns, rest=ns, bbox=4 * nv, sc=32, cnt=N_COUNTS, fixed=np_, sab=2 * ns,
+                 dv=8 * nv, rigid=cap["NR"], act=3 * cap["NE"], sci=8, actions=cap["NA"], live=1, status=1, done=1)
+    offsets = np.zeros(len(OFF), dtype=np.int32)
+    widths = {}
+    for group in (F_REGIONS, I_REGIONS, IO_REGIONS):
+        col = 0
+        for name in group:
+            offsets[OFF[name]] = col
+            col += sizes[name]
+        widths[group] = col
+    B = len(instances)
+    F = np.zeros((B, widths[F_REGIONS]))
+    I = np.zeros((B, widths[I_REGIONS]), dtype=np.int32)
+    IO = np.zeros((B, widths[IO_REGIONS]))
+
+    def put(arr, name, b, values):
+        o = offsets[OFF[name]]
+        flat = np.asarray(values).ravel()
+        arr[b, o: o + len(flat)] = flat
+
     for b, inst in enumerate(instances):
-        counts[b] = [
-            len(inst.pos0), len(inst.springs), len(inst.dyn_voxels), inst.n_robot_surface,
-            len(inst.rigid_edges), len(inst.act_edges), inst.n_actuators, worlds[inst.world_key],
-            inst.n_robot_points,
-        ]
-    act = [np.concatenate([i.act_edges[:, None], i.act_slots], axis=1) for i in instances]
-    return BatchArrays(
-        counts=counts,
-        pos0=_pad([i.pos0 for i in instances], (2,), np.float64),
-        fixed=_pad([i.fixed.astype(np.int32) for i in instances], (), np.int32),
-        spring_ab=_pad([i.springs for i in instances], (2,), np.int32),
-        spring_f=_pad([np.stack([i.rest0, i.stiffness], axis=1) for i in instances], (2,), np.float64),
-        dyn_voxels=_pad([i.dyn_voxels for i in instances], (8,), np.int32),
-        rigid_edges=_pad([i.rigid_edges for i in instances], (), np.int32),
-        act_edges=_pad(act, (3,), np.int32, fill=-1),
-        static_i=static_i,
-        static_f=static_f,
-    )
+        put(I, "cnt", b, [len(inst.pos0), len(inst.springs), len(inst.dyn_voxels), inst.n_robot_surface,
+                          len(inst.rigid_edges), len(inst.act_edges), inst.n_actuators, worlds[inst.world_key],
+                          inst.n_robot_points])
+        put(F, "pos0", b, inst.pos0)
+        put(F, "l0", b, inst.rest0)
+        put(F, "k", b, inst.stiffness)
+        put(I, "fixed", b, inst.fixed.astype(np.int32))
+        put(I, "sab", b, inst.springs)
+        put(I, "dv", b, inst.dyn_voxels)
+        put(I, "rigid", b, inst.rigid_edges)
+        put(I, "act", b, np.concatenate([inst.act_edges[:, None], inst.act_slots], axis=1))
+    return BatchArrays(F, I, IO, offsets, sizes, static_i, static_f, cap)

@@ -53,111 +53,84 @@ class BatchSimulator:
         self.arch = K.init(arch, threads)
         self.batch = len(worlds)
         a = self.arrays
-        self.counts = a.counts
-        self.n_actuators = a.counts[:, C["n_actuators"]].copy()
+        cnt = a.I[:, a.offsets[K.OFF["cnt"]]: a.offsets[K.OFF["cnt"]] + K.N_COUNTS]
+        self.counts = cnt.copy()
+        self.n_actuators = cnt[:, C["n_actuators"]].copy()
         self.max_actuators = int(max(1, self.n_actuators.max()))
-        self.n_points = a.counts[:, C["n_points"]].copy()
-        self.n_robot_points = a.counts[:, C["n_robot_points"]].copy()
+        self.n_points = cnt[:, C["n_points"]].copy()
+        self.n_robot_points = cnt[:, C["n_robot_points"]].copy()
+        self.capacity = dict(a.capacity)
         import taichi as ti
 
         def nd(arr: np.ndarray):
-            dtype = ti.f64 if arr.dtype == np.float64 else ti.i32
-            out = ti.ndarray(dtype, arr.shape)
-            out.from_numpy(np.ascontiguousarray(arr, dtype=np.float64 if dtype == ti.f64 else np.int32))
+            out = ti.ndarray(ti.f64 if arr.dtype == np.float64 else ti.i32, arr.shape)
+            out.from_numpy(np.ascontiguousarray(arr))
             return out
 
-        def zeros(shape, dtype=np.float64):
-            return nd(np.zeros(shape, dtype=dtype))
-
-        b, npt = a.pos0.shape[:2]
-        ns = a.spring_ab.shape[1]
-        nv = a.dyn_voxels.shape[1]
-        self._counts = nd(a.counts)
-        self._pos0 = nd(a.pos0)
-        self._fixed = nd(a.fixed)
-        self._sab = nd(a.spring_ab)
-        self._sf = nd(a.spring_f)
-        self._dv = nd(a.dyn_voxels)
-        self._rigid = nd(a.rigid_edges)
-        self._act = nd(a.act_edges)
+        self._F = nd(a.F)
+        self._I = nd(a.I)
+        self._O = nd(a.offsets)
         self._st_i = nd(a.static_i)
         self._st_f = nd(a.static_f)
-        self._pos = zeros((b, npt, 2))
-        self._vel = zeros((b, npt, 2))
-        self._vt = zeros((b, npt, 2))
-        self._plast = zeros((b, npt, 2))
-        self._snap_pos = zeros((b, npt, 2))
-        self._snap_vel = zeros((b, npt, 2))
-        self._sgoal = zeros((b, ns))
-        self._srest = zeros((b, ns))
-        self._fc = zeros((b, npt, 2))
-        self._frc = zeros((b, npt, 2))
-        self._ps = zeros((b, npt, 2))
-        self._vs = zeros((b, npt, 2))
-        self._acc_p = zeros((b, npt, 2))
-        self._acc_v = zeros((b, npt, 2))
-        self._bbox = zeros((b, nv, 4))
-        self._sc = zeros((b, 2, 4, 4))
-        self._sci = zeros((b, 2, 4), np.int32)
-        self._status = zeros((b,), np.int32)
-        self._done = zeros((b,), np.int32)
-        self._actions = zeros((b, self.max_actuators))
-        self._live = zeros((b,), np.int32)
-        self._live_np = np.zeros(b, dtype=np.int32)
-        self._state_cache: SimState | None = None
+        # IO stays a numpy array: Taichi reads and writes it in place on the CPU (and copies
+        # it to and from the device on a GPU), so a step needs no separate transfers.
+        self.io = a.IO
+        self._o = {name: int(a.offsets[i]) for name, i in K.OFF.items()}
+        self._np2 = 2 * a.capacity["NP"]
+        self._live_np = np.zeros(self.batch, dtype=bool)
         self.setup_s = time.perf_counter() - t0
         self.reset()
+
+    def _io(self, name: str, width: int) -> np.ndarray:
+        o = self._o[name]
+        return self.io[:, o: o + width]
 
     # ------------------------------------------------------------------ control
     def reset(self, mask: np.ndarray | None = None) -> None:
         """Restore the chosen instances (default all) to their initial state and make them live."""
-        m = np.ones(self.batch, dtype=np.int32) if mask is None else np.asarray(mask, dtype=bool).astype(np.int32)
+        m = np.ones(self.batch, dtype=bool) if mask is None else np.asarray(mask, dtype=bool)
         if m.shape != (self.batch,):
             raise ValueError(f"reset mask must have shape ({self.batch},), got {m.shape}")
-        mask_nd = self._upload_i32(m)
-        K.reset_kernel(mask_nd, self._counts, self._pos0, self._pos, self._vel, self._vt, self._plast,
-                       self._snap_pos, self._snap_vel, self._status, self._sf, self._sgoal)
-        self._live_np = np.where(m.astype(bool), 1, self._live_np).astype(np.int32)
-        self._state_cache = None
+        K.reset_kernel(self._F, self._I, self._O, self.io, m.astype(np.int32))
+        self._live_np = self._live_np | m
 
     def step(self, actions: np.ndarray, live: np.ndarray | None = None) -> np.ndarray:
         """Advance every live instance by one env step (30 substeps); return the status array.
 
-        ``actions``: (B, A) with A >= each instance's actuator count; values are clipped to
-        [0.6, 1.6] like EvoGym. Instances that are unstable or failed stop being stepped.
+        ``actions``: (B, A) with A >= the largest actuator count; values are clipped to
+        [0.6, 1.6] like EvoGym. Instances that become unstable or fail stop being stepped.
         """
         acts = np.asarray(actions, dtype=np.float64)
         if acts.ndim != 2 or acts.shape[0] != self.batch or acts.shape[1] < self.max_actuators:
             raise ValueError(f"actions must have shape ({self.batch}, >= {self.max_actuators}), got {acts.shape}")
         if live is not None:
-            self._live_np = (self._live_np & np.asarray(live, dtype=bool)).astype(np.int32)
-        self._actions.from_numpy(np.ascontiguousarray(acts[:, : self.max_actuators]))
-        self._live.from_numpy(self._live_np)
-        K.step_kernel(SUBSTEPS, self._live, self._counts, self._actions, self._pos, self._vel, self._vt,
-                      self._plast, self._snap_pos, self._snap_vel, self._fixed, self._sab, self._sf,
-                      self._sgoal, self._srest, self._dv, self._rigid, self._act, self._st_i, self._st_f,
-                      self._fc, self._frc, self._ps, self._vs, self._acc_p, self._acc_v, self._bbox,
-                      self._sc, self._sci, self._status, self._done)
-        self._state_cache = None
-        status = self._status.to_numpy()
-        self._live_np = (self._live_np & (status == K.OK)).astype(np.int32)
+            self._live_np = self._live_np & np.asarray(live, dtype=bool)
+        o = self._o["actions"]
+        self.io[:, o: o + self.max_actuators] = acts[:, : self.max_actuators]
+        self.io[:, self._o["live"]] = self._live_np
+        K.step_kernel(SUBSTEPS, self._F, self._I, self._O, self.io, self._st_i, self._st_f)
+        status = self.io[:, self._o["status"]].astype(np.int32)
+        self._live_np = self._live_np & (status == K.OK)
         return status
 
     # ------------------------------------------------------------------ state
     def state(self) -> SimState:
-        if self._state_cache is None:
-            self._state_cache = SimState(
-                pos=self._snap_pos.to_numpy(),
-                vel=self._snap_vel.to_numpy(),
-                status=self._status.to_numpy(),
-                live=self._live_np.astype(bool),
-            )
-        return self._state_cache
+        """Snapshot after the last successful step of every instance (copies)."""
+        npt = self.capacity["NP"]
+        return SimState(
+            pos=self._io("snap_pos", self._np2).reshape(self.batch, npt, 2).copy(),
+            vel=self._io("snap_vel", self._np2).reshape(self.batch, npt, 2).copy(),
+            status=self.io[:, self._o["status"]].astype(np.int32),
+            live=self._live_np.copy(),
+        )
+
+    def snapshot_pos(self) -> np.ndarray:
+        """(B, NP, 2) view (no copy) of the snapshot positions."""
+        return self._io("snap_pos", self._np2).reshape(self.batch, self.capacity["NP"], 2)
 
     def object_mask(self, name: str) -> np.ndarray:
         """(B, NP) float mask of the points of object ``name`` (0 where an instance lacks it)."""
-        npt = self.arrays.pos0.shape[1]
-        mask = np.zeros((self.batch, npt))
+        mask = np.zeros((self.batch, self.capacity["NP"]))
         for b, inst in enumerate(self.instances):
             try:
                 lo, hi = inst.object_range(name)
@@ -169,7 +142,7 @@ class BatchSimulator:
     def object_com(self, name: str, pos: np.ndarray | None = None) -> np.ndarray:
         """(B, 2) unweighted mean of the object's points (all masses are 1)."""
         mask = self._mask_cached(name)
-        p = self.state().pos if pos is None else pos
+        p = self.snapshot_pos() if pos is None else pos
         return (p * mask[..., None]).sum(axis=1) / np.maximum(mask.sum(axis=1), 1)[:, None]
 
     def _mask_cached(self, name: str) -> np.ndarray:
@@ -177,10 +150,3 @@ class BatchSimulator:
         if name not in cache:
             cache[name] = self.object_mask(name)
         return cache[name]
-
-    def _upload_i32(self, arr: np.ndarray):
-        import taichi as ti
-
-        out = ti.ndarray(ti.i32, arr.shape)
-        out.from_numpy(np.ascontiguousarray(arr, dtype=np.int32))
-        return out
