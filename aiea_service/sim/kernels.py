@@ -13,10 +13,13 @@ are kept in Taichi's offline cache) whatever the bodies, the batch size or the t
 
 
 
+import contextlib
 import os
+import sys
 import threading
 
-import taichi as ti
+os.environ.setdefault("ENABLE_TAICHI_HEADER_PRINT", "0")  # keep stdout clean for --json output
+import taichi as ti  # noqa: E402
 
 # Physical constants (evogym-spec.md §5).
 DT = 1e-4
@@ -53,14 +56,14 @@ def init(arch: str = "cpu", threads: int | None = None) -> str:
                       offline_cache=True, random_seed=0)
         if threads:
             kwargs["cpu_max_num_threads"] = int(threads)
-        os.environ.setdefault("TI_LOG_LEVEL", "warn")
-        if arch == "auto":
-            try:
-                ti.init(arch=ti.gpu, **kwargs)
-            except Exception:
-                ti.init(arch=ti.cpu, **kwargs)
-        else:
-            ti.init(arch=archs[arch], **kwargs)
+        with contextlib.redirect_stdout(sys.stderr):  # Taichi prints its arch banner to stdout
+            if arch == "auto":
+                try:
+                    ti.init(arch=ti.gpu, **kwargs)
+                except Exception:
+                    ti.init(arch=ti.cpu, **kwargs)
+            else:
+                ti.init(arch=archs[arch], **kwargs)
         _arch_name = str(ti.lang.impl.current_cfg().arch).split(".")[-1]
         if _arch_name == "x64" or _arch_name == "arm64":
             _arch_name = "cpu"

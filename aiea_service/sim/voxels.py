@@ -30,8 +30,8 @@ def as_body(data: Any, max_side: int = 16) -> np.ndarray:
     """
     try:
         arr = np.asarray(data)
-    except Exception as exc:  # ragged lists etc.
-        raise BodyError(f"body is not a rectangular 2-D array: {exc}") from None
+    except (ValueError, TypeError):  # ragged lists etc.
+        raise BodyError("body is not a rectangular 2-D array (rows of different lengths?)") from None
     if arr.dtype == object or arr.ndim != 2:
         raise BodyError(f"body must be a rectangular 2-D array of voxel codes, got shape {arr.shape}")
     if arr.size == 0:
@@ -47,7 +47,7 @@ def as_body(data: Any, max_side: int = 16) -> np.ndarray:
     if bad.any():
         r, c = map(int, np.argwhere(bad)[0])
         raise BodyError(
-            f"body has invalid voxel code {arr[r, c]!r} at row {r}, column {c} "
+            f"body has invalid voxel code {arr[r, c].item()!r} at row {r}, column {c} "
             "(allowed: 0 empty, 1 rigid, 2 soft, 3 horizontal actuator, 4 vertical actuator)"
         )
     body = arr.astype(np.int8)

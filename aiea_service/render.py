@@ -1,0 +1,94 @@
+"""Headless rendering (Pillow, no OpenGL): frame geometry of a rollout, PNG and GIF output."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+
+from .sim.voxels import FIXED, H_ACT, RIGID, SOFT, V_ACT
+
+COLOURS = {
+    RIGID: (38, 38, 38),
+    SOFT: (175, 175, 175),
+    H_ACT: (253, 142, 63),
+    V_ACT: (109, 175, 214),
+    FIXED: (90, 70, 60),
+}
+BACKGROUND = (250, 250, 245)
+
+
+@dataclass
+class Polygon:
+    corners: np.ndarray  # (4, 2) TL, TR, BR, BL in simulator units
+    material: int
+    obj: str
+
+    def as_dict(self) -> dict:
+        return {"corners": self.corners.round(5).tolist(), "material": int(self.material), "object": self.obj}
+
+
+def frame_polygons(sim, b: int) -> list[Polygon]:
+    """Voxel quads of instance ``b`` of a BatchSimulator at its current snapshot."""
+    inst = sim.instances[b]
+    pos = sim.snapshot_pos()[b]
+    polys = []
+    for i, obj in enumerate(inst.objects):
+        if i in inst.dynamic:
+            pts = pos[inst.point_offset[obj.name]: inst.point_offset[obj.name] + obj.n_points]
+        else:
+            pts = obj.pos
+        for v in range(len(obj.voxel_type)):
+            polys.append(Polygon(pts[obj.corners[v]].copy(), int(obj.voxel_type[v]), obj.name))
+    return polys
+
+
+def draw(polys: list[Polygon], centre: tuple[float, float], size=(480, 240), span: float = 3.2):
+    """Rasterise quads into a Pillow image; ``span`` simulator units across the width."""
+    from PIL import Image, ImageDraw
+
+    w, h = size
+    scale = w / span
+    img = Image.new("RGB", size, BACKGROUND)
+    d = ImageDraw.Draw(img)
+    cx, cy = centre
+    for p in sorted(polys, key=lambda q: q.obj == "robot"):
+        xy = [((x - cx) * scale + w / 2, h / 2 - (y - cy) * scale) for x, y in p.corners]
+        outline = (30, 30, 30) if p.obj == "robot" else None
+        d.polygon(xy, fill=COLOURS.get(p.material, (200, 0, 200)), outline=outline)
+    return img
+
+
+def render_rollout(task: str, body: np.ndarray, actions: np.ndarray, out: str | Path, every: int = 4,
+                   size=(480, 240)) -> dict:
+    """Replay ``actions`` open loop and write a PNG (last frame) or animated GIF (every k steps)."""
+    from .tasks.runner import TaskBatch
+
+    out = Path(out)
+    if out.suffix.lower() not in (".png", ".gif"):
+        raise ValueError(f"output must end in .png or .gif, got {out.name}")
+    tb = TaskBatch(task, [body])
+    tb.reset()
+    frames = []
+
+    def snap():
+        com = tb.coms()["robot"][0]
+        frames.append(draw(frame_polygons(tb.sim, 0), (float(com[0]), float(com[1]) + 0.4), size))
+
+    snap()
+    steps = 0
+    for t in range(min(len(actions), tb.spec.max_steps)):
+        r = tb.step(actions[t: t + 1])
+        steps += 1
+        if out.suffix.lower() == ".gif" and t % every == every - 1:
+            snap()
+        if r.terminated[0] or r.truncated[0]:
+            break
+    if out.suffix.lower() == ".png":
+        frames = [frames[0]] if steps == 0 else frames[:0]
+        snap()
+        frames[-1].save(out)
+    else:
+        frames[0].save(out, save_all=True, append_images=frames[1:], duration=60, loop=0)
+    return {"out": str(out), "frames": len(frames), "steps": steps}
