@@ -56,6 +56,9 @@ def init(arch: str = "cpu", threads: int | None = None) -> str:
                       offline_cache=True, random_seed=0)
         if threads:
             kwargs["cpu_max_num_threads"] = int(threads)
+        cache = os.environ.get("AIEA_TAICHI_CACHE")  # where compiled kernels are kept between runs
+        if cache:
+            kwargs["offline_cache_file_path"] = cache
         with contextlib.redirect_stdout(sys.stderr):  # Taichi prints its arch banner to stdout
             if arch == "auto":
                 try:
@@ -71,19 +74,20 @@ def init(arch: str = "cpu", threads: int | None = None) -> str:
 
 
 vec2 = ti.types.vector(2, ti.f64)
+ivec4 = ti.types.vector(4, ti.i32)
 
 # Per-instance packed arrays: every instance owns one row of F (float state and constants),
 # one row of I (topology, counts) and one row of IO (actions in; status and snapshot out).
 # Few kernel arguments keep the launch cheap (Taichi pays per array argument).
 F_REGIONS = ("pos", "vel", "vt", "plast", "fc", "frc", "ps", "vs", "accp", "accv", "pos0",
-             "l0", "k", "goal", "rest", "bbox", "sc")
-I_REGIONS = ("cnt", "fixed", "sab", "dv", "rigid", "act", "sci")
+             "l0", "k", "goal", "rest", "bbox")
+I_REGIONS = ("cnt", "fixed", "sab", "dv", "rigid", "act")
 IO_REGIONS = ("actions", "live", "status", "done", "snap_pos", "snap_vel")
 OFF = {name: i for i, name in enumerate(F_REGIONS + I_REGIONS + IO_REGIONS)}
 N_OFF = len(OFF)
 # columns of the counts region
-NP, NS, NV, NW, NR, NE, NACT, WLD, NRP = range(9)
-N_COUNTS = 9
+NP, NS, NV, NW, NR, NE, NACT, WLD, NRP, NPCAP = range(10)
+N_COUNTS = 10
 
 
 @ti.func
@@ -146,33 +150,31 @@ def add2(F: ti.template(), bi: ti.i32, o: ti.i32, i: ti.i32, v: vec2):
 
 
 @ti.func
-def resolve_pair(F: ti.template(), I: ti.template(), bi: ti.i32, o_fc: ti.i32, o_sc: ti.i32, o_sci: ti.i32,
-                 m: ti.i32, r: ti.i32, mmask: ti.i32, rmask: ti.i32, w: ti.f64,
+def resolve_pair(F: ti.template(), bi: ti.i32, o_pos: ti.i32, o_vt: ti.i32, o_fc: ti.i32, n_points: ti.i32,
+                 mid: ivec4, rid: ivec4, mmask: ti.i32, rmask: ti.i32, w: ti.f64,
                  rx0: ti.f64, ry0: ti.f64, rx1: ti.f64, ry1: ti.f64):
-    """Penalty contact of the corners of voxel M (scratch slot m) against voxel R (slot r).
+    """Penalty contact of the corners of voxel M against voxel R (spec §3.1).
 
-    Scratch slot v holds a voxel's corners (TL, TR, BR, BL): position (x, y) and true
-    velocity (vx, vy) as 16 floats in F, and the point ids (-1: not simulated) in I.
-    (rx0, ry0, rx1, ry1) is R's box: a corner outside it is not inside R (spec §3.1).
+    A voxel is given by its corner point ids (TL, TR, BR, BL) into the position and true
+    velocity regions; ids >= n_points are points of all-fixed objects (never moving, zero
+    velocity, receiving no force). (rx0, ry0, rx1, ry1) is R's box: a corner outside it is
+    not inside R.
     """
     for ci in range(4):
-        base_m = o_sc + 16 * m + 4 * ci
-        p = vec2(F[bi, base_m], F[bi, base_m + 1])
-        pid = I[bi, o_sci + 4 * m + ci]
+        pid = mid[ci]
+        p = get2(F, bi, o_pos, pid)
         inside = False
         if rx0 <= p[0] and p[0] <= rx1 and ry0 <= p[1] and p[1] <= ry1:
             shared = False
-            if pid >= 0:
-                for cj in range(4):
-                    if I[bi, o_sci + 4 * r + cj] == pid:
-                        shared = True
+            for cj in range(4):
+                if rid[cj] == pid:
+                    shared = True
             if not shared:
                 # EvoGym's Boxel::point_in_boxel, in its sign-product form (boundaries count).
-                base_r = o_sc + 16 * r
-                tl = vec2(F[bi, base_r], F[bi, base_r + 1]) - p
-                tr = vec2(F[bi, base_r + 4], F[bi, base_r + 5]) - p
-                br = vec2(F[bi, base_r + 8], F[bi, base_r + 9]) - p
-                bl = vec2(F[bi, base_r + 12], F[bi, base_r + 13]) - p
+                tl = get2(F, bi, o_pos, rid[0]) - p
+                tr = get2(F, bi, o_pos, rid[1]) - p
+                br = get2(F, bi, o_pos, rid[2]) - p
+                bl = get2(F, bi, o_pos, rid[3]) - p
                 ca = cross2(tl, tr)
                 cb = cross2(tr, br)
                 cc = cross2(br, tl)
@@ -189,37 +191,34 @@ def resolve_pair(F: ti.template(), I: ti.template(), bi: ti.i32, o_fc: ti.i32, o
                 e2 = 3
             m1a, m1b = edge_ends(e1, mmask)
             m2a, m2b = edge_ends(e2, mmask)
-            bm = o_sc + 16 * m
-            a1 = vec2(F[bi, bm + 4 * m1a], F[bi, bm + 4 * m1a + 1])
-            b1 = vec2(F[bi, bm + 4 * m1b], F[bi, bm + 4 * m1b + 1])
-            a2 = vec2(F[bi, bm + 4 * m2a], F[bi, bm + 4 * m2a + 1])
-            b2 = vec2(F[bi, bm + 4 * m2b], F[bi, bm + 4 * m2b + 1])
-            br_ = o_sc + 16 * r
+            a1 = get2(F, bi, o_pos, mid[m1a])
+            b1 = get2(F, bi, o_pos, mid[m1b])
+            a2 = get2(F, bi, o_pos, mid[m2a])
+            b2 = get2(F, bi, o_pos, mid[m2b])
             best = -1
             best_d = 0.0
             for e in range(4):
                 if (rmask >> e) & 1:
                     # A surface edge of R runs from corner e to corner e+1 (TL, TR, BR, BL order).
-                    e_next = (e + 1) % 4
-                    ra = vec2(F[bi, br_ + 4 * e], F[bi, br_ + 4 * e + 1])
-                    rb = vec2(F[bi, br_ + 4 * e_next], F[bi, br_ + 4 * e_next + 1])
+                    ra = get2(F, bi, o_pos, rid[e])
+                    rb = get2(F, bi, o_pos, rid[(e + 1) % 4])
                     if segments_intersect(a1, b1, ra, rb) or segments_intersect(a2, b2, ra, rb):
                         d = dist_point_line(p, ra, rb)
                         if best < 0 or d < best_d:
                             best = e
                             best_d = d
             if best >= 0:
-                ia = best
-                ib = (best + 1) % 4
-                ra = vec2(F[bi, br_ + 4 * ia], F[bi, br_ + 4 * ia + 1])
-                rb = vec2(F[bi, br_ + 4 * ib], F[bi, br_ + 4 * ib + 1])
+                pa = rid[best]
+                pb = rid[(best + 1) % 4]
+                ra = get2(F, bi, o_pos, pa)
+                rb = get2(F, bi, o_pos, pb)
                 slope = rb - ra
                 nraw = vec2(-slope[1], slope[0])
                 n = nraw / ti.sqrt(nraw[0] * nraw[0] + nraw[1] * nraw[1])
                 normal_force = n * K_OBJ * (D_OFFSET + best_d)
-                vp = vec2(F[bi, base_m + 2], F[bi, base_m + 3])
-                va = vec2(F[bi, br_ + 4 * ia + 2], F[bi, br_ + 4 * ia + 3])
-                vb = vec2(F[bi, br_ + 4 * ib + 2], F[bi, br_ + 4 * ib + 3])
+                vp = get2(F, bi, o_vt, pid)
+                va = get2(F, bi, o_vt, pa)
+                vb = get2(F, bi, o_vt, pb)
                 damp_p = n * (-1.0) * (n[0] * vp[0] + n[1] * vp[1]) * C_DAMP
                 damp_a = n * (n[0] * va[0] + n[1] * va[1]) * C_DAMP
                 damp_b = n * (n[0] * vb[0] + n[1] * vb[1]) * C_DAMP
@@ -230,27 +229,12 @@ def resolve_pair(F: ti.template(), I: ti.template(), bi: ti.i32, o_fc: ti.i32, o
                     s = -s
                     tangent = -tangent
                 friction = FRICTION * tangent * (-1.0) * MU * nmag * ti.tanh(s / (MU * nmag))
-                if pid >= 0:
+                if pid < n_points:
                     add2(F, bi, o_fc, pid, w * (normal_force + damp_p + friction))
-                pa = I[bi, o_sci + 4 * r + ia]
-                pb = I[bi, o_sci + 4 * r + ib]
-                if pa >= 0:
+                if pa < n_points:
                     add2(F, bi, o_fc, pa, -w * (normal_force / 2 + damp_a / 2 + friction / 2))
-                if pb >= 0:
+                if pb < n_points:
                     add2(F, bi, o_fc, pb, -w * (normal_force / 2 + damp_b / 2 + friction / 2))
-
-
-@ti.func
-def load_dyn(F: ti.template(), I: ti.template(), bi: ti.i32, o_pos: ti.i32, o_vt: ti.i32, o_sc: ti.i32,
-             o_sci: ti.i32, o_dv: ti.i32, slot: ti.i32, i: ti.i32):
-    for c in range(4):
-        pid = I[bi, o_dv + 8 * i + c]
-        I[bi, o_sci + 4 * slot + c] = pid
-        base = o_sc + 16 * slot + 4 * c
-        F[bi, base] = F[bi, o_pos + 2 * pid]
-        F[bi, base + 1] = F[bi, o_pos + 2 * pid + 1]
-        F[bi, base + 2] = F[bi, o_vt + 2 * pid]
-        F[bi, base + 3] = F[bi, o_vt + 2 * pid + 1]
 
 
 @ti.func
@@ -272,8 +256,18 @@ def stage_forces(F: ti.template(), I: ti.template(), bi: ti.i32, n_points: ti.i3
     o_sab = O[OFF["sab"]]
     o_rest = O[OFF["rest"]]
     o_k = O[OFF["k"]]
-    for i in range(2 * n_points):
-        F[bi, o_frc + i] = 0.0
+    # Point terms first (drag, gravity, frozen contact forces, ground), then the springs'
+    # scatter-add: the same terms EvoGym sums, in one fewer pass over the points.
+    for i in range(n_points):
+        fx = F[bi, o_vs + 2 * i] * (-DRAG) + F[bi, o_fc + 2 * i]
+        fy = F[bi, o_vs + 2 * i + 1] * (-DRAG) + (-GRAVITY) + F[bi, o_fc + 2 * i + 1]
+        y = F[bi, o_ps + 2 * i + 1]
+        if y < 0:
+            ng = y * (-K_GROUND)
+            fy += ng
+            fx += (-10.0 * MU) * (ng * ti.tanh(F[bi, o_vs + 2 * i] * ng * MU))
+        F[bi, o_frc + 2 * i] = fx
+        F[bi, o_frc + 2 * i + 1] = fy
     for s in range(n_springs):
         a = I[bi, o_sab + 2 * s]
         b = I[bi, o_sab + 2 * s + 1]
@@ -285,16 +279,6 @@ def stage_forces(F: ti.template(), I: ti.template(), bi: ti.i32, n_points: ti.i3
         F[bi, o_frc + 2 * a + 1] -= dy * mag
         F[bi, o_frc + 2 * b] += dx * mag
         F[bi, o_frc + 2 * b + 1] += dy * mag
-    for i in range(n_points):
-        fx = F[bi, o_frc + 2 * i] + F[bi, o_vs + 2 * i] * (-DRAG) + F[bi, o_fc + 2 * i]
-        fy = F[bi, o_frc + 2 * i + 1] + F[bi, o_vs + 2 * i + 1] * (-DRAG) + (-GRAVITY) + F[bi, o_fc + 2 * i + 1]
-        y = F[bi, o_ps + 2 * i + 1]
-        if y < 0:
-            ng = y * (-K_GROUND)
-            fy += ng
-            fx += (-10.0 * MU) * (ng * ti.tanh(F[bi, o_vs + 2 * i] * ng * MU))
-        F[bi, o_frc + 2 * i] = fx
-        F[bi, o_frc + 2 * i + 1] = fy
 
 
 @ti.kernel
@@ -338,13 +322,11 @@ def step_kernel(n_sub: ti.i32, F: ti.types.ndarray(), I: ti.types.ndarray(), O: 
             o_goal = O[OFF["goal"]]
             o_rest = O[OFF["rest"]]
             o_bb = O[OFF["bbox"]]
-            o_sc = O[OFF["sc"]]
             o_fixed = O[OFF["fixed"]]
             o_sab = O[OFF["sab"]]
             o_dv = O[OFF["dv"]]
             o_rigid = O[OFF["rigid"]]
             o_act = O[OFF["act"]]
-            o_sci = O[OFF["sci"]]
             o_actions = O[OFF["actions"]]
             n_points = I[bi, o_cnt + NP]
             n_springs = I[bi, o_cnt + NS]
@@ -352,6 +334,7 @@ def step_kernel(n_sub: ti.i32, F: ti.types.ndarray(), I: ti.types.ndarray(), O: 
             n_rsurf = I[bi, o_cnt + NW]
             wid = I[bi, o_cnt + WLD]
             rp_off = I[bi, o_cnt + NRP]
+            np_cap = I[bi, o_cnt + NPCAP]
             gh = st_i.shape[1]
             gw = st_i.shape[2]
             # Actuation (spec §4): L_goal = L0 * mean of the (clipped) actions driving the edge.
@@ -390,7 +373,8 @@ def step_kernel(n_sub: ti.i32, F: ti.types.ndarray(), I: ti.types.ndarray(), O: 
                         F[bi, o_bb + 4 * i + 2] = x1
                         F[bi, o_bb + 4 * i + 3] = y1
                     for i in range(n_dyn):
-                        load_dyn(F, I, bi, o_pos, o_vt, o_sc, o_sci, o_dv, 0, i)
+                        ids_i = ivec4(I[bi, o_dv + 8 * i], I[bi, o_dv + 8 * i + 1], I[bi, o_dv + 8 * i + 2],
+                                      I[bi, o_dv + 8 * i + 3])
                         mask_i = I[bi, o_dv + 8 * i + 4]
                         obj_i = I[bi, o_dv + 8 * i + 5]
                         bx0 = F[bi, o_bb + 4 * i]
@@ -409,20 +393,22 @@ def step_kernel(n_sub: ti.i32, F: ti.types.ndarray(), I: ti.types.ndarray(), O: 
                             hit = False
                             mask_j = 0
                             obj_j = -1
+                            ids_j = ivec4(0)
                             sx0 = 0.0
                             sy0 = 0.0
                             sx1 = 0.0
                             sy1 = 0.0
                             if q < n_later:
                                 j = i + 1 + q
-                                if boxes_overlap(F, bi, o_bb, i, j):
-                                    load_dyn(F, I, bi, o_pos, o_vt, o_sc, o_sci, o_dv, 1, j)
+                                sx0 = F[bi, o_bb + 4 * j]
+                                sy0 = F[bi, o_bb + 4 * j + 1]
+                                sx1 = F[bi, o_bb + 4 * j + 2]
+                                sy1 = F[bi, o_bb + 4 * j + 3]
+                                if not (bx0 > sx1 or bx1 < sx0 or by0 > sy1 or by1 < sy0):
+                                    for c in ti.static(range(4)):
+                                        ids_j[c] = I[bi, o_dv + 8 * j + c]
                                     mask_j = I[bi, o_dv + 8 * j + 4]
                                     obj_j = I[bi, o_dv + 8 * j + 5]
-                                    sx0 = F[bi, o_bb + 4 * j]
-                                    sy0 = F[bi, o_bb + 4 * j + 1]
-                                    sx1 = F[bi, o_bb + 4 * j + 2]
-                                    sy1 = F[bi, o_bb + 4 * j + 3]
                                     hit = True
                             else:
                                 cell = q - n_later
@@ -431,33 +417,25 @@ def step_kernel(n_sub: ti.i32, F: ti.types.ndarray(), I: ti.types.ndarray(), O: 
                                 mask_j = st_i[wid, cy, cx, 0]
                                 if mask_j != 0:
                                     sx0 = st_f[wid, cy, cx, 0]
-                                    sx1 = sx0
                                     sy0 = st_f[wid, cy, cx, 1]
-                                    sy1 = sy0
-                                    for c in range(1, 4):
-                                        sx0 = ti.min(sx0, st_f[wid, cy, cx, 2 * c])
-                                        sx1 = ti.max(sx1, st_f[wid, cy, cx, 2 * c])
-                                        sy0 = ti.min(sy0, st_f[wid, cy, cx, 2 * c + 1])
-                                        sy1 = ti.max(sy1, st_f[wid, cy, cx, 2 * c + 1])
+                                    sx1 = st_f[wid, cy, cx, 2]
+                                    sy1 = st_f[wid, cy, cx, 3]
                                     if not (bx0 > sx1 or bx1 < sx0 or by0 > sy1 or by1 < sy0):
-                                        for c in range(4):
-                                            sid = st_i[wid, cy, cx, 2 + c]
-                                            if sid >= 0:
-                                                sid += rp_off
-                                            I[bi, o_sci + 4 + c] = sid
-                                            base = o_sc + 16 + 4 * c
-                                            F[bi, base] = st_f[wid, cy, cx, 2 * c]
-                                            F[bi, base + 1] = st_f[wid, cy, cx, 2 * c + 1]
-                                            F[bi, base + 2] = 0.0
-                                            F[bi, base + 3] = 0.0
+                                        for c in ti.static(range(4)):
+                                            ref = st_i[wid, cy, cx, 2 + c]
+                                            ids_j[c] = np_cap + ref
+                                            if ref <= -2:
+                                                ids_j[c] = rp_off + (-2 - ref)
                                         obj_j = st_i[wid, cy, cx, 1]
                                         hit = True
                             if hit:
                                 w = 1.0
                                 if obj_i == obj_j:
                                     w = 2.0  # EvoGym's tree traversal visits same-object pairs twice
-                                resolve_pair(F, I, bi, o_fc, o_sc, o_sci, 0, 1, mask_i, mask_j, w, sx0, sy0, sx1, sy1)
-                                resolve_pair(F, I, bi, o_fc, o_sc, o_sci, 1, 0, mask_j, mask_i, w, bx0, by0, bx1, by1)
+                                resolve_pair(F, bi, o_pos, o_vt, o_fc, n_points, ids_i, ids_j, mask_i, mask_j, w,
+                                             sx0, sy0, sx1, sy1)
+                                resolve_pair(F, bi, o_pos, o_vt, o_fc, n_points, ids_j, ids_i, mask_j, mask_i, w,
+                                             bx0, by0, bx1, by1)
                     # 2. rest-length relaxation (this is how actuation acts)
                     for s in range(n_springs):
                         a = I[bi, o_sab + 2 * s]
@@ -494,33 +472,44 @@ def step_kernel(n_sub: ti.i32, F: ti.types.ndarray(), I: ti.types.ndarray(), O: 
                             for k in ti.static(range(2)):
                                 F[bi, o_pos + 2 * i + k] += F[bi, o_accp + 2 * i + k] / 6
                                 F[bi, o_vel + 2 * i + k] += F[bi, o_accv + 2 * i + k] / 6
-                    # 4a. strain limiting of every spring (Jacobi: corrections from the same positions)
-                    for i in range(2 * n_points):
-                        F[bi, o_frc + i] = 0.0
+                    # 4a. strain limiting of every spring (Jacobi: corrections from the same
+                    # positions). Violations are rare, so first look, then correct if needed.
+                    violated = False
                     for s in range(n_springs):
                         a = I[bi, o_sab + 2 * s]
                         b = I[bi, o_sab + 2 * s + 1]
-                        l0 = F[bi, o_l0 + s]
                         dx = F[bi, o_pos + 2 * a] - F[bi, o_pos + 2 * b]
                         dy = F[bi, o_pos + 2 * a + 1] - F[bi, o_pos + 2 * b + 1]
-                        dist = ti.sqrt(dx * dx + dy * dy)
-                        stress = dist / l0
-                        mag = 0.0
-                        if stress > 1 + STRAIN:
-                            mag = (dist - l0 * (1 + STRAIN)) / (dist * 2)
-                        if stress < 1 - STRAIN:
-                            mag = (dist - l0 * (1 - STRAIN)) / (dist * 2)
-                        if mag != 0.0:
-                            cx = dx * mag * 0.8
-                            cy = dy * mag * 0.8
-                            if I[bi, o_fixed + a] == 0:
-                                F[bi, o_frc + 2 * a] -= cx
-                                F[bi, o_frc + 2 * a + 1] -= cy
-                            if I[bi, o_fixed + b] == 0:
-                                F[bi, o_frc + 2 * b] += cx
-                                F[bi, o_frc + 2 * b + 1] += cy
-                    for i in range(2 * n_points):
-                        F[bi, o_pos + i] += F[bi, o_frc + i]
+                        stress = ti.sqrt(dx * dx + dy * dy) / F[bi, o_l0 + s]
+                        if stress > 1 + STRAIN or stress < 1 - STRAIN:
+                            violated = True
+                    if violated:
+                        for i in range(2 * n_points):
+                            F[bi, o_frc + i] = 0.0
+                        for s in range(n_springs):
+                            a = I[bi, o_sab + 2 * s]
+                            b = I[bi, o_sab + 2 * s + 1]
+                            l0 = F[bi, o_l0 + s]
+                            dx = F[bi, o_pos + 2 * a] - F[bi, o_pos + 2 * b]
+                            dy = F[bi, o_pos + 2 * a + 1] - F[bi, o_pos + 2 * b + 1]
+                            dist = ti.sqrt(dx * dx + dy * dy)
+                            stress = dist / l0
+                            mag = 0.0
+                            if stress > 1 + STRAIN:
+                                mag = (dist - l0 * (1 + STRAIN)) / (dist * 2)
+                            if stress < 1 - STRAIN:
+                                mag = (dist - l0 * (1 - STRAIN)) / (dist * 2)
+                            if mag != 0.0:
+                                cx = dx * mag * 0.8
+                                cy = dy * mag * 0.8
+                                if I[bi, o_fixed + a] == 0:
+                                    F[bi, o_frc + 2 * a] -= cx
+                                    F[bi, o_frc + 2 * a + 1] -= cy
+                                if I[bi, o_fixed + b] == 0:
+                                    F[bi, o_frc + 2 * b] += cx
+                                    F[bi, o_frc + 2 * b + 1] += cy
+                        for i in range(2 * n_points):
+                            F[bi, o_pos + i] += F[bi, o_frc + i]
                     # 4b. rigid voxels' edges, sequentially (ignores fixed flags, as EvoGym does)
                     for r in range(I[bi, o_cnt + NR]):
                         s = I[bi, o_rigid + r]

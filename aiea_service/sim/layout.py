@@ -19,7 +19,7 @@ from .world import World
 
 COUNT_FIELDS = (
     "n_points", "n_springs", "n_dyn_voxels", "n_robot_surface", "n_rigid_edges",
-    "n_act_edges", "n_actuators", "world", "n_robot_points",
+    "n_act_edges", "n_actuators", "world", "n_robot_points", "np_capacity",
 )
 C = {name: i for i, name in enumerate(COUNT_FIELDS)}
 
@@ -44,7 +44,11 @@ class InstanceLayout:
     n_robot_points: int
     n_robot_surface: int
     world_key: tuple
-    static_cells: list[tuple[int, int, int, int, list[int], list[float]]] = field(default_factory=list)
+    # Surface cells made of FIXED voxels: (x, y, surface mask, object index, corner refs, box).
+    # A corner ref is ("dyn", point id) for a pinned point of a dynamic object, or
+    # ("static", index into static_pos) for a point of an all-fixed object.
+    static_cells: list[tuple] = field(default_factory=list)
+    static_pos: np.ndarray = field(default_factory=lambda: np.zeros((0, 2)))
 
     def object_range(self, name: str) -> tuple[int, int]:
         for i in self.dynamic:
@@ -91,17 +95,20 @@ def build_instance(world: World) -> InstanceLayout:
             ids = [int(c) + p_off for c in o.corners[v]]
             if o.voxel_type[v] == FIXED:
                 static_cells.append((int(o.voxel_cell[v, 0]), int(o.voxel_cell[v, 1]), int(o.surface_mask[v]), i,
-                                     ids, o.pos[o.corners[v]].ravel().tolist()))
+                                     [("dyn", c) for c in ids], _box(o.pos[o.corners[v]])))
             else:
                 r, c = o.voxel_rc[v]
                 dvox.append(ids + [int(o.surface_mask[v]), i, int(r), int(c)])
         s_off += len(o.springs)
+    static_pos, s_base = [], 0
     for i, o in enumerate(objects):
         if i in dynamic:
             continue
+        static_pos.append(o.pos)
         for v in np.nonzero(o.surface_mask)[0]:
             static_cells.append((int(o.voxel_cell[v, 0]), int(o.voxel_cell[v, 1]), int(o.surface_mask[v]), i,
-                                 [-1, -1, -1, -1], o.pos[o.corners[v]].ravel().tolist()))
+                                 [("static", int(c) + s_base) for c in o.corners[v]], _box(o.pos[o.corners[v]])))
+        s_base += o.n_points
     robot = objects[robots[0]]
     act_ids, act_slots = actuated_edges(robot)
     return InstanceLayout(
@@ -122,7 +129,13 @@ def build_instance(world: World) -> InstanceLayout:
         n_robot_surface=int(robot.is_surface.sum()),
         world_key=_world_key(world),
         static_cells=static_cells,
+        static_pos=np.concatenate(static_pos) if static_pos else np.zeros((0, 2)),
     )
+
+
+def _box(corners: np.ndarray) -> list[float]:
+    return [float(corners[:, 0].min()), float(corners[:, 1].min()), float(corners[:, 0].max()),
+            float(corners[:, 1].max())]
 
 
 @dataclass
@@ -134,8 +147,8 @@ class BatchArrays:
     IO: np.ndarray  # (B, LIO) float64: actions, live, status, snapshot
     offsets: np.ndarray  # (N_OFF,) int32 column offsets of every region
     sizes: dict[str, int]  # region sizes (per instance)
-    static_i: np.ndarray  # (W, GH, GW, 6) int32: mask, object, 4 corner point ids (-1: not simulated)
-    static_f: np.ndarray  # (W, GH, GW, 8) corner coordinates TL, TR, BR, BL
+    static_i: np.ndarray  # (W, GH, GW, 6) int32: mask, object, 4 encoded corner refs (see pack)
+    static_f: np.ndarray  # (W, GH, GW, 4) box of the cell (xmin, ymin, xmax, ymax)
     capacity: dict[str, int]  # NP, NS, NV, NR, NE, NA
 
 
@@ -143,24 +156,25 @@ def pack(instances: list[InstanceLayout]) -> BatchArrays:
     from .kernels import F_REGIONS, I_REGIONS, IO_REGIONS, N_COUNTS, OFF
 
     worlds: dict[tuple, int] = {}
-    cells_of: list[list] = []
+    cells_of: list[tuple] = []
     for inst in instances:
         if inst.world_key not in worlds:
             worlds[inst.world_key] = len(worlds)
             cells_of.append((inst.static_cells, inst.n_robot_points))
     gw = max([c[0] for cells, _ in cells_of for c in cells] + [0]) + 1
     gh = max([c[1] for cells, _ in cells_of for c in cells] + [0]) + 1
+    # Corner refs are encoded so one grid serves every instance of a world: a point of an
+    # all-fixed object is e >= 0, stored after the simulated points (id = NP + e); a pinned
+    # point of a dynamic object is -2 - (id - robot points), decoded with the instance's
+    # robot point count.
     static_i = np.zeros((len(cells_of), gh, gw, 6), dtype=np.int32)
-    static_i[..., 2:] = -1
-    static_f = np.zeros((len(cells_of), gh, gw, 8), dtype=np.float64)
+    static_f = np.zeros((len(cells_of), gh, gw, 4), dtype=np.float64)
     for w, (cells, n_robot) in enumerate(cells_of):
-        for x, y, mask, obj, ids, coords in cells:
+        for x, y, mask, obj, refs, box in cells:
             static_i[w, y, x, 0] = mask
             static_i[w, y, x, 1] = obj
-            # Simulated static points belong to non-robot objects: store them relative to the
-            # robot's point count, which differs between instances sharing the world.
-            static_i[w, y, x, 2:] = [i - n_robot if i >= 0 else -1 for i in ids]
-            static_f[w, y, x] = coords
+            static_i[w, y, x, 2:] = [e if kind == "static" else -2 - (e - n_robot) for kind, e in refs]
+            static_f[w, y, x] = box
 
     cap = {
         "NP": max(len(i.pos0) for i in instances),
@@ -169,12 +183,14 @@ def pack(instances: list[InstanceLayout]) -> BatchArrays:
         "NR": max(max(len(i.rigid_edges) for i in instances), 1),
         "NE": max(max(len(i.act_edges) for i in instances), 1),
         "NA": max(i.n_actuators for i in instances),
+        "NSTAT": max(len(i.static_pos) for i in instances),
     }
     np_, ns, nv = cap["NP"], cap["NS"], cap["NV"]
-    sizes = {r: 2 * np_ for r in ("pos", "vel", "vt", "plast", "fc", "frc", "ps", "vs", "accp", "accv", "pos0",
+    sizes = {r: 2 * np_ for r in ("vel", "plast", "fc", "frc", "ps", "vs", "accp", "accv", "pos0",
                                   "snap_pos", "snap_vel")}
-    sizes.update(l0=ns, k=ns, goal=ns, rest=ns, bbox=4 * nv, sc=32, cnt=N_COUNTS, fixed=np_, sab=2 * ns,
-                 dv=8 * nv, rigid=cap["NR"], act=3 * cap["NE"], sci=8, actions=cap["NA"], live=1, status=1, done=1)
+    sizes.update(pos=2 * (np_ + cap["NSTAT"]), vt=2 * (np_ + cap["NSTAT"]))  # static points ride along
+    sizes.update(l0=ns, k=ns, goal=ns, rest=ns, bbox=4 * nv, cnt=N_COUNTS, fixed=np_, sab=2 * ns,
+                 dv=8 * nv, rigid=cap["NR"], act=3 * cap["NE"], actions=cap["NA"], live=1, status=1, done=1)
     offsets = np.zeros(len(OFF), dtype=np.int32)
     widths = {}
     for group in (F_REGIONS, I_REGIONS, IO_REGIONS):
@@ -196,8 +212,10 @@ def pack(instances: list[InstanceLayout]) -> BatchArrays:
     for b, inst in enumerate(instances):
         put(I, "cnt", b, [len(inst.pos0), len(inst.springs), len(inst.dyn_voxels), inst.n_robot_surface,
                           len(inst.rigid_edges), len(inst.act_edges), inst.n_actuators, worlds[inst.world_key],
-                          inst.n_robot_points])
+                          inst.n_robot_points, np_])
         put(F, "pos0", b, inst.pos0)
+        o = offsets[OFF["pos"]] + 2 * np_
+        F[b, o: o + 2 * len(inst.static_pos)] = inst.static_pos.ravel()
         put(F, "l0", b, inst.rest0)
         put(F, "k", b, inst.stiffness)
         put(I, "fixed", b, inst.fixed.astype(np.int32))
