@@ -74,8 +74,8 @@ def test_fixed_points_and_static_world():
 @pytest.mark.parametrize("name", [n for n in evogym_cases() if "__ones" in n])
 def test_reset_observation_order_matches_evogym(name):
     """rel_pos in EvoGym's point order: our obs at reset equals EvoGym's to 1e-9."""
-    from aiea_service.tasks.observe import build_index, wide_features
     from aiea_service.sim.layout import build_instance
+    from aiea_service.tasks.observe import build_index, wide_features
 
     case = load_case(name)
     spec = get_task(str(case["task"]))
