@@ -45,7 +45,7 @@ def main() -> None:
         cold_run = run_json(base + ["--batch", "1", "--steps", "20"], env={"AIEA_TAICHI_CACHE": cold})
     print(f"cold compile (empty Taichi cache): first step {cold_run['compile_s']:.2f} s")
     for b in args.batches:
-        steps = max(20, args.steps if b <= 64 else args.steps // 2)
+        steps = max(args.steps if b <= 64 else args.steps // 2, 3000 // b)
         res = run_json(base + ["--batch", str(b), "--steps", str(steps)])
         rows.append(res)
         print(f"batch {b:5d}: {res['env_steps_per_s']:9.0f} env-steps/s  wall {res['wall_s']:6.2f} s  "
