@@ -3,6 +3,7 @@ and endings (the batched form of an EvoGym env; evogym-spec.md §8)."""
 
 from __future__ import annotations
 
+import random
 from dataclasses import dataclass
 
 import numpy as np
@@ -52,10 +53,23 @@ class TaskBatch:
         self._valid = np.arange(self._index.shape[1])[None, :] < self.obs_dims[:, None]
         self.t = np.zeros(self.batch, dtype=np.int64)
         self.active = np.zeros(self.batch, dtype=bool)
+        self.rngs = [random.Random(i) for i in range(self.batch)]  # per-instance reset-time draws
 
     # ------------------------------------------------------------------
-    def reset(self, mask: np.ndarray | None = None) -> np.ndarray:
+    def reset(self, mask: np.ndarray | None = None, seeds: list[int | None] | None = None) -> np.ndarray:
+        """Reset the chosen instances (default all); return the observation of every instance.
+
+        ``seeds[i]`` (optional) reseeds instance i's reset-time draws (Catcher-v0's drop,
+        BidirectionalWalker-v0's goals) exactly as ``random.seed(seed)`` before an EvoGym
+        reset would; instances without a seed continue their own random stream.
+        """
         m = np.ones(self.batch, dtype=bool) if mask is None else np.asarray(mask, dtype=bool)
+        if seeds is not None:
+            if len(seeds) != self.batch:
+                raise ValueError(f"seeds must have one entry per instance ({self.batch}), got {len(seeds)}")
+            for i, s in enumerate(seeds):
+                if s is not None and m[i]:
+                    self.rngs[i] = random.Random(s)
         self.sim.reset(m)
         self.t[m] = 0
         self.active[m] = True
