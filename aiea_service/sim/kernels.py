@@ -302,6 +302,17 @@ def reset_kernel(F: ti.types.ndarray(), I: ti.types.ndarray(), O: ti.types.ndarr
 
 
 @ti.kernel
+def set_rows_kernel(F: ti.types.ndarray(), I: ti.types.ndarray(), newF: ti.types.ndarray(),
+                    newI: ti.types.ndarray(), idx: ti.types.ndarray()):
+    for r in range(idx.shape[0]):
+        b = idx[r]
+        for c in range(F.shape[1]):
+            F[b, c] = newF[r, c]
+        for c in range(I.shape[1]):
+            I[b, c] = newI[r, c]
+
+
+@ti.kernel
 def step_kernel(n_sub: ti.i32, F: ti.types.ndarray(), I: ti.types.ndarray(), O: ti.types.ndarray(),
                 IO: ti.types.ndarray(), st_i: ti.types.ndarray(), st_f: ti.types.ndarray()):
     for bi in range(F.shape[0]):

@@ -49,6 +49,7 @@ class InstanceLayout:
     # ("static", index into static_pos) for a point of an all-fixed object.
     static_cells: list[tuple] = field(default_factory=list)
     static_pos: np.ndarray = field(default_factory=lambda: np.zeros((0, 2)))
+    static_ranges: dict = field(default_factory=dict)  # all-fixed object name -> (lo, hi) in static_pos
 
     def object_range(self, name: str) -> tuple[int, int]:
         for i in self.dynamic:
@@ -100,11 +101,12 @@ def build_instance(world: World) -> InstanceLayout:
                 r, c = o.voxel_rc[v]
                 dvox.append(ids + [int(o.surface_mask[v]), i, int(r), int(c)])
         s_off += len(o.springs)
-    static_pos, s_base = [], 0
+    static_pos, s_base, static_ranges = [], 0, {}
     for i, o in enumerate(objects):
         if i in dynamic:
             continue
         static_pos.append(o.pos)
+        static_ranges[o.name] = (s_base, s_base + o.n_points)
         for v in np.nonzero(o.surface_mask)[0]:
             static_cells.append((int(o.voxel_cell[v, 0]), int(o.voxel_cell[v, 1]), int(o.surface_mask[v]), i,
                                  [("static", int(c) + s_base) for c in o.corners[v]], _box(o.pos[o.corners[v]])))
@@ -130,6 +132,7 @@ def build_instance(world: World) -> InstanceLayout:
         world_key=_world_key(world),
         static_cells=static_cells,
         static_pos=np.concatenate(static_pos) if static_pos else np.zeros((0, 2)),
+        static_ranges=static_ranges,
     )
 
 
@@ -139,20 +142,38 @@ def _box(corners: np.ndarray) -> list[float]:
 
 
 @dataclass
+class Plan:
+    """Column layout, capacities and the static-grid table shared by every row of a batch."""
+
+    offsets: np.ndarray  # (N_OFF,) int32 column offsets of every region
+    sizes: dict[str, int]  # region sizes (per instance)
+    capacity: dict[str, int]  # NP, NS, NV, NR, NE, NA, NSTAT
+    widths: tuple[int, int, int]  # columns of F, I, IO
+    worlds: dict[tuple, int]  # world key -> index into the static grid table
+    static_i: np.ndarray  # (W, GH, GW, 6) int32: mask, object, 4 encoded corner refs
+    static_f: np.ndarray  # (W, GH, GW, 4) box of the cell (xmin, ymin, xmax, ymax)
+
+
+@dataclass
 class BatchArrays:
     """Packed per-instance rows (see kernels.F_REGIONS / I_REGIONS / IO_REGIONS)."""
 
     F: np.ndarray  # (B, LF) float64: state, scratch and float constants
     I: np.ndarray  # (B, LI) int32: counts and topology
     IO: np.ndarray  # (B, LIO) float64: actions, live, status, snapshot
-    offsets: np.ndarray  # (N_OFF,) int32 column offsets of every region
-    sizes: dict[str, int]  # region sizes (per instance)
-    static_i: np.ndarray  # (W, GH, GW, 6) int32: mask, object, 4 encoded corner refs (see pack)
-    static_f: np.ndarray  # (W, GH, GW, 4) box of the cell (xmin, ymin, xmax, ymax)
-    capacity: dict[str, int]  # NP, NS, NV, NR, NE, NA
+    plan: Plan
+
+    @property
+    def offsets(self) -> np.ndarray:
+        return self.plan.offsets
+
+    @property
+    def capacity(self) -> dict[str, int]:
+        return self.plan.capacity
 
 
-def pack(instances: list[InstanceLayout]) -> BatchArrays:
+def make_plan(instances: list[InstanceLayout]) -> Plan:
+    """Capacities and static grids big enough for every given instance (and their worlds)."""
     from .kernels import F_REGIONS, I_REGIONS, IO_REGIONS, N_COUNTS, OFF
 
     worlds: dict[tuple, int] = {}
@@ -192,29 +213,40 @@ def pack(instances: list[InstanceLayout]) -> BatchArrays:
     sizes.update(l0=ns, k=ns, goal=ns, rest=ns, bbox=4 * nv, cnt=N_COUNTS, fixed=np_, sab=2 * ns,
                  dv=8 * nv, rigid=cap["NR"], act=3 * cap["NE"], actions=cap["NA"], live=1, status=1, done=1)
     offsets = np.zeros(len(OFF), dtype=np.int32)
-    widths = {}
+    widths = []
     for group in (F_REGIONS, I_REGIONS, IO_REGIONS):
         col = 0
         for name in group:
             offsets[OFF[name]] = col
             col += sizes[name]
-        widths[group] = col
-    B = len(instances)
-    F = np.zeros((B, widths[F_REGIONS]))
-    I = np.zeros((B, widths[I_REGIONS]), dtype=np.int32)
-    IO = np.zeros((B, widths[IO_REGIONS]))
+        widths.append(col)
+    return Plan(offsets, sizes, cap, tuple(widths), worlds, static_i, static_f)
+
+
+def pack_rows(plan: Plan, instances: list[InstanceLayout]) -> tuple[np.ndarray, np.ndarray]:
+    """F and I rows of the given instances under an existing plan."""
+    from .kernels import OFF
+
+    cap = plan.capacity
+    np_ = cap["NP"]
+    F = np.zeros((len(instances), plan.widths[0]))
+    I = np.zeros((len(instances), plan.widths[1]), dtype=np.int32)
 
     def put(arr, name, b, values):
-        o = offsets[OFF[name]]
+        o = plan.offsets[OFF[name]]
         flat = np.asarray(values).ravel()
+        if len(flat) > plan.sizes[name]:
+            raise ValueError(f"instance {b} does not fit the batch's {name} capacity")
         arr[b, o: o + len(flat)] = flat
 
     for b, inst in enumerate(instances):
+        if inst.world_key not in plan.worlds:
+            raise ValueError("instance world was not reserved when the batch was built")
         put(I, "cnt", b, [len(inst.pos0), len(inst.springs), len(inst.dyn_voxels), inst.n_robot_surface,
-                          len(inst.rigid_edges), len(inst.act_edges), inst.n_actuators, worlds[inst.world_key],
+                          len(inst.rigid_edges), len(inst.act_edges), inst.n_actuators, plan.worlds[inst.world_key],
                           inst.n_robot_points, np_])
         put(F, "pos0", b, inst.pos0)
-        o = offsets[OFF["pos"]] + 2 * np_
+        o = plan.offsets[OFF["pos"]] + 2 * np_
         F[b, o: o + 2 * len(inst.static_pos)] = inst.static_pos.ravel()
         put(F, "l0", b, inst.rest0)
         put(F, "k", b, inst.stiffness)
@@ -223,4 +255,11 @@ def pack(instances: list[InstanceLayout]) -> BatchArrays:
         put(I, "dv", b, inst.dyn_voxels)
         put(I, "rigid", b, inst.rigid_edges)
         put(I, "act", b, np.concatenate([inst.act_edges[:, None], inst.act_slots], axis=1))
-    return BatchArrays(F, I, IO, offsets, sizes, static_i, static_f, cap)
+    return F, I
+
+
+def pack(instances: list[InstanceLayout], reserve: list[InstanceLayout] = ()) -> BatchArrays:
+    """Rows for ``instances``; ``reserve`` widens capacities and grids for later replacements."""
+    plan = make_plan(list(instances) + list(reserve))
+    F, I = pack_rows(plan, instances)
+    return BatchArrays(F, I, np.zeros((len(instances), plan.widths[2])), plan)

@@ -44,12 +44,13 @@ class BatchSimulator:
     :param threads: CPU threads for Taichi (first simulator in the process decides).
     """
 
-    def __init__(self, worlds: list[World], arch: str = "cpu", threads: int | None = None):
+    def __init__(self, worlds: list[World], arch: str = "cpu", threads: int | None = None,
+                 reserve: list[World] = ()):
         if not worlds:
             raise ValueError("a simulator needs at least one instance")
         t0 = time.perf_counter()
         self.instances: list[InstanceLayout] = [build_instance(w) for w in worlds]
-        self.arrays = pack(self.instances)
+        self.arrays = pack(self.instances, [build_instance(w) for w in reserve])
         self.arch = K.init(arch, threads)
         self.batch = len(worlds)
         a = self.arrays
@@ -69,9 +70,9 @@ class BatchSimulator:
 
         self._F = nd(a.F)
         self._I = nd(a.I)
-        self._O = nd(a.offsets)
-        self._st_i = nd(a.static_i)
-        self._st_f = nd(a.static_f)
+        self._O = nd(np.asarray(a.offsets))
+        self._st_i = nd(a.plan.static_i)
+        self._st_f = nd(a.plan.static_f)
         # IO stays a numpy array: Taichi reads and writes it in place on the CPU (and copies
         # it to and from the device on a GPU), so a step needs no separate transfers.
         self.io = a.IO
@@ -80,6 +81,22 @@ class BatchSimulator:
         self._live_np = np.zeros(self.batch, dtype=bool)
         self.setup_s = time.perf_counter() - t0
         self.reset()
+
+    def replace(self, index: list[int], worlds: list[World]) -> None:
+        """Give instances ``index`` new worlds (same robot; world reserved at construction, e.g.
+        Catcher-v0's randomly placed package and pegs) and reset them."""
+        from .layout import pack_rows
+
+        insts = [build_instance(w) for w in worlds]
+        F, I = pack_rows(self.arrays.plan, insts)
+        idx = np.asarray(index, dtype=np.int32)
+        K.set_rows_kernel(self._F, self._I, F, I, idx)
+        for i, inst in zip(index, insts):
+            self.instances[i] = inst
+        self.__dict__.pop("_masks", None)
+        mask = np.zeros(self.batch, dtype=bool)
+        mask[idx] = True
+        self.reset(mask)
 
     def _io(self, name: str, width: int) -> np.ndarray:
         o = self._o[name]

@@ -138,8 +138,11 @@ def load_manifest(path: str | Path) -> list[ReplayCase]:
     return cases
 
 
-def replay(cases: list[ReplayCase], arch: str = "cpu") -> list[dict]:
-    """Run every case open loop; cases of one task share one batched simulator."""
+def replay(cases: list[ReplayCase], arch: str = "cpu", keep_obs: bool = False) -> list[dict]:
+    """Run every case open loop; cases of one task share one batched simulator.
+
+    ``keep_obs`` adds ``obs`` (T+1, obs_dim) numpy arrays (row 0 after reset) to the results.
+    """
     from .runner import TaskBatch
 
     results: list[dict | None] = [None] * len(cases)
@@ -148,12 +151,14 @@ def replay(cases: list[ReplayCase], arch: str = "cpu") -> list[dict]:
         by_task.setdefault(c.task.id, []).append(i)
     for task_id, idx in by_task.items():
         group = [cases[i] for i in idx]
-        tb = TaskBatch(task_id, [c.body for c in group], arch=arch)
+        seeds = [c.seed for c in group]
+        tb = TaskBatch(task_id, [c.body for c in group], arch=arch, seeds=seeds)
         obs0 = tb.reset()
         lengths = np.array([min(len(c.actions), tb.spec.max_steps) for c in group])
         acts = np.ones((len(group), max(1, int(tb.n_actuators.max()))))
         com = [[row] for row in tb.coms()["robot"]]
         pkg_name = tb.spec.objects[0] if tb.spec.objects else None
+        obs_log = [[row[: tb.obs_dims[j]]] for j, row in enumerate(obs0)] if keep_obs else None
         pcom = [[row] for row in tb.coms()[pkg_name]] if pkg_name else None
         rewards = [[] for _ in group]
         term = np.zeros(len(group), bool)
@@ -170,6 +175,8 @@ def replay(cases: list[ReplayCase], arch: str = "cpu") -> list[dict]:
             coms = tb.coms()
             for j in np.nonzero(r.stepped)[0]:
                 rewards[j].append(float(r.reward[j]))
+                if obs_log is not None:
+                    obs_log[j].append(r.obs[j, : tb.obs_dims[j]])
                 com[j].append(coms["robot"][j])
                 if pcom is not None:
                     pcom[j].append(coms[pkg_name][j])
@@ -189,4 +196,6 @@ def replay(cases: list[ReplayCase], arch: str = "cpu") -> list[dict]:
                 "package_com": np.asarray(pcom[j]).tolist() if pcom is not None else None,
                 "obs0": obs0[j, : tb.obs_dims[j]].tolist(),
             }
+            if obs_log is not None:
+                results[i]["obs"] = np.asarray(obs_log[j])
     return results  # type: ignore[return-value]

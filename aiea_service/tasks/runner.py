@@ -9,9 +9,9 @@ from dataclasses import dataclass
 import numpy as np
 
 from ..sim.voxels import ACTION_HIGH, ACTION_LOW, as_body
-from ..sim.world import load_world, place_robot
+from ..sim.world import place_robot
 from .catalogue import get_task
-from .observe import build_index, wide_features
+from .observe import Observer
 from .spec import UNSTABLE_PENALTY, StepContext, TaskSpec
 
 
@@ -32,28 +32,31 @@ class TaskBatch:
     :param task: task id or TaskSpec.
     :param bodies: list of 2-D voxel arrays (validated; row 0 = top).
     :param arch: simulator arch (``cpu``, ``cuda``, ``auto``).
+    :param seeds: optional per-instance seeds of the reset-time draws (see ``reset``).
     """
 
-    def __init__(self, task: str | TaskSpec, bodies: list, arch: str = "cpu", threads: int | None = None):
+    def __init__(self, task: str | TaskSpec, bodies: list, arch: str = "cpu", threads: int | None = None,
+                 seeds: list[int | None] | None = None):
         from ..sim.simulator import BatchSimulator  # Taichi only once a simulation is really needed
 
         self.spec = get_task(task) if isinstance(task, str) else task
         self.bodies = [as_body(b) for b in bodies]
-        base = load_world(self.spec.world)
-        worlds = [place_robot(base, b, *self.spec.anchor) for b in self.bodies]
-        self.sim = BatchSimulator(worlds, arch=arch, threads=threads)
         self.batch = len(self.bodies)
+        seeds = seeds if seeds is not None else [None] * self.batch
+        self.rngs = [random.Random(s if s is not None else i) for i, s in enumerate(seeds)]
+        worlds = [place_robot(self.spec.base_world(r), b, *self.spec.anchor) for b, r in zip(self.bodies, self.rngs)]
+        reserve = []
+        if self.spec.scene_variants is not None:  # worlds a reset may draw (Catcher-v0)
+            reserve = [place_robot(w, self.bodies[0], *self.spec.anchor) for w in self.spec.scene_variants()]
+        self.sim = BatchSimulator(worlds, arch=arch, threads=threads, reserve=reserve)
+        self._fresh = True  # the worlds above are the first episode's: no redraw at the first reset
         self.n_actuators = self.sim.n_actuators
-        n_points = self.sim.n_robot_points
-        self.n_max = int(n_points.max())
-        self._masks = {"robot": self.sim.object_mask("robot")}
-        for name in self.spec.objects:
-            self._masks[name] = self.sim.object_mask(name)
-        self._index, self.obs_dims = build_index(self.spec.observation, n_points, self.n_max)
-        self._valid = np.arange(self._index.shape[1])[None, :] < self.obs_dims[:, None]
+        self.observer = Observer(self.spec, self.sim)
+        self.obs_dims = self.observer.dims
+        self.state = self.spec.init_state(self.batch) if self.spec.init_state else {}
         self.t = np.zeros(self.batch, dtype=np.int64)
         self.active = np.zeros(self.batch, dtype=bool)
-        self.rngs = [random.Random(i) for i in range(self.batch)]  # per-instance reset-time draws
+        self._ort = np.zeros(self.batch)
 
     # ------------------------------------------------------------------
     def reset(self, mask: np.ndarray | None = None, seeds: list[int | None] | None = None) -> np.ndarray:
@@ -64,27 +67,44 @@ class TaskBatch:
         reset would; instances without a seed continue their own random stream.
         """
         m = np.ones(self.batch, dtype=bool) if mask is None else np.asarray(mask, dtype=bool)
+        reseeded = np.zeros(self.batch, dtype=bool)
         if seeds is not None:
             if len(seeds) != self.batch:
                 raise ValueError(f"seeds must have one entry per instance ({self.batch}), got {len(seeds)}")
             for i, s in enumerate(seeds):
                 if s is not None and m[i]:
                     self.rngs[i] = random.Random(s)
+                    reseeded[i] = True
+        idx = np.nonzero(m)[0]
+        if self.spec.scene_variants is not None and len(idx):
+            redraw = idx if not self._fresh else idx[reseeded[idx]]
+            if len(redraw):
+                worlds = [place_robot(self.spec.scene(self.rngs[i]), self.bodies[i], *self.spec.anchor)
+                          for i in redraw]
+                self.sim.replace(list(redraw), worlds)
+                self.observer = Observer(self.spec, self.sim)
+        self._fresh = False
         self.sim.reset(m)
         self.t[m] = 0
         self.active[m] = True
-        return self.observe()
-
-    def observe(self) -> np.ndarray:
         st = self.sim.state()
-        wide = wide_features(self.spec.observation, st.pos, st.vel, self._masks, self.n_max)
-        obs = np.take_along_axis(wide, self._index, axis=1)
-        return np.where(self._valid, obs, 0.0)
+        if "ort" in self.spec.uses:
+            self._ort = np.where(m, self.observer.robot_orientation(st.pos), self._ort)
+        if self.spec.on_reset is not None:
+            self.spec.on_reset(self.state, idx, self.rngs, self._com(st.pos, "robot"))
+        return self.observer.observe(st.pos, st.vel, self.state)
+
+    def _com(self, pos: np.ndarray, name: str) -> np.ndarray:
+        m = self.observer.masks[name]
+        return (pos * m[..., None]).sum(axis=1) / np.maximum(m.sum(axis=1), 1)[:, None]
 
     def coms(self) -> dict[str, np.ndarray]:
         pos = self.sim.snapshot_pos()
-        return {name: (pos * m[..., None]).sum(axis=1) / np.maximum(m.sum(axis=1), 1)[:, None]
-                for name, m in self._masks.items()}
+        return {name: self._com(pos, name) for name in self.observer.masks}
+
+    def observe(self) -> np.ndarray:
+        st = self.sim.state()
+        return self.observer.observe(st.pos, st.vel, self.state)
 
     def step(self, actions: np.ndarray) -> StepResult:
         """One env step for every active instance. ``actions``: (B, >= max actuators)."""
@@ -93,17 +113,32 @@ class TaskBatch:
             raise ValueError(f"actions must have shape ({self.batch}, n_actuators), got {acts.shape}")
         acts = np.clip(acts, ACTION_LOW, ACTION_HIGH)
         stepped = self.active.copy()
+        pos0 = self.sim.snapshot_pos().copy() if "points" in self.spec.uses else None
         com0 = self.coms()
         status = self.sim.step(acts, live=stepped)
-        com1 = self.coms()
+        st = self.sim.state()
+        com1 = {name: self._com(st.pos, name) for name in self.observer.masks}
         unstable = stepped & (status == 1)
         failed = stepped & (status == 2)
         self.t[stepped] += 1
-        ctx = StepContext(com0=com0, com1=com1, unstable=unstable, step=self.t.copy())
+        ctx = StepContext(com0=com0, com1=com1, unstable=unstable, step=self.t.copy(), state=self.state)
+        if "ort" in self.spec.uses:
+            ctx.ort0 = self._ort
+            ctx.ort1 = self.observer.robot_orientation(st.pos)
+            self._ort = np.where(stepped, ctx.ort1, self._ort)
+        if pos0 is not None:
+            n = self.observer.n_max
+            ctx.points0, ctx.points1, ctx.n_points = pos0[:, :n], st.pos[:, :n], self.observer.n_points
+        if self.spec.obs_state is not None:  # e.g. the goal shown is the one before this step's update
+            self.spec.obs_state(ctx, self.state, com1["robot"])
+        obs = self.observer.observe(st.pos, st.vel, self.state)
+        frozen = {k: v.copy() for k, v in self.state.items() if isinstance(v, np.ndarray)}
         reward, goal = self.spec.reward(ctx)
+        for k, v in frozen.items():  # instances not stepped keep their task state
+            self.state[k] = np.where(stepped.reshape((-1,) + (1,) * (v.ndim - 1)), self.state[k], v)
         reward = reward + np.where(unstable | failed, UNSTABLE_PENALTY, 0.0)
         terminated = stepped & (goal | unstable | failed)
         truncated = stepped & (self.t >= self.spec.max_steps)
         reward = np.where(stepped, reward, 0.0)
         self.active &= ~(terminated | truncated)
-        return StepResult(self.observe(), reward, terminated, truncated, unstable, failed, stepped)
+        return StepResult(obs, reward, terminated, truncated, unstable, failed, stepped)

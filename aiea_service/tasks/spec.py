@@ -25,7 +25,12 @@ class StepContext:
     com1: dict[str, np.ndarray]
     unstable: np.ndarray
     step: np.ndarray  # (B,) step index after this step (1 for the first step)
-    extra: dict[str, np.ndarray] = field(default_factory=dict)
+    state: dict = field(default_factory=dict)  # per-task state (flip counters, goals), mutable
+    ort0: np.ndarray | None = None  # robot orientation before / after the step (if the task uses it)
+    ort1: np.ndarray | None = None
+    points0: np.ndarray | None = None  # robot points before / after (B, N_max, 2) (shape tasks)
+    points1: np.ndarray | None = None
+    n_points: np.ndarray | None = None
 
 
 RewardFn = Callable[[StepContext], tuple[np.ndarray, np.ndarray]]
@@ -55,6 +60,19 @@ class TaskSpec:
     reward: RewardFn
     objects: tuple[str, ...] = ()
     evogym_class: str = ""
+    terrain: tuple[str, ...] = ()  # objects the floor/ceil sight lines look at
+    scene: Callable | None = None  # rng -> World without robot (Catcher-v0, Traverser-v0)
+    scene_variants: Callable | None = None  # () -> every World ``scene`` can return
+    uses: frozenset[str] = frozenset()  # extra context: "ort", "points"
+    init_state: Callable | None = None  # (batch) -> state dict
+    on_reset: Callable | None = None  # (state, index, rngs, robot com) -> None
+    obs_state: Callable | None = None  # (ctx or None, state, robot com) -> None (before observing)
+    quirks: str = ""  # where EvoGym's code differs from its docs, matched on purpose
+
+    def base_world(self, rng=None):
+        from ..sim.world import load_world
+
+        return self.scene(rng) if self.scene is not None else load_world(self.world)
 
     @property
     def budget(self) -> int:

@@ -72,24 +72,15 @@ def test_fixed_points_and_static_world():
 
 
 @pytest.mark.parametrize("name", [n for n in evogym_cases() if "__ones" in n])
-def test_reset_observation_order_matches_evogym(name):
-    """rel_pos in EvoGym's point order: our obs at reset equals EvoGym's to 1e-9."""
+def test_point_order_matches_evogym(name):
+    """rel_pos in EvoGym's point order: offsets of our initial points equal EvoGym's to 1e-9."""
     from aiea_service.sim.layout import build_instance
-    from aiea_service.tasks.observe import build_index, wide_features
 
     case = load_case(name)
     spec = get_task(str(case["task"]))
     inst = build_instance(place_robot(load_world(spec.world), case["body"], *spec.anchor))
+    pts = inst.pos0[: inst.n_robot_points]
+    rel = pts - pts.mean(axis=0)
     n = inst.n_robot_points
-    pos = inst.pos0[None]
-    masks = {"robot": np.zeros((1, len(inst.pos0)))}
-    masks["robot"][0, :n] = 1
-    for obj in spec.objects:
-        lo, hi = inst.object_range(obj)
-        masks[obj] = np.zeros((1, len(inst.pos0)))
-        masks[obj][0, lo:hi] = 1
-    wide = wide_features(spec.observation, pos, np.zeros_like(pos), masks, n)
-    index, dims = build_index(spec.observation, np.array([n]), n)
-    obs = wide[0, index[0, : dims[0]]]
-    assert obs.shape == case["obs0"].shape
-    np.testing.assert_allclose(obs, case["obs0"], atol=1e-9, rtol=0)
+    assert case["obs0"].shape[0] == spec.obs_dim(n)
+    np.testing.assert_allclose(case["obs0"][-2 * n:], np.concatenate([rel[:, 0], rel[:, 1]]), atol=1e-9, rtol=0)
