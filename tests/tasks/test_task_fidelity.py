@@ -13,9 +13,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from aiea_service.tasks import get_task
-from aiea_service.tasks.observe import component_width
-from aiea_service.tasks.replay import make_case, replay, robot_points
+from aiea_service.tasks.replay import make_case, replay
 
 DIR = Path(__file__).resolve().parents[1] / "fixtures" / "evogym_tasks"
 FILES = sorted(p.name for p in DIR.glob("*.npz"))
@@ -53,44 +51,13 @@ def tol(x: float) -> float:
 pytestmark = pytest.mark.skipif(not FILES, reason="no recorded task fixtures")
 
 
-def angle_columns(task: str, body: np.ndarray) -> list[int]:
-    """Columns holding orientations (EvoGym's estimate, in [0, 2pi))."""
-    n = robot_points(body)
-    cols, at = [], 0
-    for c in get_task(task).observation:
-        if c in ("ort", "obj_ort"):
-            cols.append(at)
-        at += component_width(c, n)
-    return cols
-
-
-ORT_TOL = 0.005
-
-
-def circular(got: np.ndarray, ref: np.ndarray, cols: list[int]) -> np.ndarray:
-    """Orientation columns compared on the circle, to ORT_TOL.
-
-    EvoGym's estimate is discontinuous at zero rotation, a knife edge of the estimate rather
-    than of the physics: a point whose normalised dot product rounds above 1 is clamped to
-    0.99999, i.e. arccos = 0.0045 rad, and the wrap to 2pi - theta hangs on the sign of a
-    cross-product sum that is zero up to rounding. An object that has not turned therefore
-    reads anything in [0, 0.0045] or [2pi - 0.0045, 2pi) depending on the last bits.
-    """
-    out = got.copy()
-    d = (got[cols] - ref[cols] + np.pi) % (2 * np.pi) - np.pi
-    ok = np.abs(d) <= ORT_TOL
-    out[cols] = np.where(ok, ref[cols], got[cols])
-    return out
-
-
 @pytest.mark.parametrize("name", FILES)
 def test_observations(results, name):
     ref, got = results[name]
-    cols = angle_columns(str(ref["task"]), ref["body"])
     np.testing.assert_allclose(got["obs0"], ref["obs0"], atol=1e-9, rtol=0)
     for k, step in enumerate(ref["obs_steps"]):
         if step < len(got["obs"]):
-            np.testing.assert_allclose(circular(got["obs"][step], ref["obs_at"][k], cols), ref["obs_at"][k],
+            np.testing.assert_allclose(got["obs"][step], ref["obs_at"][k],
                                        atol=1e-6, rtol=0, err_msg=f"observation after step {step}")
 
 
