@@ -106,8 +106,11 @@ class TaskBatch:
         st = self.sim.state()
         return self.observer.observe(st.pos, st.vel, self.state)
 
-    def step(self, actions: np.ndarray) -> StepResult:
-        """One env step for every active instance. ``actions``: (B, >= max actuators)."""
+    def step(self, actions: np.ndarray, need_obs: bool = True) -> StepResult:
+        """One env step for every active instance. ``actions``: (B, >= max actuators).
+
+        ``need_obs=False`` skips building observations (open-loop rollouts); ``obs`` is then None.
+        """
         acts = np.asarray(actions, dtype=np.float64)
         if acts.ndim != 2 or acts.shape[0] != self.batch:
             raise ValueError(f"actions must have shape ({self.batch}, n_actuators), got {acts.shape}")
@@ -131,7 +134,7 @@ class TaskBatch:
             ctx.points0, ctx.points1, ctx.n_points = pos0[:, :n], st.pos[:, :n], self.observer.n_points
         if self.spec.obs_state is not None:  # e.g. the goal shown is the one before this step's update
             self.spec.obs_state(ctx, self.state, com1["robot"])
-        obs = self.observer.observe(st.pos, st.vel, self.state)
+        obs = self.observer.observe(st.pos, st.vel, self.state) if need_obs else None
         frozen = {k: v.copy() for k, v in self.state.items() if isinstance(v, np.ndarray)}
         reward, goal = self.spec.reward(ctx)
         for k, v in frozen.items():  # instances not stepped keep their task state

@@ -37,7 +37,7 @@ def actions_of(d) -> np.ndarray:
 def results():
     data = {name: dict(np.load(DIR / name)) for name in FILES}
     cases = []
-    for name, d in data.items():
+    for d in data.values():
         seed = int(d["reset_seed"])
         cases.append(make_case(str(d["task"]), d["body"], actions_of(d), seed if seed >= 0 else None))
     out = replay(cases, keep_obs=True)
