@@ -69,7 +69,7 @@ def cmd_replay(args) -> int:
     else:
         if not (args.task and args.body and args.actions):
             raise CliError("replay needs TASK --body BODY.json --actions A.npy (or --manifest M.json)")
-        cases = [make_case(args.task, args.body, args.actions)]
+        cases = [make_case(args.task, args.body, args.actions, args.seed)]
     results = replay(cases, arch=args.arch)
     if args.json:
         _print_json(results if args.manifest else results[0])
@@ -87,8 +87,8 @@ def cmd_render(args) -> int:
 
     if Path(args.out).suffix.lower() not in (".png", ".gif"):
         raise CliError(f"--out must end in .png or .gif, got {args.out}")
-    case = make_case(args.task, args.body, args.actions)
-    info = render_rollout(case.task.id, case.body, case.actions, args.out, every=args.every)
+    case = make_case(args.task, args.body, args.actions, args.seed)
+    info = render_rollout(case.task.id, case.body, case.actions, args.out, every=args.every, seed=args.seed)
     if args.json:
         _print_json(info)
     else:
@@ -158,6 +158,8 @@ def build_parser() -> argparse.ArgumentParser:
     s.add_argument("--body")
     s.add_argument("--actions", help="A.npy: float (T, n_actuators) in env actuator order")
     s.add_argument("--manifest", help="JSON list of {task, body, actions[, seed]}; paths relative to it")
+    s.add_argument("--seed", type=int, default=None,
+                   help="reset-time draws (Catcher-v0, BidirectionalWalker-v0) as after random.seed(SEED) in EvoGym")
     s.add_argument("--arch", default="cpu", choices=["cpu", "cuda", "auto"])
     s.add_argument("--json", action="store_true")
     s.set_defaults(fn=cmd_replay)
@@ -168,6 +170,7 @@ def build_parser() -> argparse.ArgumentParser:
     s.add_argument("--actions", required=True)
     s.add_argument("--out", required=True)
     s.add_argument("--every", type=int, default=4, help="GIF: one frame every N steps")
+    s.add_argument("--seed", type=int, default=None, help="reset-time draws, as for replay")
     s.add_argument("--json", action="store_true")
     s.set_defaults(fn=cmd_render)
 

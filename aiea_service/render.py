@@ -60,35 +60,59 @@ def draw(polys: list[Polygon], centre: tuple[float, float], size=(480, 240), spa
     return img
 
 
+def rollout_geometry(task: str, body: np.ndarray, actions: np.ndarray, every: int = 1,
+                     seed: int | None = None) -> list[dict]:
+    """Frames of an open-loop rollout as plain data (for a browser animation): one dict per
+    kept frame with ``step``, ``robot_com`` and ``polygons`` (corners TL, TR, BR, BL in
+    simulator units, material code, object name)."""
+    from .tasks.runner import TaskBatch
+
+    tb = TaskBatch(task, [body], seeds=[seed])
+    tb.reset()
+    frames = []
+
+    def keep(step: int) -> None:
+        frames.append({"step": step, "robot_com": tb.coms()["robot"][0].tolist(),
+                       "polygons": [p.as_dict() for p in frame_polygons(tb.sim, 0)]})
+
+    keep(0)
+    for t in range(min(len(actions), tb.spec.max_steps)):
+        r = tb.step(actions[t: t + 1], need_obs=False)
+        if (t + 1) % every == 0 or r.terminated[0] or r.truncated[0]:
+            keep(t + 1)
+        if r.terminated[0] or r.truncated[0]:
+            break
+    return frames
+
+
 def render_rollout(task: str, body: np.ndarray, actions: np.ndarray, out: str | Path, every: int = 4,
-                   size=(480, 240)) -> dict:
+                   size=(480, 240), seed: int | None = None) -> dict:
     """Replay ``actions`` open loop and write a PNG (last frame) or animated GIF (every k steps)."""
     from .tasks.runner import TaskBatch
 
     out = Path(out)
     if out.suffix.lower() not in (".png", ".gif"):
         raise ValueError(f"output must end in .png or .gif, got {out.name}")
-    tb = TaskBatch(task, [body])
+    tb = TaskBatch(task, [body], seeds=[seed])
     tb.reset()
-    frames = []
+    gif = out.suffix.lower() == ".gif"
 
     def snap():
         com = tb.coms()["robot"][0]
-        frames.append(draw(frame_polygons(tb.sim, 0), (float(com[0]), float(com[1]) + 0.4), size))
+        return draw(frame_polygons(tb.sim, 0), (float(com[0]), float(com[1]) + 0.4), size)
 
-    snap()
+    frames = [snap()] if gif else []
     steps = 0
     for t in range(min(len(actions), tb.spec.max_steps)):
-        r = tb.step(actions[t: t + 1])
+        r = tb.step(actions[t: t + 1], need_obs=False)
         steps += 1
-        if out.suffix.lower() == ".gif" and t % every == every - 1:
-            snap()
+        if gif and steps % every == 0:
+            frames.append(snap())
         if r.terminated[0] or r.truncated[0]:
             break
-    if out.suffix.lower() == ".png":
-        frames = [frames[0]] if steps == 0 else frames[:0]
-        snap()
-        frames[-1].save(out)
-    else:
+    if gif:
         frames[0].save(out, save_all=True, append_images=frames[1:], duration=60, loop=0)
+    else:
+        frames = [snap()]
+        frames[0].save(out)
     return {"out": str(out), "frames": len(frames), "steps": steps}

@@ -140,3 +140,26 @@ def test_bad_input_one_line_errors_before_taichi(tmp_path):
 def test_cli_error_exit_code_via_console_entry(tmp_path):
     rc, out, err = run_cli("replay", "Walker-v0", "--body", tmp_path / "missing.json", "--actions", "x.npy")
     assert rc == 2 and err.strip().count("\n") == 0 and "body file not found" in err and "Traceback" not in err
+
+
+def test_rollout_geometry_for_a_browser():
+    from aiea_service.render import rollout_geometry
+
+    body = np.array([[3, 3], [3, 3]])
+    frames = rollout_geometry("Walker-v0", body, np.full((10, 4), 1.4), every=5)
+    assert [f["step"] for f in frames] == [0, 5, 10]
+    robot = [p for p in frames[-1]["polygons"] if p["object"] == "robot"]
+    assert len(robot) == 4 and all(len(p["corners"]) == 4 for p in robot)
+    assert {p["material"] for p in robot} == {3}
+    assert any(p["object"] == "ground" for p in frames[0]["polygons"])
+
+
+def test_render_gif_animates(case_files, tmp_path):
+    from PIL import Image
+
+    _, body, acts = case_files
+    out = tmp_path / "roll.gif"
+    assert main(["render", "Carrier-v0", "--body", str(body), "--actions", str(acts), "--out", str(out),
+                 "--every", "10"]) == 0
+    img = Image.open(out)
+    assert img.n_frames == 6  # reset frame + one every 10 of 50 steps
