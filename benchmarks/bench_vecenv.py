@@ -4,7 +4,8 @@
 
 Same body (EvoGym's speed_bot), same uniform random actions (float32, as PPO sends them),
 autoreset at the task's time limit, CPU, float64. ``--steps`` is env-steps per measurement
-(``steps / n`` VecEnv steps). Figures are env-steps/s (VecEnv steps x n per second).
+(``steps / n`` VecEnv steps). Figures are env-steps/s (VecEnv steps x n per second), the best
+of ``--repeat`` interleaved runs (the machine is shared and noisy).
 """
 
 from __future__ import annotations
@@ -36,6 +37,7 @@ def main() -> None:
     ap.add_argument("--task", default="Walker-v0")
     ap.add_argument("--n", type=int, nargs="+", default=[1, 8])
     ap.add_argument("--steps", type=int, default=2000)
+    ap.add_argument("--repeat", type=int, default=3)
     ap.add_argument("--json", help="write the figures to this file")
     args = ap.parse_args()
 
@@ -49,9 +51,15 @@ def main() -> None:
     body = demo_body("speed_bot")
     rows = []
     for n in args.n:
-        batched = measure(BatchedVecEnv(args.task, body, n), args.steps)
-        dummy = measure(DummyVecEnv([lambda: gymnasium.make(f"aiea/{args.task}", body=body) for _ in range(n)]),
-                        args.steps)
+        bv = BatchedVecEnv(args.task, body, n)
+        dv = DummyVecEnv([lambda: gymnasium.make(f"aiea/{args.task}", body=body) for _ in range(n)])
+        batched = dummy = 0.0
+        for r in range(args.repeat):  # alternate the order: neither side always runs first
+            for which in ((0, 1) if r % 2 == 0 else (1, 0)):
+                if which == 0:
+                    batched = max(batched, measure(bv, args.steps, seed=r))
+                else:
+                    dummy = max(dummy, measure(dv, args.steps, seed=r))
         rows.append({"task": args.task, "n": n, "batched_steps_s": round(batched, 1), "dummy_steps_s": round(dummy, 1),
                      "speedup": round(batched / dummy, 2)})
         print(f"n={n:3d}  BatchedVecEnv {batched:8.0f} env-steps/s   DummyVecEnv {dummy:8.0f} env-steps/s   "

@@ -13,7 +13,8 @@ only by termination (goal reached or instability).
 
 ``action_offset``. EvoGym 1.0, the release used by the AIEA paper, added +1 to every action
 before clipping to [0.6, 1.6], so policies there act in [-0.4, 0.6]. ``action_offset=1.0``
-reproduces that: the action space becomes ``Box(-0.4, 0.6)`` and ``a + 1`` is simulated. In
+reproduces that: the action space becomes ``Box(-0.4, 0.6)`` (to float rounding: the bounds are
+0.6 - 1.0 and 1.6 - 1.0) and ``a + 1`` is simulated. In
 general the space is ``Box(0.6 - offset, 1.6 - offset)``.
 
 Seeding. ``reset(seed=s)`` seeds gymnasium's ``np_random`` and re-seeds the task's reset-time

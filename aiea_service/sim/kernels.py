@@ -399,6 +399,9 @@ def step_kernel(n_sub: ti.i32, F: ti.types.ndarray(), I: ti.types.ndarray(), O: 
                         cy1 = ti.min(ti.cast(ti.floor(by1 * 10.0), ti.i32) + 1, gh - 1)
                         ncx = ti.max(cx1 - cx0 + 1, 0)
                         ncy = ti.max(cy1 - cy0 + 1, 0)
+                        if not (bx0 > -1e6 and bx1 < 1e6 and by0 > -1e6 and by1 < 1e6):
+                            ncx = 0  # NaN or runaway box: float->int casts are undefined; no grid window
+                            ncy = 0
                         n_later = n_dyn - i - 1
                         for q in range(n_later + ncx * ncy):
                             hit = False

@@ -4,6 +4,7 @@ import warnings
 from contextlib import contextmanager
 
 import numpy as np
+import pytest
 
 from aiea_service.demo import demo_body
 from aiea_service.sim.voxels import random_body
@@ -20,6 +21,14 @@ EXPECTED_WARNINGS = (
 def bodies() -> dict[str, np.ndarray]:
     """Two bodies for every task: EvoGym's speed_bot and a random valid 5x5 body."""
     return {"speed_bot": demo_body("speed_bot"), "rand0": random_body(np.random.default_rng(0))}
+
+
+@pytest.fixture(autouse=True)
+def _version_advice_off():
+    """pytest resets warning filters per test; re-apply the one ``aiea_service.envs`` installs."""
+    with warnings.catch_warnings():
+        warnings.filterwarnings("ignore", message=EXPECTED_WARNINGS[-1], category=DeprecationWarning)
+        yield
 
 
 @contextmanager

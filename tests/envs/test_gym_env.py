@@ -14,6 +14,7 @@ from gymnasium.wrappers import TimeLimit
 import aiea_service.envs as envs
 from aiea_service.envs import EvoGymEnv
 from aiea_service.tasks import TASKS, get_task
+from tests.conftest import load_case
 from tests.envs.conftest import bodies, strict_warnings
 
 ROOT = Path(__file__).parents[2]
@@ -155,3 +156,38 @@ def test_bad_use_is_refused():
         EvoGymEnv("Walker-v0", body, render_mode="human")
     with pytest.warns(UserWarning, match="render_mode"):
         assert env.render() is None  # no render_mode: gymnasium's convention
+
+
+@pytest.mark.parametrize("task", ["Catcher-v0", "BidirectionalWalker-v0"])
+def test_reset_time_draws_follow_the_seed(task):
+    """Tasks that draw at reset (Catcher-v0's drop, BidirectionalWalker-v0's goals)."""
+    if task not in TASKS:
+        pytest.skip(f"{task} not in the catalogue yet")
+    body = bodies()["speed_bot"]
+    e1 = gymnasium.make(f"aiea/{task}", body=body)
+    e2 = gymnasium.make(f"aiea/{task}", body=body)
+    a = np.ones(e1.action_space.shape)
+    firsts = []
+    for seed in (1, 2):
+        o1, o2 = e1.reset(seed=seed)[0], e2.reset(seed=seed)[0]
+        np.testing.assert_array_equal(o1, o2)
+        firsts.append(o1)
+        np.testing.assert_array_equal(e1.step(a)[0], e2.step(a)[0])
+        np.testing.assert_array_equal(e1.reset()[0], e2.reset()[0])  # the stream goes on alike
+    assert not np.array_equal(firsts[0], firsts[1])  # the seed matters
+
+
+def test_unstable_termination_and_stepping_past_it():
+    """EvoGym's Carrier-v0 fixed/sine case: self-intersection abort at step 314 (-3, terminated)."""
+    case = load_case("Carrier-v0__fixed__sine.npz")
+    env = gymnasium.make("aiea/Carrier-v0", body=case["body"])
+    out = rollout(env, case["actions"])
+    assert len(out) - 1 == 314
+    obs, r, term, trunc, info = out[-1]
+    assert term and not trunc and info == {"unstable": True, "failed": False}
+    assert abs(r - case["reward"][-1]) < 1e-9
+    np.testing.assert_allclose(out[0], case["obs0"], atol=1e-12)
+    raw = env.unwrapped  # past the end (undefined in gymnasium): nothing moves, no reward
+    obs2, r2, term2, trunc2, _ = raw.step(case["actions"][-1])
+    assert (r2, term2, trunc2) == (0.0, True, False)
+    np.testing.assert_array_equal(obs2, obs)

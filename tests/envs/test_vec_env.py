@@ -13,6 +13,7 @@ from stable_baselines3.common.vec_env import DummyVecEnv, VecMonitor
 
 import aiea_service.envs  # noqa: F401  (registers aiea/*)
 from aiea_service.envs import BatchedVecEnv
+from aiea_service.tasks import TASKS
 from tests.conftest import load_case
 from tests.envs.conftest import bodies, strict_warnings
 
@@ -191,3 +192,17 @@ def test_ppo_smoke():
     ev = BatchedVecEnv("Walker-v0", bodies()["speed_bot"], 2, max_episode_steps=20, monitor=True)
     rets, lens = evaluate_policy(model, ev, n_eval_episodes=2, return_episode_rewards=True)
     assert lens == [20, 20] and len(rets) == 2
+
+
+def test_same_as_dummy_vec_env_with_reset_time_draws():
+    """Catcher-v0 draws its drop at every reset: seeded copies and their autoresets agree."""
+    if "Catcher-v0" not in TASKS:
+        pytest.skip("Catcher-v0 not in the catalogue yet")
+    body = bodies()["speed_bot"]
+    n_act = int((body >= 3).sum())
+    actions = np.random.default_rng(2).uniform(0.6, 1.6, size=(9, 3, n_act))
+    _, venv, counts, _ = run_both("Catcher-v0", body, actions, max_episode_steps=4, seed=21)
+    assert counts["truncated"] == 6
+    venv.seed(21)
+    obs = venv.reset()
+    assert not np.array_equal(obs[0], obs[1])  # same body, different seeds: different drops
