@@ -1,0 +1,37 @@
+"""The evolutionary search over bodies: structure operators and the action-inheritance surrogate.
+
+- ``structures``: EvoGym's sampling, mutation, uniform crossover, validity, body hash, dedupe registry
+- ``designs``: a really evaluated design (body, a*, fitness) as the surrogate sees it
+- ``matching``: nearest evaluated design by Hamming distance (Eq. 4)
+- ``noise``: random fill / perturbation actions per variant (paper, code)
+- ``inheritance``: extract and fill (Alg. 2)
+- ``error_estimation``: e_m (Eq. 7), per variant
+- ``replay``: F(s, A) through an injectable batched rollout function
+- ``surrogate``: a whole generation scored in batched rollout calls
+
+Pure numpy: importing this package does not import Taichi.
+"""
+
+from .designs import EvaluatedDesign
+from .error_estimation import ErrorEstimate, estimate_errors
+from .inheritance import Inheritance, inherit_actions
+from .matching import Match, hamming, match, match_all
+from .noise import CODE, PAPER, VARIANTS
+from .structures import (
+    CrossoverResult,
+    Registry,
+    SearchExhaustedError,
+    body_hash,
+    crossover,
+    is_valid,
+    mutate,
+    random_body,
+)
+from .surrogate import GenerationScores, SurrogateScore, score_generation
+
+__all__ = [
+    "CODE", "PAPER", "VARIANTS", "CrossoverResult", "ErrorEstimate", "EvaluatedDesign", "GenerationScores",
+    "Inheritance", "Match", "Registry", "SearchExhaustedError", "SurrogateScore", "body_hash", "crossover",
+    "estimate_errors", "hamming", "inherit_actions", "is_valid", "match", "match_all", "mutate", "random_body",
+    "score_generation",
+]
