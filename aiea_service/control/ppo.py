@@ -1,0 +1,193 @@
+"""PPO training of one body (stable-baselines3 on the batched VecEnv).
+
+Defaults follow the EvoGym 1.0 release the AIEA paper used (evogym-spec.md §11): separate
+64-64 tanh actor and critic, lr 2.5e-4, clip 0.1 (value loss clipped too), 4 epochs,
+4 minibatches, 128 steps per env, 1 env, gamma 0.99, GAE lambda 0.95, entropy 0.01, value 0.5,
+grad norm 0.5, observation and reward normalisation. The policy acts in Box(-0.4, 0.6) and the
+env adds 1 before clipping to [0.6, 1.6] (EvoGym 1.0's offset), so SB3's own clipping to the
+action space never saturates the actuators. Training runs for ``updates`` PPO updates (the
+authors use the task's episode length); a deterministic evaluation episode is run every
+``eval_every`` updates and after the last one; fitness is the best evaluation return and a*
+is that episode's action matrix.
+
+Evaluation episodes apply float32-rounded actions, and a* is stored in float32: replaying a*
+open loop therefore reproduces the recorded fitness exactly (the simulator is deterministic).
+"""
+
+from __future__ import annotations
+
+import io
+import time
+import zipfile
+from dataclasses import asdict, dataclass, field
+
+import numpy as np
+
+ACTION_OFFSET = 1.0
+
+
+@dataclass(frozen=True)
+class PPOSettings:
+    """PPO hyperparameters of one real evaluation (paper / EvoGym 1.0 defaults)."""
+
+    updates: int | None = None  # PPO updates; None = the task's episode length (authors' setting)
+    n_envs: int = 1  # parallel copies of the body per training (authors' default 1)
+    n_steps: int = 128  # steps per env per update
+    n_epochs: int = 4
+    n_minibatches: int = 4
+    learning_rate: float = 2.5e-4
+    clip_range: float = 0.1
+    clip_range_vf: float | None = 0.1  # EvoGym 1.0 clips the value loss with the same 0.1
+    gamma: float = 0.99
+    gae_lambda: float = 0.95
+    ent_coef: float = 0.01
+    vf_coef: float = 0.5
+    max_grad_norm: float = 0.5
+    hidden: tuple[int, ...] = (64, 64)
+    normalize_obs: bool = True
+    normalize_reward: bool = True
+    clip_obs: float = 10.0
+    eval_every: int = 50  # updates between deterministic evaluation episodes
+    torch_threads: int = 1
+
+    def updates_for(self, task_max_steps: int) -> int:
+        return int(self.updates) if self.updates else int(task_max_steps)
+
+    def validate(self) -> None:
+        if self.updates is not None and self.updates < 1:
+            raise ValueError("updates must be >= 1")
+        if self.n_envs < 1 or self.n_steps < 2 or self.n_epochs < 1 or self.n_minibatches < 1:
+            raise ValueError("n_envs, n_epochs and n_minibatches must be >= 1, n_steps >= 2")
+        if (self.n_envs * self.n_steps) % self.n_minibatches:
+            raise ValueError("n_envs * n_steps must be divisible by n_minibatches")
+        if self.eval_every < 1:
+            raise ValueError("eval_every must be >= 1")
+
+
+@dataclass
+class TrainingResult:
+    fitness: float  # best deterministic evaluation return
+    actions: np.ndarray  # a*: (T, n_actuators) float32, env space, env actuator order
+    policy: bytes  # zip: SB3 model of the best checkpoint + its observation normalisation
+    env_steps: int  # training env steps
+    updates: int
+    evaluations: list[tuple[int, float]] = field(default_factory=list)  # (update, return)
+    timings: dict[str, float] = field(default_factory=dict)  # wall/cpu seconds by phase
+    eval_env_steps: int = 0
+
+
+def _normalise(obs: np.ndarray, stats, clip: float) -> np.ndarray:
+    if stats is None:
+        return obs
+    return np.clip((obs - stats["mean"]) / np.sqrt(stats["var"] + 1e-8), -clip, clip)
+
+
+def evaluate(model, task: str, body: np.ndarray, obs_stats, clip_obs: float, seed: int | None = None):
+    """One deterministic episode; returns (return, actions float32 (T, n), steps)."""
+    from ..tasks.runner import TaskBatch
+
+    tb = TaskBatch(task, [body], seeds=[seed])
+    obs = tb.reset()[:, : tb.obs_dims[0]]
+    total, acts = 0.0, []
+    for _ in range(tb.spec.max_steps):
+        action, _ = model.predict(_normalise(obs, obs_stats, clip_obs).astype(np.float32), deterministic=True)
+        env_action = np.clip(np.asarray(action, dtype=np.float64) + ACTION_OFFSET, 0.6, 1.6).astype(np.float32)
+        acts.append(env_action[0])
+        r = tb.step(env_action.astype(np.float64))
+        total += float(r.reward[0])
+        obs = r.obs[:, : tb.obs_dims[0]]
+        if r.terminated[0] or r.truncated[0]:
+            break
+    return total, np.asarray(acts, dtype=np.float32).reshape(len(acts), -1), len(acts)
+
+
+def train_body(task: str, body: np.ndarray, settings: PPOSettings = PPOSettings(), seed: int = 0,
+               progress=None) -> TrainingResult:
+    """Train a controller for ``body`` with PPO; return its fitness, a* and best policy.
+
+    ``progress(update, updates, best)`` is called after every evaluation (for live progress);
+    it may raise to cancel the training.
+    """
+    import torch
+    from stable_baselines3 import PPO
+    from stable_baselines3.common.vec_env import VecNormalize
+
+    from ..envs.vec_env import BatchedVecEnv
+    from ..tasks import get_task
+
+    settings.validate()
+    spec = get_task(task)
+    torch.set_num_threads(settings.torch_threads)
+    updates = settings.updates_for(spec.max_steps)
+    w0, c0 = time.perf_counter(), time.process_time()
+    venv = BatchedVecEnv(task, body, settings.n_envs, action_offset=ACTION_OFFSET)
+    venv.seed(seed)
+    norm = VecNormalize(venv, norm_obs=settings.normalize_obs, norm_reward=settings.normalize_reward,
+                        clip_obs=settings.clip_obs, gamma=settings.gamma)
+    model = PPO(
+        "MlpPolicy", norm, learning_rate=settings.learning_rate, n_steps=settings.n_steps,
+        batch_size=settings.n_envs * settings.n_steps // settings.n_minibatches, n_epochs=settings.n_epochs,
+        gamma=settings.gamma, gae_lambda=settings.gae_lambda, clip_range=settings.clip_range,
+        clip_range_vf=settings.clip_range_vf, ent_coef=settings.ent_coef, vf_coef=settings.vf_coef,
+        max_grad_norm=settings.max_grad_norm, seed=seed, device="cpu", verbose=0,
+        policy_kwargs=dict(net_arch=dict(pi=list(settings.hidden), vf=list(settings.hidden)),
+                           activation_fn=torch.nn.Tanh),
+    )
+    best = (-np.inf, None, None)
+    history: list[tuple[int, float]] = []
+    timings = {"train_wall_s": 0.0, "train_cpu_s": 0.0, "eval_wall_s": 0.0, "eval_cpu_s": 0.0}
+    eval_steps, done_updates = 0, 0
+    per_update = settings.n_envs * settings.n_steps
+    checkpoints = sorted(set(list(range(settings.eval_every, updates + 1, settings.eval_every)) + [updates]))
+    for target in checkpoints:
+        t0, c1 = time.perf_counter(), time.process_time()
+        model.learn(total_timesteps=(target - done_updates) * per_update, reset_num_timesteps=False)
+        done_updates = target
+        timings["train_wall_s"] += time.perf_counter() - t0
+        timings["train_cpu_s"] += time.process_time() - c1
+        t0, c1 = time.perf_counter(), time.process_time()
+        stats = {"mean": norm.obs_rms.mean.copy(), "var": norm.obs_rms.var.copy()} if settings.normalize_obs else None
+        ret, acts, steps = evaluate(model, task, body, stats, settings.clip_obs, seed=seed)
+        eval_steps += steps
+        history.append((target, ret))
+        if ret > best[0]:
+            best = (ret, acts, _policy_bytes(model, stats, settings))
+        timings["eval_wall_s"] += time.perf_counter() - t0
+        timings["eval_cpu_s"] += time.process_time() - c1
+        if progress is not None:
+            progress(target, updates, best[0])
+    timings["wall_s"] = time.perf_counter() - w0
+    timings["cpu_s"] = time.process_time() - c0
+    return TrainingResult(fitness=float(best[0]), actions=best[1], policy=best[2],
+                          env_steps=int(model.num_timesteps), updates=updates, evaluations=history,
+                          timings=timings, eval_env_steps=eval_steps)
+
+
+def _policy_bytes(model, stats, settings: PPOSettings) -> bytes:
+    """One zip: the SB3 model (``model.zip``), the observation statistics and the settings."""
+    import json
+
+    buf = io.BytesIO()
+    model.save(buf)
+    out = io.BytesIO()
+    with zipfile.ZipFile(out, "w", zipfile.ZIP_DEFLATED) as z:
+        z.writestr("model.zip", buf.getvalue())
+        if stats is not None:
+            nb = io.BytesIO()
+            np.savez(nb, mean=stats["mean"], var=stats["var"])
+            z.writestr("obs_norm.npz", nb.getvalue())
+        z.writestr("settings.json", json.dumps(asdict(settings)))
+    return out.getvalue()
+
+
+def load_policy(blob: bytes):
+    """(SB3 PPO model, observation statistics or None) from ``TrainingResult.policy``."""
+    from stable_baselines3 import PPO
+
+    with zipfile.ZipFile(io.BytesIO(blob)) as z:
+        model = PPO.load(io.BytesIO(z.read("model.zip")), device="cpu")
+        stats = None
+        if "obs_norm.npz" in z.namelist():
+            with np.load(io.BytesIO(z.read("obs_norm.npz"))) as d:
+                stats = {"mean": d["mean"], "var": d["var"]}
+    return model, stats
