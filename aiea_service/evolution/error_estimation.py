@@ -19,7 +19,7 @@ mean of f_m - F_j over the kept columns, or 0 when none is kept.
 
 from __future__ import annotations
 
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 
 import numpy as np
@@ -91,12 +91,15 @@ class ErrorBatch:
     replays: int
 
 
-def estimate_errors(task: str, designs: Sequence[EvaluatedDesign], rng: np.random.Generator,
+def estimate_errors(task: str, designs: Sequence[EvaluatedDesign],
+                    rng: np.random.Generator | Callable[[int], np.random.Generator],
                     variant: str = PAPER, rollout_fn: RolloutFn | None = None, on_short: str = "stop",
                     seed: int | None = 0) -> ErrorBatch:
     """e_m of every design in one ``rollout_fn`` call (none when ``designs`` is empty).
 
-    Perturbations are drawn design by design in the order given, columns in order.
+    Perturbations are drawn design by design in the order given, columns in order, from
+    ``rng`` or, when ``rng`` is a function, from ``rng(eval_id)`` — a stream of each design's
+    own, which makes e_m a pure function of the design (a resumed run recomputes it exactly).
     """
     check_variant(variant)
     ids = [d.eval_id for d in designs]
@@ -106,7 +109,7 @@ def estimate_errors(task: str, designs: Sequence[EvaluatedDesign], rng: np.rando
         return ErrorBatch({}, 0, 0.0, 0.0, 0)
     bodies, actions, spans = [], [], []
     for d in designs:
-        mats = error_replays(d, rng, variant)
+        mats = error_replays(d, rng(d.eval_id) if callable(rng) else rng, variant)
         spans.append((len(actions), len(actions) + len(mats)))
         bodies += [d.body] * len(mats)
         actions += mats

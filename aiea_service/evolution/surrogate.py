@@ -59,7 +59,7 @@ class GenerationScores:
 def score_generation(task: str, candidates: Sequence[object], designs: Sequence[EvaluatedDesign],
                      rng: np.random.Generator, error_cache: MutableMapping[int, ErrorEstimate] | None = None, *,
                      variant: str = PAPER, with_error: bool = True, rollout_fn: RolloutFn | None = None,
-                     on_short: str = "stop", seed: int | None = 0) -> GenerationScores:
+                     on_short: str = "stop", seed: int | None = 0, error_rng=None) -> GenerationScores:
     """Surrogate scores of all candidates of a generation against the really evaluated ``designs``.
 
     :param error_cache: e_m by eval_id; estimates computed here are added to it (pass the run's
@@ -71,9 +71,11 @@ def score_generation(task: str, candidates: Sequence[object], designs: Sequence[
     :param on_short: how a matrix shorter than the episode ends (``stop``: the paper's).
     :param seed: seed of every replay's reset-time draws (tasks that draw at reset); None = the
         rollout's default.
+    :param error_rng: optional ``eval_id -> Generator`` for the error perturbations (each
+        matched design's own stream); default: ``rng``.
 
     Random draws, in order: the fill columns of each candidate (candidate order), then the
-    perturbations of each uncached matched design (ascending eval_id).
+    perturbations of each uncached matched design (ascending eval_id; from ``error_rng`` if given).
     """
     check_variant(variant)
     bodies = [as_body(c) for c in candidates]
@@ -95,7 +97,7 @@ def score_generation(task: str, candidates: Sequence[object], designs: Sequence[
             if cached is None:
                 seen.setdefault(m.eval_id, m.design)
         todo = [seen[k] for k in sorted(seen)]
-    errors = estimate_errors(task, todo, rng, variant, rollout_fn, on_short, seed)
+    errors = estimate_errors(task, todo, error_rng or rng, variant, rollout_fn, on_short, seed)
     error_cache.update(errors.estimates)
 
     cand = replay_batch(rollout_fn, task, bodies, [h.actions for h in inherited], on_short=on_short, seed=seed)

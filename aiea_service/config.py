@@ -1,0 +1,65 @@
+"""RunConfig: the one typed description of a run (CLI flags, REST body and manifest alike).
+
+Field names match the ``aiea run`` flags (design.md contract): task, algorithm, seed,
+pop_size, max_evals, ppo_updates, ...
+"""
+
+from __future__ import annotations
+
+from typing import Literal
+
+from pydantic import BaseModel, ConfigDict, Field, field_validator, model_validator
+
+ALGORITHMS = ("aiea", "aiea-noe", "aieac", "ga", "gac")
+
+
+class RunConfig(BaseModel):
+    """A run. ``None`` means the paper's default for the task (budget, PPO updates)."""
+
+    model_config = ConfigDict(extra="forbid", frozen=True)
+
+    task: str = Field(description="EvoGym task id, e.g. Walker-v0")
+    algorithm: Literal["aiea", "aiea-noe", "aieac", "ga", "gac"] = "aiea"
+    seed: int = Field(0, ge=0, description="run seed; every evaluation derives its own")
+    pop_size: int = Field(20, ge=2, le=1000)
+    max_evals: int | None = Field(None, ge=1, description="budget of real (PPO) evaluations; default by difficulty")
+    ppo_updates: int | None = Field(None, ge=1, description="PPO updates per training; default = episode length")
+    ppo_envs: int = Field(1, ge=1, le=64, description="parallel copies of the body per training")
+    ppo_steps: int = Field(128, ge=2, description="steps per env per PPO update")
+    eval_every: int = Field(50, ge=1, description="PPO updates between deterministic evaluation episodes")
+    variant: Literal["paper", "code"] = Field("paper", description="paper, or the authors' released code")
+    run_id: str | None = None
+
+    @field_validator("task")
+    @classmethod
+    def _known_task(cls, v: str) -> str:
+        from .tasks import get_task
+
+        try:
+            get_task(v)
+        except KeyError as exc:
+            raise ValueError(str(exc)) from None
+        return v
+
+    @model_validator(mode="after")
+    def _budget_fits(self) -> RunConfig:
+        if self.budget() < self.pop_size:
+            raise ValueError(f"max_evals ({self.budget()}) must be at least pop_size ({self.pop_size}): "
+                             "the initial population is evaluated for real")
+        return self
+
+    def budget(self) -> int:
+        from .tasks import get_task
+
+        return self.max_evals if self.max_evals is not None else get_task(self.task).budget
+
+    def updates(self) -> int:
+        from .tasks import get_task
+
+        return self.ppo_updates if self.ppo_updates is not None else get_task(self.task).max_steps
+
+    def ppo_settings(self):
+        from .control.ppo import PPOSettings
+
+        return PPOSettings(updates=self.updates(), n_envs=self.ppo_envs, n_steps=self.ppo_steps,
+                           eval_every=min(self.eval_every, self.updates()))
