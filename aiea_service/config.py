@@ -10,7 +10,7 @@ from typing import Literal
 
 from pydantic import BaseModel, ConfigDict, Field, field_validator, model_validator
 
-ALGORITHMS = ("aiea", "aiea-noe", "aieac", "ga", "gac")
+ALGORITHMS = ("aiea", "aiea-noe", "aieac", "ga", "gac", "bo", "rfea")
 
 
 class RunConfig(BaseModel):
@@ -19,7 +19,7 @@ class RunConfig(BaseModel):
     model_config = ConfigDict(extra="forbid", frozen=True)
 
     task: str = Field(description="EvoGym task id, e.g. Walker-v0")
-    algorithm: Literal["aiea", "aiea-noe", "aieac", "ga", "gac"] = "aiea"
+    algorithm: Literal["aiea", "aiea-noe", "aieac", "ga", "gac", "bo", "rfea"] = "aiea"
     seed: int = Field(0, ge=0, description="run seed; every evaluation derives its own")
     pop_size: int = Field(20, ge=2, le=1000)
     max_evals: int | None = Field(None, ge=1, description="budget of real (PPO) evaluations; default by difficulty")

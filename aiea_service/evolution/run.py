@@ -19,8 +19,10 @@ from dataclasses import dataclass
 import numpy as np
 
 from .aiea import aiea_generation
+from .bo import bo_generation
 from .evaluator import Evaluator, RealRequest, eval_seed
 from .ga import ga_generation
+from .rfea import rfea_generation
 from .state import Candidate, GenerationPlan, RealDesign, SearchState, generation_rng
 
 ALGORITHMS: dict[str, tuple[Callable, dict]] = {
@@ -29,7 +31,10 @@ ALGORITHMS: dict[str, tuple[Callable, dict]] = {
     "aieac": (aiea_generation, {"use_crossover": True}),
     "ga": (ga_generation, {}),
     "gac": (ga_generation, {"use_crossover": True}),
+    "bo": (bo_generation, {}),
+    "rfea": (rfea_generation, {}),
 }
+POPULATION_ALGORITHMS = ("ga", "gac", "rfea")  # keep an explicit population (survivors + children)
 
 
 @dataclass
@@ -74,7 +79,7 @@ def rebuild_state(candidates: list[Candidate], reals: list[RealDesign], config) 
     for d in reals:
         real_by_gen.setdefault(d.generation, []).append(d)
     for g in sorted(by_gen):
-        if config.algorithm in ("ga", "gac") and g > 0:  # survivors of the previous population stay
+        if config.algorithm in POPULATION_ALGORITHMS and g > 0:  # survivors of the previous population stay
             pop = sorted((d for d in state.designs if d.eval_id in state.population), key=lambda d: (-d.fitness, d.eval_id))
             state.population = [d.eval_id for d in pop[: survivors(config.pop_size, state.n_evals, config.budget())]]
         state.local_search_used |= {c.parent_eval_id for c in by_gen[g] if c.origin == "local_search"}

@@ -20,7 +20,8 @@ class Candidate:
     body: np.ndarray
     origin: str  # init | mutation | local_search | crossover
     parent_eval_id: int | None = None
-    score: object | None = None  # surrogate.SurrogateScore
+    score: object | None = None  # surrogate.SurrogateScore (AIEA)
+    predicted: float | None = None  # model prediction (BO posterior mean, RFEA forest)
     selected: bool = False
     eval_id: int | None = None  # set when selected for a real evaluation
 

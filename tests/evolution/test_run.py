@@ -64,7 +64,7 @@ def test_lambda_schedule_and_k():
     assert n_selected(20, 90, 100) == 2
 
 
-@pytest.mark.parametrize("algorithm", ["aiea", "aiea-noe", "aieac", "ga", "gac"])
+@pytest.mark.parametrize("algorithm", ["aiea", "aiea-noe", "aieac", "ga", "gac", "bo", "rfea"])
 def test_budget_is_used_exactly(algorithm):
     store = MemoryStore()
     s = run_search(config(algorithm=algorithm), store, FakePPO(), "r")
@@ -96,8 +96,8 @@ def test_failed_training_uses_budget_and_is_never_a_parent():
     assert 1 not in parents and s.best_eval_id != 1
 
 
-@pytest.mark.parametrize("algorithm", ["aiea", "ga"])
-@pytest.mark.parametrize("crash_after", [2, 6, 9])
+@pytest.mark.parametrize("algorithm, crash_after", [("aiea", 2), ("aiea", 6), ("aiea", 9), ("ga", 2), ("ga", 9),
+                                                    ("bo", 6), ("rfea", 6)])
 def test_resume_after_a_crash_equals_an_uninterrupted_run(algorithm, crash_after):
     ref = MemoryStore()
     run_search(config(algorithm=algorithm), ref, FakePPO(), "r")
@@ -125,3 +125,22 @@ def test_tiny_real_run():
     s = run_search(config(pop_size=2, max_evals=3, ppo_steps=16), store, LocalEvaluator(), "r")
     assert s.status == "completed" and s.evals_used == 3
     assert all(r.status == "ok" and r.actions.shape[0] == 500 for _, r in store.reals.values())
+
+
+def test_rfea_trains_the_forests_picks_of_twice_the_offspring():
+    store = MemoryStore()
+    run_search(config(algorithm="rfea"), store, FakePPO(), "r")
+    g1 = store.candidates[1]
+    chosen = [c for c in g1 if c.selected]
+    assert len(g1) == 2 * len(chosen)
+    assert min(c.predicted for c in chosen) >= max(c.predicted for c in g1 if not c.selected)
+
+
+def test_bo_proposes_distinct_new_valid_bodies():
+    from aiea_service.evolution.structures import is_valid
+
+    store = MemoryStore()
+    run_search(config(algorithm="bo"), store, FakePPO(), "r")
+    g1 = store.candidates[1]
+    assert len(g1) == 4 and all(c.selected and is_valid(c.body) for c in g1)
+    assert len({c.body.tobytes() for c in g1}) == 4

@@ -1,0 +1,185 @@
+"""The run manifest (``<run>/manifest.json``): config, status, seeds, code and schema version, times.
+
+The manifest is rewritten whole (temp file + os.replace) on every change, so a reader sees
+one consistent version. Status follows a small life cycle (``TRANSITIONS``): a run that
+crashed is still ``running`` on disk, and resuming it (``running`` -> ``running``) is how a
+new writer takes it over; ``completed`` is final.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import json
+import subprocess
+from collections.abc import Mapping
+from dataclasses import dataclass, field
+from datetime import UTC, datetime
+from functools import cache
+from pathlib import Path
+from typing import Any
+
+from .atomic import write_bytes_atomic
+from .errors import ArchiveCorruptError, ArchiveError, SchemaError, StatusTransitionError
+from .names import check_name
+from .schema import SCHEMA_VERSION
+
+FORMAT = "aiea-run"
+RUN_STATUSES = ("pending", "running", "completed", "failed", "cancelled")
+TERMINAL = ("completed", "failed", "cancelled")
+TRANSITIONS: dict[str, tuple[str, ...]] = {
+    "pending": ("running", "failed", "cancelled"),
+    "running": ("running", "completed", "failed", "cancelled"),  # running -> running: resumed
+    "failed": ("running",),  # resume after a crash or an error
+    "cancelled": ("running",),  # resume a run the user stopped
+    "completed": (),
+}
+
+
+def utc_now() -> str:
+    """Current time as an ISO 8601 UTC string (the manifest's timestamp format)."""
+    return datetime.now(UTC).isoformat(timespec="microseconds")
+
+
+def to_json_object(value: Any, what: str = "config") -> dict[str, Any]:
+    """A config (mapping, pydantic model or dataclass) as a plain JSON object; refuses NaN and non-JSON."""
+    if hasattr(value, "model_dump"):  # pydantic v2
+        value = value.model_dump(mode="json")
+    elif dataclasses.is_dataclass(value) and not isinstance(value, type):
+        value = dataclasses.asdict(value)
+    if not isinstance(value, Mapping):
+        raise SchemaError(f"{what} must be a JSON object (mapping, pydantic model or dataclass), "
+                          f"got {type(value).__name__}")
+    try:
+        return json.loads(json.dumps(dict(value), allow_nan=False))
+    except (TypeError, ValueError) as e:
+        raise SchemaError(f"{what} is not JSON-serialisable: {e}") from None
+
+
+def normalise_seeds(seeds: int | Mapping[str, int] | None, config: Mapping[str, Any]) -> dict[str, int]:
+    """Seeds as ``{name: int}``: an int becomes ``{"run": seed}``; None takes ``config["seed"]``."""
+    if seeds is None:
+        seeds = config.get("seed")
+        if seeds is None:
+            return {}
+    if isinstance(seeds, int) and not isinstance(seeds, bool):
+        return {"run": seeds}
+    if isinstance(seeds, Mapping) and all(isinstance(k, str) and isinstance(v, int) and not isinstance(v, bool)
+                                          for k, v in seeds.items()):
+        return dict(seeds)
+    raise SchemaError(f"seeds must be an int or a mapping of names to ints, got {seeds!r}")
+
+
+@cache
+def code_version() -> str:
+    """``aiea-service <version>`` plus ``+g<commit>[.dirty]`` when the package sits in a git checkout."""
+    try:
+        from importlib.metadata import version
+
+        base = f"aiea-service {version('aiea-service')}"
+    except Exception:  # not installed as a distribution
+        base = "aiea-service unknown"
+    here = Path(__file__).resolve().parent
+    try:
+        sha = subprocess.run(["git", "-C", str(here), "rev-parse", "--short=12", "HEAD"], capture_output=True,
+                             text=True, timeout=5, check=True).stdout.strip()
+        dirty = subprocess.run(["git", "-C", str(here), "status", "--porcelain", "--untracked-files=no"],
+                               capture_output=True, text=True, timeout=5, check=True).stdout.strip()
+    except (OSError, subprocess.SubprocessError):
+        return base
+    return f"{base}+g{sha}" + (".dirty" if dirty else "")
+
+
+@dataclass
+class Manifest:
+    """Everything about a run except its evaluations; ``to_json`` is exactly what manifest.json holds."""
+
+    run_id: str
+    config: dict[str, Any]
+    seeds: dict[str, int]
+    code_version: str
+    status: str = "pending"
+    schema_version: int = SCHEMA_VERSION
+    created_at: str = field(default_factory=utc_now)
+    updated_at: str = ""
+    started_at: str | None = None
+    finished_at: str | None = None
+    attempts: int = 0  # times the run entered `running` (1 + number of resumes)
+    error: str | None = None
+    summary: dict[str, Any] | None = None
+    history: list[dict[str, Any]] = field(default_factory=list)
+
+    def __post_init__(self) -> None:
+        if not self.updated_at:
+            self.updated_at = self.created_at
+        if not self.history:
+            self.history = [{"status": self.status, "at": self.created_at}]
+
+    def to_json(self) -> dict[str, Any]:
+        return {"format": FORMAT, **dataclasses.asdict(self)}
+
+    @classmethod
+    def from_json(cls, data: Mapping[str, Any], source: str = "manifest") -> Manifest:
+        """Parse a manifest; refuses other formats, unknown statuses and other schema versions."""
+        if not isinstance(data, Mapping) or data.get("format") != FORMAT:
+            raise ArchiveCorruptError(f"{source} is not an aiea run manifest (format != {FORMAT!r})")
+        version = data.get("schema_version")
+        if version != SCHEMA_VERSION:
+            raise ArchiveError(f"{source} has archive schema version {version!r}; this code reads version "
+                               f"{SCHEMA_VERSION} (use the aiea-service version that wrote it)")
+        names = {f.name for f in dataclasses.fields(cls)}
+        try:
+            m = cls(**{k: v for k, v in data.items() if k in names})
+        except TypeError as e:
+            raise ArchiveCorruptError(f"{source} is missing fields: {e}") from None
+        if m.status not in RUN_STATUSES:
+            raise ArchiveCorruptError(f"{source} has unknown status {m.status!r}")
+        check_name(m.run_id, "run id")
+        return m
+
+    def transition(self, status: str, *, error: str | None = None,
+                   summary: Mapping[str, Any] | None = None) -> Manifest:
+        """A copy with the new status (history, times and attempts updated); refuses illegal moves."""
+        if status not in RUN_STATUSES:
+            raise StatusTransitionError(f"unknown run status {status!r}; use one of {'|'.join(RUN_STATUSES)}")
+        if status not in TRANSITIONS[self.status]:
+            allowed = "|".join(TRANSITIONS[self.status]) or "nothing (it is final)"
+            raise StatusTransitionError(f"run {self.run_id!r} is {self.status}: it can move to {allowed}, "
+                                        f"not {status}")
+        if status == "failed" and not error:
+            raise StatusTransitionError("a failed run needs an error message")
+        now = utc_now()
+        m = dataclasses.replace(self, status=status, updated_at=now, history=[*self.history])
+        entry: dict[str, Any] = {"status": status, "at": now}
+        if status == "running":
+            m.attempts += 1
+            m.started_at = m.started_at or now
+            m.finished_at, m.error = None, None
+        if status in TERMINAL:
+            m.finished_at = now
+            m.error = error
+            if error:
+                entry["error"] = error
+        if summary is not None:
+            m.summary = to_json_object(summary, "summary")
+        m.history.append(entry)
+        return m
+
+
+def read_manifest(path: Path) -> Manifest:
+    """Load and check a manifest file."""
+    try:
+        data = json.loads(Path(path).read_text())
+    except FileNotFoundError:
+        raise
+    except (OSError, ValueError) as e:
+        raise ArchiveCorruptError(f"cannot read {path}: {e}") from None
+    return Manifest.from_json(data, str(path))
+
+
+def write_manifest(path: Path, manifest: Manifest, tmp_dir: Path | None = None) -> None:
+    """Atomically replace the manifest file."""
+    try:
+        text = json.dumps(manifest.to_json(), indent=2, allow_nan=False)
+    except (TypeError, ValueError) as e:
+        raise SchemaError(f"manifest of run {manifest.run_id!r} is not JSON-serialisable: {e}") from None
+    write_bytes_atomic(Path(path), (text + "\n").encode(), tmp_dir)

@@ -1,0 +1,91 @@
+"""BO baseline: a Gaussian process over one-hot bodies with a Hamming-type kernel, batch
+Thompson sampling over a pool of valid candidates (issue 4; the paper's BO uses GPyOpt's EI).
+
+Each round: fit the GP to every real evaluation (hyperparameters by marginal likelihood on a
+small grid), build a pool of >= 1,000 new valid bodies (random ones and mutants of the top
+designs), draw one joint posterior sample over the pool per batch slot and take its argmax
+(distinct bodies), batch size = population size (capped by the budget).
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from .encoding import hamming_matrix, one_hot
+from .state import GenerationPlan, SearchState
+
+POOL = 1000
+LENGTHS = (2.0, 4.0, 8.0, 16.0)
+NOISE = (1e-3, 1e-2, 1e-1)
+
+
+def kernel(d: np.ndarray, length: float) -> np.ndarray:
+    return np.exp(-d / length)
+
+
+class HammingGP:
+    """Exact GP regression on standardised targets; k(x, y) = s^2 exp(-d_H(x, y) / l)."""
+
+    def fit(self, X: np.ndarray, y: np.ndarray) -> HammingGP:
+        self.X = X
+        self.mu, self.sd = float(y.mean()), float(y.std() or 1.0)
+        z = (y - self.mu) / self.sd
+        d = hamming_matrix(X, X)
+        best = None
+        for length in LENGTHS:
+            for noise in NOISE:
+                K = kernel(d, length) + noise * np.eye(len(X))
+                try:
+                    L = np.linalg.cholesky(K)
+                except np.linalg.LinAlgError:
+                    continue
+                alpha = np.linalg.solve(L.T, np.linalg.solve(L, z))
+                nll = 0.5 * z @ alpha + np.log(np.diag(L)).sum()
+                if best is None or nll < best[0]:
+                    best = (nll, length, noise, L, alpha)
+        _, self.length, self.noise, self.L, self.alpha = best
+        return self
+
+    def posterior(self, Xs: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """Mean (n,) and covariance (n, n) of the latent function at Xs, in target units."""
+        Ks = kernel(hamming_matrix(Xs, self.X), self.length)
+        mean = Ks @ self.alpha
+        v = np.linalg.solve(self.L, Ks.T)
+        cov = kernel(hamming_matrix(Xs, Xs), self.length) - v.T @ v
+        return self.mu + self.sd * mean, self.sd ** 2 * cov
+
+
+def bo_generation(state: SearchState, generation: int, rng: np.random.Generator, *, pop_size: int, max_evals: int,
+                  pool_size: int = POOL, **_) -> GenerationPlan:
+    reg = state.registry()
+    reg.start_generation()
+    ok = state.ok()
+    gp = HammingGP().fit(one_hot([d.body for d in ok]), np.array([d.fitness for d in ok]))
+    top = state.ranked()[:pop_size]
+    pool, origin, parent = [], [], []
+    while len(pool) < pool_size:  # half random, half mutants of the top designs
+        if len(pool) % 2 == 0:
+            pool.append(reg.new_random(rng))
+            origin.append("init")  # drawn like the initial population
+            parent.append(None)
+        else:
+            p = top[int(rng.integers(len(top)))]
+            pool.append(reg.new_mutant(p.body, rng))
+            origin.append("mutation")
+            parent.append(p.eval_id)
+    mean, cov = gp.posterior(one_hot(pool))
+    jitter = 1e-9 * max(float(np.abs(np.diag(cov)).max()), 1e-12)
+    L = np.linalg.cholesky(cov + jitter * np.eye(len(pool)))
+    batch = min(pop_size, max_evals - state.n_evals)
+    chosen: list[int] = []
+    while len(chosen) < batch:
+        draw = mean + L @ rng.standard_normal(len(pool))  # ALGO LOGIC: one joint posterior sample per slot
+        draw[chosen] = -np.inf
+        chosen.append(int(np.argmax(draw)))
+    out = []
+    for i in chosen:
+        c = state.new_candidate(generation, pool[i], origin[i], parent[i])
+        c.selected = True
+        c.predicted = float(mean[i])
+        out.append(c)
+    return GenerationPlan(out, {"pool": float(len(pool)), "gp_length": gp.length, "gp_noise": gp.noise})
