@@ -139,6 +139,142 @@ def cmd_bench(args) -> int:
     return 0
 
 
+class Progress:
+    """One status line on stderr: generation, real evaluations used / budget, best so far."""
+
+    def __init__(self, budget: int, enabled: bool = True):
+        self.budget, self.enabled = budget, enabled
+        self.tty = sys.stderr.isatty()
+        self.used, self.best, self.generation = 0, None, 0
+
+    def __call__(self, event: dict) -> None:
+        if event.get("event") == "evaluation":
+            self.used += 1
+            if event.get("fitness") is not None and (self.best is None or event["fitness"] > self.best):
+                self.best = event["fitness"]
+        elif event.get("event") == "generation":
+            self.used, self.generation = event["evals_used"], event["generation"]
+        if not self.enabled:
+            return
+        width = 24
+        done = int(width * min(self.used, self.budget) / max(self.budget, 1))
+        best = "-" if self.best is None else f"{self.best:.4f}"
+        line = (f"gen {self.generation:3d} [{'#' * done}{'.' * (width - done)}] {self.used}/{self.budget} real "
+                f"evals, best {best}")
+        if self.tty:
+            print("\r" + line, end="", file=sys.stderr, flush=True)
+        elif event.get("event") == "generation":
+            print(line, file=sys.stderr, flush=True)
+
+    def close(self) -> None:
+        if self.enabled and self.tty:
+            print(file=sys.stderr)
+
+
+def _config_from_args(args):
+    from pydantic import ValidationError
+
+    from .config import RunConfig
+
+    fields = dict(task=args.task, algorithm=args.algorithm, seed=args.seed, pop_size=args.pop_size,
+                  max_evals=args.max_evals, ppo_updates=args.ppo_updates, ppo_envs=args.ppo_envs,
+                  ppo_steps=args.ppo_steps, eval_every=args.eval_every, variant=args.variant, run_id=args.run_id)
+    try:
+        return RunConfig(**fields)
+    except ValidationError as exc:
+        err = exc.errors()[0]
+        where = ".".join(str(x) for x in err.get("loc", ())) or "config"
+        raise CliError(f"{where.replace('_', '-')}: {err['msg'].removeprefix('Value error, ')}") from None
+
+
+def _summary_out(summary, args) -> int:
+    out = {"run_id": summary.run_id, "status": summary.status, "evals_used": summary.evals_used,
+           "budget": summary.budget, "best_reward": summary.best_reward, "best_eval_id": summary.best_eval_id,
+           "archive": str(Path(args.archive).resolve())}
+    if args.json:
+        _print_json(out)
+    else:
+        best = "-" if out["best_reward"] is None else f"{out['best_reward']:.4f} (eval {out['best_eval_id']})"
+        print(f"run {out['run_id']}: {out['status']}, {out['evals_used']}/{out['budget']} real evaluations, "
+              f"best {best}; archive {out['archive']}")
+    return 0 if summary.status == "completed" else 1
+
+
+def _archive_errors(fn):
+    from .archive import ArchiveError
+
+    try:
+        return fn()
+    except ArchiveError as exc:
+        raise CliError(str(exc)) from None
+
+
+def cmd_run(args) -> int:
+    from .runs import start_run
+
+    config = _config_from_args(args)
+    progress = Progress(config.budget(), enabled=not args.quiet)
+    try:
+        summary = _archive_errors(lambda: start_run(config, args.archive, on_progress=progress))
+    finally:
+        progress.close()
+    return _summary_out(summary, args)
+
+
+def cmd_resume(args) -> int:
+    from .runs import resume_run
+
+    progress = Progress(0, enabled=not args.quiet)
+    try:
+        summary = _archive_errors(lambda: resume_run(args.run_id, args.archive, on_progress=progress))
+    finally:
+        progress.close()
+    return _summary_out(summary, args)
+
+
+def cmd_verify(args) -> int:
+    from .runs import verify_run
+
+    rows = _archive_errors(lambda: verify_run(args.run_id, args.archive))
+    bad = [r for r in rows if not r["ok"]]
+    if args.json:
+        _print_json({"run_id": args.run_id, "checked": len(rows), "mismatches": bad})
+    else:
+        print(f"{args.run_id}: {len(rows) - len(bad)}/{len(rows)} stored a* replay to their recorded reward")
+        for r in bad:
+            print(f"  eval {r['eval_id']}: recorded {r['recorded']:.6f}, replayed {r['replayed']:.6f}")
+    return 0 if not bad else 1
+
+
+def cmd_runs(args) -> int:
+    from .archive import list_runs
+
+    runs = _archive_errors(lambda: list_runs(args.archive))
+    rows = [{"run_id": r.run_id, "status": r.status, "rows": r.rows, "writer_live": r.writer_live,
+             "updated_at": r.updated_at, "problem": r.problem} for r in runs]
+    if args.json:
+        _print_json(rows)
+    else:
+        for r in rows:
+            live = " (writer live)" if r["writer_live"] else ""
+            print(f"{r['run_id']:48s} {r['status'] or '?':10s} {r['rows']:6d} rows{live}"
+                  + (f"  {r['problem']}" if r["problem"] else ""))
+    return 0
+
+
+def _run_flags(s) -> None:
+    s.add_argument("--algorithm", default="aiea", help="aiea | aiea-noe | aieac | ga | gac | bo | rfea")
+    s.add_argument("--seed", type=int, default=0)
+    s.add_argument("--pop-size", type=int, default=20)
+    s.add_argument("--max-evals", type=int, default=None, help="real evaluations (default: the task's paper budget)")
+    s.add_argument("--ppo-updates", type=int, default=None, help="PPO updates per training (default: episode length)")
+    s.add_argument("--ppo-envs", type=int, default=1)
+    s.add_argument("--ppo-steps", type=int, default=128)
+    s.add_argument("--eval-every", type=int, default=50)
+    s.add_argument("--variant", default="paper", help="paper | code (the authors' released code)")
+    s.add_argument("--run-id", default=None)
+
+
 def build_parser() -> argparse.ArgumentParser:
     p = argparse.ArgumentParser(prog="aiea", description="Evolve voxel soft robots fast (AIEA over EvoGym tasks).")
     sub = p.add_subparsers(dest="command", required=True)
@@ -173,6 +309,32 @@ def build_parser() -> argparse.ArgumentParser:
     s.add_argument("--seed", type=int, default=None, help="reset-time draws, as for replay")
     s.add_argument("--json", action="store_true")
     s.set_defaults(fn=cmd_render)
+
+    s = sub.add_parser("run", help="one evolutionary run into the archive (progress on stderr)")
+    s.add_argument("--task", required=True)
+    _run_flags(s)
+    s.add_argument("--archive", default="aiea-runs")
+    s.add_argument("--quiet", action="store_true")
+    s.add_argument("--json", action="store_true")
+    s.set_defaults(fn=cmd_run)
+
+    s = sub.add_parser("resume", help="resume an interrupted run from its archive folder")
+    s.add_argument("run_id")
+    s.add_argument("--archive", default="aiea-runs")
+    s.add_argument("--quiet", action="store_true")
+    s.add_argument("--json", action="store_true")
+    s.set_defaults(fn=cmd_resume)
+
+    s = sub.add_parser("verify", help="replay every stored a* of a run and check its reward")
+    s.add_argument("run_id")
+    s.add_argument("--archive", default="aiea-runs")
+    s.add_argument("--json", action="store_true")
+    s.set_defaults(fn=cmd_verify)
+
+    s = sub.add_parser("runs", help="list the runs in an archive")
+    s.add_argument("--archive", default="aiea-runs")
+    s.add_argument("--json", action="store_true")
+    s.set_defaults(fn=cmd_runs)
 
     s = sub.add_parser("demo", help="replay a demo robot with a sinusoid gait and write a picture")
     s.add_argument("--task", default="Walker-v0")

@@ -1,0 +1,166 @@
+"""Runs in the archive: start, resume and verify an evolutionary run (``aiea run`` and friends).
+
+``ArchiveStore`` adapts the Parquet archive (aiea_service/archive) to the run loop's Store:
+surrogate rows for every scored candidate, one real row (plus its policy zip) as soon as each
+training ends, and the search state rebuilt from those rows on resume.
+"""
+
+from __future__ import annotations
+
+import secrets
+import time
+from dataclasses import asdict
+from pathlib import Path
+
+import numpy as np
+
+from .archive import RunReader, RunWriter
+from .archive.schema import actions_array, body_array
+from .config import RunConfig
+from .evolution.run import RunSummary, run_search
+from .evolution.state import Candidate, RealDesign
+from .evolution.structures import body_hash
+
+
+def _ids(x) -> list[int]:
+    return [int(v) for v in np.asarray(x).ravel()]
+
+
+class ArchiveStore:
+    """The run loop's Store on top of a RunWriter."""
+
+    def __init__(self, writer: RunWriter, config: RunConfig):
+        self.writer = writer
+        self.config = config
+
+    def candidates_written(self, generation: int) -> bool:
+        return generation in self.writer.written_generations("surrogate")
+
+    def _base(self, c: Candidate) -> dict:
+        row = {"candidate_id": c.candidate_id, "generation": c.generation, "origin": c.origin,
+               "parent_eval_id": c.parent_eval_id, "body": c.body, "body_hash": body_hash(c.body),
+               "selected": bool(c.selected)}
+        s = c.score
+        if s is not None:
+            row.update(matched_eval_id=s.matched_eval_id, match_distance=s.distance,
+                       inherited_columns=_ids(s.inherited_columns), filled_columns=_ids(s.filled_columns),
+                       surrogate_reward=s.r_hat, error_estimate=s.error, score=s.score)
+        elif c.predicted is not None:
+            row.update(surrogate_reward=c.predicted, score=c.predicted)
+        return row
+
+    def write_candidates(self, generation: int, candidates: list[Candidate], costs: dict) -> None:
+        scored = [c for c in candidates if c.score is not None or c.predicted is not None]
+        if not scored:
+            return  # GA and BO train every candidate: their real rows say it all
+        share = {k: v / len(scored) for k, v in costs.items()}
+        rows = []
+        for c in scored:
+            row = self._base(c) | {"kind": "surrogate", "status": "ok"}
+            for key in ("surrogate_env_steps", "error_env_steps"):
+                if key in share:
+                    row[key] = int(round(share[key]))
+            for key in ("surrogate_cpu_s", "error_cpu_s"):
+                if key in share:
+                    row[key] = float(share[key])
+            rows.append(row)
+        self.writer.write_evaluations(rows)
+
+    def write_real(self, c: Candidate, result, seconds: dict) -> None:
+        t = result.timings or {}
+        row = self._base(c) | {
+            "kind": "real", "eval_id": result.eval_id, "status": result.status, "selected": True,
+            "real_reward": result.fitness if result.status == "ok" else None,
+            "actions": result.actions if result.status == "ok" else None,
+            "error": result.error, "ppo_timesteps": int(result.env_steps), "ppo_env_steps": int(result.env_steps),
+            "ppo_cpu_s": float(t.get("train_cpu_s", 0.0)), "record_cpu_s": float(t.get("eval_cpu_s", 0.0)),
+            "wall_s": float(t.get("wall_s", 0.0)), "worker": result.worker, "node_id": result.node_id,
+            "task_id": result.task_id,
+        }
+        if result.status == "ok" and result.policy:
+            self.writer.write_policy(result.eval_id, result.policy)  # before the row: a row implies its policy
+        self.writer.write_evaluations([row])
+
+    def load(self) -> tuple[list[Candidate], list[RealDesign]]:
+        table = self.writer.reader().table() if self.writer.written_generations("real") or \
+            self.writer.written_generations("surrogate") else None
+        if table is None or table.num_rows == 0:
+            return [], []
+        rows = table.to_pylist()
+        cands: dict[int, Candidate] = {}
+        reals = []
+        for r in sorted(rows, key=lambda r: (r["candidate_id"], r["kind"] != "surrogate")):
+            if r["kind"] == "audit":
+                continue
+            cid = r["candidate_id"]
+            if cid not in cands:
+                c = Candidate(cid, r["generation"], body_array(r["body"]), r["origin"], r["parent_eval_id"])
+                c.selected = bool(r["selected"])
+                cands[cid] = c
+            if r["kind"] == "real":
+                ok = r["status"] == "ok"
+                reals.append(RealDesign(r["eval_id"], cid, r["generation"], body_array(r["body"]), r["origin"],
+                                        r["status"], r["real_reward"] if ok else None,
+                                        actions_array(r["actions"]) if ok else None))
+        return list(cands.values()), sorted(reals, key=lambda d: d.eval_id)
+
+
+def new_run_id(config: RunConfig) -> str:
+    return f"{config.task.lower().replace('-', '')}-{config.algorithm}-s{config.seed}-{time.strftime('%Y%m%d-%H%M%S')}-" \
+           f"{secrets.token_hex(2)}"
+
+
+def start_run(config: RunConfig, root: str | Path | None = None, evaluator=None, on_progress=None,
+              should_stop=None) -> RunSummary:
+    run_id = config.run_id or new_run_id(config)
+    writer = RunWriter.create(run_id, config.model_dump(), root=root, seeds={"run": config.seed})
+    return _drive(writer, config, evaluator, on_progress, should_stop)
+
+
+def resume_run(run_id: str, root: str | Path | None = None, evaluator=None, on_progress=None,
+               should_stop=None) -> RunSummary:
+    writer = RunWriter.open(run_id, root=root)
+    config = RunConfig(**writer.manifest.config)
+    if writer.manifest.status == "completed":
+        writer.close()
+        best = RunReader(run_id, root=root).best_real()
+        reals = RunReader(run_id, root=root).real_evaluations()
+        return RunSummary(run_id, "completed", len(reals), config.budget(), -1,
+                          best["real_reward"] if best else None, best["eval_id"] if best else None)
+    return _drive(writer, config, evaluator, on_progress, should_stop)
+
+
+def _drive(writer: RunWriter, config: RunConfig, evaluator, on_progress, should_stop) -> RunSummary:
+    from .evolution.evaluator import LocalEvaluator
+
+    evaluator = evaluator or LocalEvaluator()
+    try:
+        writer.set_status("running")
+        summary = run_search(config, ArchiveStore(writer, config), evaluator, writer.run_id, on_progress,
+                             should_stop)
+        writer.set_status(summary.status, summary=asdict(summary))
+        return summary
+    except KeyboardInterrupt:
+        writer.set_status("cancelled", summary={"reason": "interrupted"})
+        raise
+    except BaseException as exc:
+        try:
+            writer.set_status("failed", error=f"{type(exc).__name__}: {exc}")
+        finally:
+            raise
+    finally:
+        writer.close()
+
+
+def verify_run(run_id: str, root: str | Path | None = None) -> list[dict]:
+    """Replay every stored a* open loop and compare with its recorded reward."""
+    from .tasks.rollout import rollout
+
+    reader = RunReader(run_id, root=root)
+    task = reader.manifest().config["task"]
+    real = reader.real_evaluations()
+    if len(real) == 0:
+        return []
+    res = rollout(task, list(real.bodies), [a.astype(np.float64) for a in real.actions])
+    return [{"eval_id": int(e), "recorded": float(f), "replayed": float(r), "ok": bool(r == f)}
+            for e, f, r in zip(real.eval_ids, real.rewards, res.returns)]
