@@ -54,3 +54,92 @@ def bench_sim(task: str = "Walker-v0", batch: int = 64, steps: int = 200, seed: 
         "cpu_count": os.cpu_count(),
         "dtype": "float64",
     }
+
+
+class _Timer:
+    """Accumulates the wall seconds of the calls it wraps (about a microsecond per call)."""
+
+    def __init__(self):
+        self.s = 0.0
+        self.calls = 0
+
+    def wrap(self, fn):
+        def timed(*args, **kwargs):
+            t0 = time.perf_counter()
+            try:
+                return fn(*args, **kwargs)
+            finally:
+                self.s += time.perf_counter() - t0
+                self.calls += 1
+
+        return timed
+
+
+def bench_ppo(task: str = "Walker-v0", envs: int = 1, updates: int = 20, fast: bool = True, seed: int = 0,
+              body=None, warmup_updates: int = 1) -> dict:
+    """Env-steps/s of PPO training including learning (collection + SB3's ``train()``).
+
+    One training as ``train_body`` builds it (``PPOSettings`` defaults, ``n_envs=envs``;
+    ``fast=False``: SB3's stock PPO, ``fast_collect`` and ``fused_adam`` off), on
+    ``demo_body()`` unless ``body`` is given. ``warmup_updates`` updates run first, untimed
+    (kernel load, first-call caches); then ``updates`` updates are timed, without the periodic
+    evaluation episodes. Where the time goes (wall seconds, timers around the calls): collection
+    = simulator (``BatchSimulator.step``) + policy (the torch policy call, or the numpy policy
+    and its weight copy) + other (TaskBatch, VecEnv, VecNormalize, buffer, Python), and
+    training (``PPO.train()``).
+    """
+    import torch
+
+    from .control.fast_ppo import NumpyPolicy
+    from .control.ppo import PPOSettings, build_model
+    from .demo import demo_body
+
+    if envs < 1 or updates < 1 or warmup_updates < 0:
+        raise ValueError("envs and updates must be >= 1, warmup_updates >= 0")
+    settings = PPOSettings(n_envs=envs, fast_collect=fast, fused_adam=fast)
+    body = demo_body() if body is None else body
+    model, norm = build_model(task, body, settings, seed)
+    per_update = envs * settings.n_steps
+    if warmup_updates:
+        model.learn(warmup_updates * per_update)
+    sim, collect, policy, train = _Timer(), _Timer(), _Timer(), _Timer()
+    simulator = norm.venv.batch.sim
+    simulator.step = sim.wrap(simulator.step)
+    model.collect_rollouts = collect.wrap(model.collect_rollouts)
+    model.train = train.wrap(model.train)
+    saved = {k: NumpyPolicy.__dict__[k] for k in ("sample", "value", "from_sb3")}
+    if fast:
+        NumpyPolicy.sample = policy.wrap(saved["sample"])
+        NumpyPolicy.value = policy.wrap(saved["value"])
+        NumpyPolicy.from_sb3 = classmethod(policy.wrap(saved["from_sb3"].__func__))
+    else:
+        model.policy.forward = policy.wrap(model.policy.forward)
+        model.policy.predict_values = policy.wrap(model.policy.predict_values)
+    try:
+        w0, c0 = time.perf_counter(), time.process_time()
+        model.learn(updates * per_update, reset_num_timesteps=not warmup_updates)
+        wall, cpu = time.perf_counter() - w0, time.process_time() - c0
+    finally:
+        for k, v in saved.items():
+            setattr(NumpyPolicy, k, v)
+    steps = updates * per_update
+    other = collect.s - sim.s - policy.s
+    split = {"simulator": sim.s, "policy": policy.s, "other": other, "training": train.s}
+    return {
+        "task": task,
+        "path": "fast" if fast else "stock",
+        "envs": envs,
+        "updates": updates,
+        "env_steps": steps,
+        "env_steps_per_s": steps / wall,
+        "env_steps_per_cpu_s": steps / cpu,
+        "wall_s": wall,
+        "cpu_s": cpu,
+        "collect_s": collect.s,
+        "split_s": split,
+        "split_ms_per_env_step": {k: 1e3 * v / steps for k, v in split.items()},
+        "train_ms_per_update": 1e3 * train.s / updates,
+        "torch_threads": torch.get_num_threads(),
+        "loadavg": list(os.getloadavg()),
+        "cpu_count": os.cpu_count(),
+    }

@@ -120,11 +120,13 @@ def cmd_demo(args) -> int:
 
 
 def cmd_bench(args) -> int:
-    if args.what != "sim":
-        raise CliError(f"unknown benchmark {args.what!r} (available: sim)")
+    if args.what not in ("sim", "ppo"):
+        raise CliError(f"unknown benchmark {args.what!r} (available: sim, ppo)")
     from .tasks import get_task
 
     _task(args.task, get_task)
+    if args.what == "ppo":
+        return _bench_ppo(args)
     if args.batch < 1 or args.steps < 1:
         raise CliError("--batch and --steps must be positive")
     from .bench import bench_sim
@@ -171,6 +173,15 @@ class Progress:
             print(file=sys.stderr)
 
 
+def _int_list(text: str | None) -> tuple[int, ...]:
+    if not text:
+        return ()
+    try:
+        return tuple(int(x) for x in text.split(",") if x.strip())
+    except ValueError:
+        raise CliError(f"--audit takes comma-separated generation numbers, got {text!r}") from None
+
+
 def _config_from_args(args):
     from pydantic import ValidationError
 
@@ -178,7 +189,8 @@ def _config_from_args(args):
 
     fields = dict(task=args.task, algorithm=args.algorithm, seed=args.seed, pop_size=args.pop_size,
                   max_evals=args.max_evals, ppo_updates=args.ppo_updates, ppo_envs=args.ppo_envs,
-                  ppo_steps=args.ppo_steps, eval_every=args.eval_every, variant=args.variant, run_id=args.run_id)
+                  ppo_steps=args.ppo_steps, eval_every=args.eval_every, variant=args.variant, run_id=args.run_id,
+                  audit=_int_list(args.audit))
     try:
         return RunConfig(**fields)
     except ValidationError as exc:
@@ -246,6 +258,23 @@ def cmd_verify(args) -> int:
     return 0 if not bad else 1
 
 
+def cmd_accuracy(args) -> int:
+    from .archive import RunReader
+    from .evolution.accuracy import accuracy_from_rows
+
+    rows = _archive_errors(lambda: RunReader(args.run_id, root=args.archive).table().to_pylist())
+    acc = accuracy_from_rows(rows)
+    if args.json:
+        _print_json([a.__dict__ for a in acc])
+    elif not acc:
+        print(f"{args.run_id}: no audited generations (start a run with --audit 2,5 ...)")
+    else:
+        for a in acc:
+            print(f"generation {a.generation}: Kendall tau {a.tau:+.3f} over {a.candidates} candidates; "
+                  f"survivors' true ranks {a.survivor_true_ranks}")
+    return 0
+
+
 def cmd_runs(args) -> int:
     from .archive import list_runs
 
@@ -273,6 +302,26 @@ def _run_flags(s) -> None:
     s.add_argument("--eval-every", type=int, default=50)
     s.add_argument("--variant", default="paper", help="paper | code (the authors' released code)")
     s.add_argument("--run-id", default=None)
+    s.add_argument("--audit", default=None, help="e.g. 2,5: also train every candidate of these generations, "
+                                                 "off budget, to measure the surrogate")
+
+
+def _bench_ppo(args) -> int:
+    if args.envs < 1 or args.updates < 1:
+        raise CliError("--envs and --updates must be positive")
+    from .bench import bench_ppo
+
+    out = bench_ppo(args.task, envs=args.envs, updates=args.updates, fast=not args.stock, seed=args.seed)
+    if args.json:
+        _print_json(out)
+    else:
+        ms = out["split_ms_per_env_step"]
+        print(f"{out['task']} PPO ({out['path']}), {out['envs']} env(s), {out['updates']} updates: "
+              f"{out['env_steps_per_s']:.0f} env-steps/s including learning (wall {out['wall_s']:.2f} s, "
+              f"cpu {out['cpu_s']:.2f} s, load {out['loadavg'][0]:.2f})")
+        print(f"  ms per env step: simulator {ms['simulator']:.3f}, policy {ms['policy']:.3f}, "
+              f"other {ms['other']:.3f}, training {ms['training']:.3f} ({out['train_ms_per_update']:.1f} ms/update)")
+    return 0
 
 
 def build_parser() -> argparse.ArgumentParser:
@@ -331,6 +380,12 @@ def build_parser() -> argparse.ArgumentParser:
     s.add_argument("--json", action="store_true")
     s.set_defaults(fn=cmd_verify)
 
+    s = sub.add_parser("accuracy", help="surrogate accuracy (Kendall tau, survivors' ranks) of audited generations")
+    s.add_argument("run_id")
+    s.add_argument("--archive", default="aiea-runs")
+    s.add_argument("--json", action="store_true")
+    s.set_defaults(fn=cmd_accuracy)
+
     s = sub.add_parser("runs", help="list the runs in an archive")
     s.add_argument("--archive", default="aiea-runs")
     s.add_argument("--json", action="store_true")
@@ -344,11 +399,14 @@ def build_parser() -> argparse.ArgumentParser:
     s.add_argument("--json", action="store_true")
     s.set_defaults(fn=cmd_demo)
 
-    s = sub.add_parser("bench", help="throughput benchmarks")
-    s.add_argument("what", choices=["sim"])
+    s = sub.add_parser("bench", help="throughput benchmarks (sim: the batched simulator; ppo: PPO training)")
+    s.add_argument("what", choices=["sim", "ppo"])
     s.add_argument("--task", default="Walker-v0")
-    s.add_argument("--batch", type=int, default=64)
-    s.add_argument("--steps", type=int, default=200)
+    s.add_argument("--batch", type=int, default=64, help="sim: instances stepped together")
+    s.add_argument("--steps", type=int, default=200, help="sim: env steps")
+    s.add_argument("--envs", type=int, default=1, help="ppo: envs per training")
+    s.add_argument("--updates", type=int, default=20, help="ppo: timed PPO updates (after one untimed)")
+    s.add_argument("--stock", action="store_true", help="ppo: SB3's stock path (fast_collect and fused_adam off)")
     s.add_argument("--seed", type=int, default=0)
     s.add_argument("--threads", type=int, default=None)
     s.add_argument("--arch", default="cpu", choices=["cpu", "cuda", "auto"])

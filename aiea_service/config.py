@@ -28,6 +28,7 @@ class RunConfig(BaseModel):
     ppo_steps: int = Field(128, ge=2, description="steps per env per PPO update")
     eval_every: int = Field(50, ge=1, description="PPO updates between deterministic evaluation episodes")
     variant: Literal["paper", "code"] = Field("paper", description="paper, or the authors' released code")
+    audit: tuple[int, ...] = Field((), description="generations whose every candidate is also trained, off budget")
     run_id: str | None = None
 
     @field_validator("task")
@@ -40,6 +41,13 @@ class RunConfig(BaseModel):
         except KeyError as exc:
             raise ValueError(str(exc)) from None
         return v
+
+    @field_validator("audit")
+    @classmethod
+    def _audit_generations(cls, v: tuple[int, ...]) -> tuple[int, ...]:
+        if any(g < 1 for g in v):
+            raise ValueError("audit generations start at 1 (generation 0 is the random initial population)")
+        return tuple(sorted(set(v)))
 
     @model_validator(mode="after")
     def _budget_fits(self) -> RunConfig:

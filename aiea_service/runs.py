@@ -17,7 +17,7 @@ import numpy as np
 from .archive import RunReader, RunWriter
 from .archive.schema import actions_array, body_array
 from .config import RunConfig
-from .evolution.run import RunSummary, run_search
+from .evolution.run import AUDIT_IDS, RunSummary, run_search
 from .evolution.state import Candidate, RealDesign
 from .evolution.structures import body_hash
 
@@ -67,8 +67,14 @@ class ArchiveStore:
         self.writer.write_evaluations(rows)
 
     def write_real(self, c: Candidate, result, seconds: dict) -> None:
+        row = self._real_row(c, result)
+        if result.status == "ok" and result.policy:
+            self.writer.write_policy(result.eval_id, result.policy)  # before the row: a row implies its policy
+        self.writer.write_evaluations([row])
+
+    def _real_row(self, c: Candidate, result) -> dict:
         t = result.timings or {}
-        row = self._base(c) | {
+        return self._base(c) | {
             "kind": "real", "eval_id": result.eval_id, "status": result.status, "selected": True,
             "real_reward": result.fitness if result.status == "ok" else None,
             "actions": result.actions if result.status == "ok" else None,
@@ -77,9 +83,13 @@ class ArchiveStore:
             "wall_s": float(t.get("wall_s", 0.0)), "worker": result.worker, "node_id": result.node_id,
             "task_id": result.task_id,
         }
-        if result.status == "ok" and result.policy:
-            self.writer.write_policy(result.eval_id, result.policy)  # before the row: a row implies its policy
+
+    def write_audit(self, c: Candidate, result) -> None:
+        row = self._real_row(c, result) | {"kind": "audit", "selected": bool(c.selected)}
         self.writer.write_evaluations([row])
+
+    def audited(self) -> set[int]:
+        return {i for i in self.writer.done_eval_ids if i >= AUDIT_IDS}
 
     def load(self) -> tuple[list[Candidate], list[RealDesign]]:
         table = self.writer.reader().table() if self.writer.written_generations("real") or \

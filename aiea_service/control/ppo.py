@@ -12,6 +12,12 @@ is that episode's action matrix.
 
 Evaluation episodes apply float32-rounded actions, and a* is stored in float32: replaying a*
 open loop therefore reproduces the recorded fitness exactly (the simulator is deterministic).
+
+Speed (``PPOSettings.fast_collect``, ``fused_adam``, both on by default): rollouts are
+collected by :class:`~aiea_service.control.fast_ppo.FastPPO` (the policy run in numpy, noise
+from a seeded numpy generator, a leaner VecNormalize) and Adam uses torch's fused CPU kernel;
+the gradient updates stay SB3's own ``PPO.train()``. With both off this is SB3's stock PPO.
+Either way a fixed seed gives a fixed training (benchmarks/bench_ppo.py measures both).
 """
 
 from __future__ import annotations
@@ -49,6 +55,8 @@ class PPOSettings:
     clip_obs: float = 10.0
     eval_every: int = 50  # updates between deterministic evaluation episodes
     torch_threads: int = 1
+    fast_collect: bool = True  # numpy-policy rollout collection (FastPPO) + LeanVecNormalize; False: SB3's own
+    fused_adam: bool = True  # torch's fused CPU Adam (same update rule, one kernel); False: torch's default Adam
 
     def updates_for(self, task_max_steps: int) -> int:
         return int(self.updates) if self.updates else int(task_max_steps)
@@ -82,6 +90,30 @@ def _normalise(obs: np.ndarray, stats, clip: float) -> np.ndarray:
     return np.clip((obs - stats["mean"]) / np.sqrt(stats["var"] + 1e-8), -clip, clip)
 
 
+def _deterministic_actor(model):
+    """``obs (1, d) float32 -> action (1, n)``, the same numbers as ``model.predict(obs,
+    deterministic=True)``: for a diagonal-Gaussian actor-critic the same torch modules on the
+    same tensor, without building the action distribution (whose mean is the action)."""
+    import torch
+    from stable_baselines3.common.policies import BasePolicy
+
+    from .fast_ppo import NumpyPolicy
+
+    policy = model.policy
+    if not NumpyPolicy.supports(policy):
+        return lambda obs: model.predict(obs, deterministic=True)[0]
+    low, high = policy.action_space.low, policy.action_space.high
+    policy.set_training_mode(False)  # as predict() does (MlpPolicy has no dropout or batch norm)
+
+    def act(obs: np.ndarray) -> np.ndarray:
+        with torch.no_grad():
+            features = BasePolicy.extract_features(policy, torch.as_tensor(obs), policy.pi_features_extractor)
+            mean = policy.action_net(policy.mlp_extractor.forward_actor(features))
+        return np.clip(mean.numpy().reshape(-1, *policy.action_space.shape), low, high)
+
+    return act
+
+
 def evaluate(model, task: str, body: np.ndarray, obs_stats, clip_obs: float, seed: int | None = None):
     """One deterministic episode; returns (return, actions float32 (T, n), steps)."""
     from ..tasks.runner import TaskBatch
@@ -89,8 +121,9 @@ def evaluate(model, task: str, body: np.ndarray, obs_stats, clip_obs: float, see
     tb = TaskBatch(task, [body], seeds=[seed])
     obs = tb.reset()[:, : tb.obs_dims[0]]
     total, acts = 0.0, []
+    actor = _deterministic_actor(model)
     for _ in range(tb.spec.max_steps):
-        action, _ = model.predict(_normalise(obs, obs_stats, clip_obs).astype(np.float32), deterministic=True)
+        action = actor(_normalise(obs, obs_stats, clip_obs).astype(np.float32))
         env_action = np.clip(np.asarray(action, dtype=np.float64) + ACTION_OFFSET, 0.6, 1.6).astype(np.float32)
         acts.append(env_action[0])
         r = tb.step(env_action.astype(np.float64))
@@ -108,31 +141,13 @@ def train_body(task: str, body: np.ndarray, settings: PPOSettings = PPOSettings(
     ``progress(update, updates, best)`` is called after every evaluation (for live progress);
     it may raise to cancel the training.
     """
-    import torch
-    from stable_baselines3 import PPO
-    from stable_baselines3.common.vec_env import VecNormalize
-
-    from ..envs.vec_env import BatchedVecEnv
     from ..tasks import get_task
 
     settings.validate()
     spec = get_task(task)
-    torch.set_num_threads(settings.torch_threads)
     updates = settings.updates_for(spec.max_steps)
     w0, c0 = time.perf_counter(), time.process_time()
-    venv = BatchedVecEnv(task, body, settings.n_envs, action_offset=ACTION_OFFSET)
-    venv.seed(seed)
-    norm = VecNormalize(venv, norm_obs=settings.normalize_obs, norm_reward=settings.normalize_reward,
-                        clip_obs=settings.clip_obs, gamma=settings.gamma)
-    model = PPO(
-        "MlpPolicy", norm, learning_rate=settings.learning_rate, n_steps=settings.n_steps,
-        batch_size=settings.n_envs * settings.n_steps // settings.n_minibatches, n_epochs=settings.n_epochs,
-        gamma=settings.gamma, gae_lambda=settings.gae_lambda, clip_range=settings.clip_range,
-        clip_range_vf=settings.clip_range_vf, ent_coef=settings.ent_coef, vf_coef=settings.vf_coef,
-        max_grad_norm=settings.max_grad_norm, seed=seed, device="cpu", verbose=0,
-        policy_kwargs=dict(net_arch=dict(pi=list(settings.hidden), vf=list(settings.hidden)),
-                           activation_fn=torch.nn.Tanh),
-    )
+    model, norm = build_model(task, body, settings, seed)
     best = (-np.inf, None, None)
     history: list[tuple[int, float]] = []
     timings = {"train_wall_s": 0.0, "train_cpu_s": 0.0, "eval_wall_s": 0.0, "eval_cpu_s": 0.0}
@@ -161,6 +176,38 @@ def train_body(task: str, body: np.ndarray, settings: PPOSettings = PPOSettings(
     return TrainingResult(fitness=float(best[0]), actions=best[1], policy=best[2],
                           env_steps=int(model.num_timesteps), updates=updates, evaluations=history,
                           timings=timings, eval_env_steps=eval_steps)
+
+
+def build_model(task: str, body: np.ndarray, settings: PPOSettings = PPOSettings(), seed: int = 0):
+    """(SB3 PPO model, its VecNormalize) for one training, as ``train_body`` uses them.
+
+    Sets torch's thread count to ``settings.torch_threads`` (process-wide, as torch has it).
+    """
+    import torch
+    from stable_baselines3 import PPO
+    from stable_baselines3.common.vec_env import VecNormalize
+
+    from ..envs.vec_env import BatchedVecEnv
+    from .fast_ppo import FastPPO, LeanVecNormalize
+
+    settings.validate()
+    torch.set_num_threads(settings.torch_threads)
+    venv = BatchedVecEnv(task, body, settings.n_envs, action_offset=ACTION_OFFSET)
+    venv.seed(seed)
+    norm_cls, algo = (LeanVecNormalize, FastPPO) if settings.fast_collect else (VecNormalize, PPO)
+    norm = norm_cls(venv, norm_obs=settings.normalize_obs, norm_reward=settings.normalize_reward,
+                    clip_obs=settings.clip_obs, gamma=settings.gamma)
+    policy_kwargs = dict(net_arch=dict(pi=list(settings.hidden), vf=list(settings.hidden)), activation_fn=torch.nn.Tanh)
+    if settings.fused_adam:
+        policy_kwargs["optimizer_kwargs"] = dict(fused=True)
+    model = algo(
+        "MlpPolicy", norm, learning_rate=settings.learning_rate, n_steps=settings.n_steps,
+        batch_size=settings.n_envs * settings.n_steps // settings.n_minibatches, n_epochs=settings.n_epochs,
+        gamma=settings.gamma, gae_lambda=settings.gae_lambda, clip_range=settings.clip_range,
+        clip_range_vf=settings.clip_range_vf, ent_coef=settings.ent_coef, vf_coef=settings.vf_coef,
+        max_grad_norm=settings.max_grad_norm, seed=seed, device="cpu", verbose=0, policy_kwargs=policy_kwargs,
+    )
+    return model, norm
 
 
 def _policy_bytes(model, stats, settings: PPOSettings) -> bytes:

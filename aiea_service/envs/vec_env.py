@@ -120,19 +120,22 @@ class BatchedVecEnv(VecEnv):
         obs = np.array(res.obs[:, :d], dtype=np.float64)
         rewards = res.reward.astype(np.float32)
         dones = res.terminated | res.truncated
-        infos: list[dict[str, Any]] = [{"unstable": bool(res.unstable[i]), "failed": bool(res.failed[i])}
-                                       for i in range(n)]
-        now = time.time()
+        # Python scalars in one call per array (this runs once per env step of every training)
+        time_limit = (res.truncated & ~res.terminated).tolist()
+        step_rewards, ended = res.reward.tolist(), dones.tolist()
+        infos: list[dict[str, Any]] = [{"unstable": u, "failed": f}
+                                       for u, f in zip(res.unstable.tolist(), res.failed.tolist())]
+        now = time.time() if any(ended) else 0.0
         for i in range(n):
-            self._rewards[i].append(float(res.reward[i]))
-            if dones[i]:
+            self._rewards[i].append(step_rewards[i])
+            if ended[i]:
                 ep_rew, ep_len = sum(self._rewards[i]), len(self._rewards[i])
                 self._episode_returns[i].append(ep_rew)
                 self._episode_lengths[i].append(ep_len)
                 self._episode_times[i].append(now - self._t_start)
                 if self.monitor:
                     infos[i]["episode"] = {"r": round(ep_rew, 6), "l": ep_len, "t": round(now - self._t_start, 6)}
-            infos[i]["TimeLimit.truncated"] = bool(res.truncated[i] and not res.terminated[i])
+            infos[i]["TimeLimit.truncated"] = time_limit[i]
         self._total_steps += 1
         if dones.any():
             for i in np.flatnonzero(dones):

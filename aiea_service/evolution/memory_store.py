@@ -10,6 +10,13 @@ class MemoryStore:
         self.candidates: dict[int, list[Candidate]] = {}
         self.reals: dict[int, tuple[Candidate, object]] = {}
         self.costs: dict[int, dict] = {}
+        self.audits: dict[int, tuple[Candidate, object]] = {}
+
+    def write_audit(self, candidate: Candidate, result) -> None:
+        self.audits[result.eval_id] = (candidate, result)
+
+    def audited(self) -> set[int]:
+        return set(self.audits)
 
     def candidates_written(self, generation: int) -> bool:
         return generation in self.candidates

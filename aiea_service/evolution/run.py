@@ -55,6 +55,8 @@ class Store:
     def write_candidates(self, generation: int, candidates: list[Candidate], costs: dict) -> None: ...
     def write_real(self, candidate: Candidate, result, seconds: dict) -> None: ...
     def load(self) -> tuple[list[Candidate], list[RealDesign]]: ...
+    def write_audit(self, candidate: Candidate, result) -> None: ...
+    def audited(self) -> set[int]: ...
 
 
 def initial_population(state: SearchState, n: int, rng: np.random.Generator) -> GenerationPlan:
@@ -133,6 +135,8 @@ def run_search(config, store: Store, evaluator: Evaluator, run_id: str,
                              "status": result.status, "fitness": result.fitness})
 
         results = {r.eval_id: r for r in evaluator.evaluate(requests, progress=keep)}
+        if generation in getattr(config, "audit", ()) and generation > 0:
+            audit_generation(config, store, evaluator, plan.candidates, settings, generation)
         new = []
         for c in selected:
             if c.eval_id in stored:
@@ -152,6 +156,20 @@ def run_search(config, store: Store, evaluator: Evaluator, run_id: str,
         if should_stop is not None and should_stop() and state.n_evals < budget:
             return RunSummary(run_id, "cancelled", state.n_evals, budget, generation, *_best(state))
     return RunSummary(run_id, "completed", state.n_evals, budget, generation, *_best(state))
+
+
+AUDIT_IDS = 1_000_000_000  # audit evaluations: eval_id = AUDIT_IDS + candidate_id, off the budget's ids
+
+
+def audit_generation(config, store: Store, evaluator: Evaluator, candidates: list[Candidate], settings,
+                     generation: int) -> None:
+    """Train every candidate of the generation off budget (rows kind ``audit``, never parents),
+    so the surrogate's ranking can be judged against the truth (Kendall tau, survivors' rank)."""
+    done = store.audited() if hasattr(store, "audited") else set()
+    by_id = {AUDIT_IDS + c.candidate_id: c for c in candidates}
+    reqs = [RealRequest(i, config.task, c.body, eval_seed(config.seed, i), settings)
+            for i, c in by_id.items() if i not in done]
+    evaluator.evaluate(reqs, progress=lambda r: store.write_audit(by_id[r.eval_id], r))
 
 
 def _best(state: SearchState) -> tuple[float | None, int | None]:

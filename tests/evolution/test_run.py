@@ -144,3 +144,16 @@ def test_bo_proposes_distinct_new_valid_bodies():
     g1 = store.candidates[1]
     assert len(g1) == 4 and all(c.selected and is_valid(c.body) for c in g1)
     assert len({c.body.tobytes() for c in g1}) == 4
+
+
+def test_audit_trains_every_candidate_off_budget_and_never_as_parent():
+    from aiea_service.evolution.accuracy import kendall_tau
+    from aiea_service.evolution.run import AUDIT_IDS
+
+    store = MemoryStore()
+    s = run_search(config(audit=(1,)), store, FakePPO(), "r")
+    assert s.evals_used == 11 and len(store.reals) == 11  # the budget is untouched
+    assert sorted(store.audits) == sorted(AUDIT_IDS + c.candidate_id for c in store.candidates[1])
+    parents = {c.parent_eval_id for g, cs in store.candidates.items() if g > 1 for c in cs}
+    assert not parents & set(store.audits)
+    assert kendall_tau([1, 2, 3], [10, 20, 30]) == 1.0 and kendall_tau([1, 2, 3], [3, 2, 1]) == -1.0
