@@ -275,6 +275,20 @@ def cmd_accuracy(args) -> int:
     return 0
 
 
+def cmd_report(args) -> int:
+    from .runs import run_report
+
+    rep = _archive_errors(lambda: run_report(args.run_id, args.archive))
+    if args.json:
+        _print_json(rep)
+    else:
+        print(f"{rep['run_id']}: {rep['status']}, {rep['real_evaluations']} real evaluations, best {rep['best_reward']}")
+        print("  best after N evaluations: " + ", ".join(f"{k}: {v:.4f}" for k, v in rep["best_after"].items()))
+        print("  CPU seconds by phase: " + ", ".join(f"{k[:-6]} {v:.1f}" for k, v in rep["cpu_s_by_phase"].items()))
+        print("  env steps by phase: " + ", ".join(f"{k[:-10]} {v}" for k, v in rep["env_steps_by_phase"].items()))
+    return 0
+
+
 def cmd_runs(args) -> int:
     from .archive import list_runs
 
@@ -385,6 +399,12 @@ def build_parser() -> argparse.ArgumentParser:
     s.add_argument("--archive", default="aiea-runs")
     s.add_argument("--json", action="store_true")
     s.set_defaults(fn=cmd_accuracy)
+
+    s = sub.add_parser("report", help="a run's best-so-far and its CPU time by phase")
+    s.add_argument("run_id")
+    s.add_argument("--archive", default="aiea-runs")
+    s.add_argument("--json", action="store_true")
+    s.set_defaults(fn=cmd_report)
 
     s = sub.add_parser("runs", help="list the runs in an archive")
     s.add_argument("--archive", default="aiea-runs")

@@ -174,3 +174,25 @@ def verify_run(run_id: str, root: str | Path | None = None) -> list[dict]:
     res = rollout(task, list(real.bodies), [a.astype(np.float64) for a in real.actions])
     return [{"eval_id": int(e), "recorded": float(f), "replayed": float(r), "ok": bool(r == f)}
             for e, f, r in zip(real.eval_ids, real.rewards, res.returns)]
+
+
+def run_report(run_id: str, root: str | Path | None = None, checkpoints=(10, 20, 30)) -> dict:
+    """Where a run's time went (CPU seconds by phase) and the best reward after N real evaluations."""
+    reader = RunReader(run_id, root=root)
+    rows = reader.table().to_pylist()
+    real = sorted((r for r in rows if r["kind"] == "real"), key=lambda r: r["eval_id"])
+    phases = {k: float(sum((r.get(k) or 0.0) for r in rows)) for k in
+              ("ppo_cpu_s", "record_cpu_s", "surrogate_cpu_s", "error_cpu_s")}
+    steps = {k: int(sum((r.get(k) or 0) for r in rows)) for k in
+             ("ppo_env_steps", "surrogate_env_steps", "error_env_steps")}
+    best, curve = None, {}
+    for i, r in enumerate(real, 1):
+        if r["status"] == "ok" and (best is None or r["real_reward"] > best):
+            best = r["real_reward"]
+        if i in checkpoints:
+            curve[i] = best
+    m = reader.manifest()
+    history = m.history if hasattr(m, "history") else []
+    return {"run_id": run_id, "status": m.status, "real_evaluations": len(real), "best_reward": best,
+            "best_after": curve, "cpu_s_by_phase": phases, "env_steps_by_phase": steps,
+            "training_wall_s": float(sum(r.get("wall_s") or 0.0 for r in real)), "history": history}
