@@ -207,6 +207,9 @@ def build_model(task: str, body: np.ndarray, settings: PPOSettings = PPOSettings
         clip_range_vf=settings.clip_range_vf, ent_coef=settings.ent_coef, vf_coef=settings.vf_coef,
         max_grad_norm=settings.max_grad_norm, seed=seed, device="cpu", verbose=0, policy_kwargs=policy_kwargs,
     )
+    from stable_baselines3.common.logger import Logger
+
+    model.set_logger(Logger(folder=None, output_formats=[]))  # SB3 would otherwise make a /tmp/SB3-* folder per run
     return model, norm
 
 
