@@ -15,7 +15,10 @@ script records, for every task id that evogym registers with gymnasium (entry po
 5x5 bodies x three open-loop action kinds, each as one exact episode plus a small chaos
 envelope (the same episode replayed with +-1e-6 action noise).
 
-The run is resumable: a case whose fixture file already exists is skipped, and
+Each task is recorded in its own child process (EvoGym's C++ simulator was seen to segfault in
+``gymnasium.make`` after many environments had been built in one process; a crashed child is
+retried, ``--retries``). The run is resumable: a case whose fixture file already exists is
+skipped, and
 ``index.json`` / ``envelope.json`` are rebuilt from all fixture files at the end
 (``--index-only`` does only that). Progress goes to stderr; EvoGym's own prints (version
 banner from C++, "SIMULATION UNSTABLE... TERMINATING" from Python) are kept off stdout.
@@ -82,6 +85,7 @@ import importlib.metadata
 import json
 import os
 import random
+import subprocess
 import sys
 import time
 import warnings
@@ -248,8 +252,7 @@ def reset_draws(task: str, env: gym.Env) -> dict[str, np.ndarray]:
             "peg1_pos": np.array(objs["peg1"].get_pos(), dtype=np.int64),
             "peg2_pos": np.array(objs["peg2"].get_pos(), dtype=np.int64),
         }
-        expect = {"package_pos": (21 + ox, 41 + oy), "peg1_pos": (17 + ox, 39 + oy),
-                  "peg2_pos": (19 + ox, 25 + oy)}
+        expect = {"package_pos": (21 + ox, 41 + oy), "peg1_pos": (17 + ox, 39 + oy), "peg2_pos": (19 + ox, 25 + oy)}
         for key, val in expect.items():
             if tuple(out[key]) != val:
                 log(f"  WARNING {task}: {key} {tuple(out[key])} != expected {val}")
@@ -418,9 +421,15 @@ def record_case(
         c, A, P, phi = (float(x) for x in cands[best])
         actions = gait_actions(T, n, c, A, P, phi)
         data.update(
-            c=np.float64(c), A=np.float64(A), P=np.float64(P), phi=np.float64(phi),
-            gait_seed=np.int64(gseed), gait_candidates=cands, gait_scores=scores,
-            gait_score_steps=np.int64(score_steps), gait_best_index=np.int64(best),
+            c=np.float64(c),
+            A=np.float64(A),
+            P=np.float64(P),
+            phi=np.float64(phi),
+            gait_seed=np.int64(gseed),
+            gait_candidates=cands,
+            gait_scores=scores,
+            gait_score_steps=np.int64(score_steps),
+            gait_best_index=np.int64(best),
         )
     else:
         raise ValueError(kind)
@@ -431,12 +440,17 @@ def record_case(
     if kind == "gait":
         prefix = float(np.sum(exact["reward"][: data["gait_score_steps"]]))
         if prefix != float(data["gait_scores"][best]):
-            log(f"  WARNING {name}: exact prefix return {prefix!r} != search score "
-                f"{float(data['gait_scores'][best])!r}")
+            log(
+                f"  WARNING {name}: exact prefix return {prefix!r} != search score {float(data['gait_scores'][best])!r}"
+            )
     data.update(
-        obs0=exact["obs0"], obs_steps=exact["obs_steps"], obs_at=exact["obs_at"],
-        reward=exact["reward"], terminated=exact["terminated_arr"],
-        truncated=exact["truncated_arr"], com=exact["com"],
+        obs0=exact["obs0"],
+        obs_steps=exact["obs_steps"],
+        obs_at=exact["obs_at"],
+        reward=exact["reward"],
+        terminated=exact["terminated_arr"],
+        truncated=exact["truncated_arr"],
+        com=exact["com"],
     )
     data.update(exact["draws"])
     if obj:
@@ -484,9 +498,11 @@ def record_task(out_dir: Path, task: str, args: argparse.Namespace) -> None:
             other = np.load(files[0])["body"]
             continue
         body, seed, attempt, env = draw_body(task, body_name, other)
-        log(f"{task} {body_name}: seed {seed} attempt {attempt}, act_dim "
+        log(
+            f"{task} {body_name}: seed {seed} attempt {attempt}, act_dim "
             f"{env.action_space.shape[0]}, obs_dim {env.observation_space.shape[0]}, "
-            f"body {body.tolist()}")
+            f"body {body.tolist()}"
+        )
         for kind, path in zip(KINDS, files):
             if path.exists():
                 stored = np.load(path)["body"]
@@ -569,13 +585,13 @@ def build_indexes(out_dir: Path, tasks: list[str]) -> tuple[int, float]:
         **versions,
         "action_kinds": ACTION_RULES,
         "seeds": {
-            "body": 'random.seed(s); np.random.seed(s); evogym.sample_robot((5, 5))[0], '
-                    's = zlib.crc32(f"{task}|{body_name}|{attempt}".encode())',
+            "body": "random.seed(s); np.random.seed(s); evogym.sample_robot((5, 5))[0], "
+            's = zlib.crc32(f"{task}|{body_name}|{attempt}".encode())',
             "random": 'zlib.crc32(f"{task}|{body_name}|random".encode())',
             "gait_search": 'np.random.RandomState(zlib.crc32(f"{task}|{body_name}|gait".encode())); '
-                           'per candidate c=U(0.9,1.3), A=U(0.2,0.5), P=U(8,40), phi=U(0,2pi)',
+            "per candidate c=U(0.9,1.3), A=U(0.2,0.5), P=U(8,40), phi=U(0,2pi)",
             "reset": 'random.seed(zlib.crc32(f"{task}|{body_name}|{kind}|reset".encode())) before '
-                     'env.reset() for Catcher-v0 and BidirectionalWalker-v0, else -1',
+            "env.reset() for Catcher-v0 and BidirectionalWalker-v0, else -1",
         },
         "recording_seconds": total_secs,
         "runs": runs,
@@ -585,7 +601,7 @@ def build_indexes(out_dir: Path, tasks: list[str]) -> tuple[int, float]:
         **versions,
         "noise": NOISE_EPS,
         "noise_rule": 'np.clip(a + np.random.RandomState(zlib.crc32(f"{file}|{k}".encode()))'
-                      '.uniform(-1e-6, 1e-6, size=(T, n)), 0.6, 1.6), a over the full T steps',
+        ".uniform(-1e-6, 1e-6, size=(T, n)), 0.6, 1.6), a over the full T steps",
         "cases": cases,
     }
     (out_dir / "index.json").write_text(dumps(index) + "\n")
@@ -601,6 +617,8 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--gait-candidates", type=int, default=16)
     parser.add_argument("--gait-score-steps", type=int, default=300)
     parser.add_argument("--index-only", action="store_true", help="only rebuild the json files")
+    parser.add_argument("--retries", type=int, default=2, help="re-runs of a crashed task child")
+    parser.add_argument("--child", action="store_true", help=argparse.SUPPRESS)
     args = parser.parse_args(argv)
 
     warnings.filterwarnings("ignore", message=".*is out of date.*")
@@ -622,19 +640,51 @@ def main(argv: list[str] | None = None) -> int:
 
     t0 = time.perf_counter()
     failed = []
-    if not args.index_only:
-        for i, task in enumerate(tasks):
-            log(f"[{i + 1}/{len(tasks)}] {task} (T={gym.spec(task).max_episode_steps}, "
-                f"{time.perf_counter() - t0:.0f} s elapsed)")
+    if args.child:
+        for task in tasks:
             try:
                 record_task(args.out, task, args)
             except Exception as exc:  # noqa: BLE001  (keep going; report at the end)
                 log(f"  FAILED {task}: {exc!r}")
                 failed.append(task)
+        return 1 if failed else 0
+    if not args.index_only:
+        for i, task in enumerate(tasks):
+            log(
+                f"[{i + 1}/{len(tasks)}] {task} (T={gym.spec(task).max_episode_steps}, "
+                f"{time.perf_counter() - t0:.0f} s elapsed)"
+            )
+            # One child process per task: EvoGym's C++ simulator has been seen to segfault in
+            # gym.make after many envs were built and closed in one process (never in a fresh
+            # one). A crashed child is retried; finished cases are kept (resumable).
+            cmd = [
+                sys.executable,
+                str(Path(__file__).resolve()),
+                "--child",
+                "--tasks",
+                task,
+                "--out",
+                str(args.out),
+                "--replays",
+                str(args.replays),
+                "--gait-candidates",
+                str(args.gait_candidates),
+                "--gait-score-steps",
+                str(args.gait_score_steps),
+            ]
+            for attempt in range(1 + args.retries):
+                rc = subprocess.call(cmd)
+                if rc == 0:
+                    break
+                log(f"  child for {task} exited with {rc} (try {attempt + 1})")
+            else:
+                failed.append(task)
     count, secs = build_indexes(args.out, ordered_tasks(all_tasks))
     size = sum(p.stat().st_size for p in args.out.iterdir() if p.is_file())
-    log(f"{count} cases in {args.out} ({size / 1e6:.2f} MB), this run "
-        f"{time.perf_counter() - t0:.0f} s, recording total {secs:.0f} s")
+    log(
+        f"{count} cases in {args.out} ({size / 1e6:.2f} MB), this run "
+        f"{time.perf_counter() - t0:.0f} s, recording total {secs:.0f} s"
+    )
     if failed:
         log(f"failed tasks: {failed}")
         return 1

@@ -8,6 +8,7 @@ termination step; the return inside EvoGym's own envelope (the case replayed wit
 action noise) widened by max(5 %, 0.05).
 """
 
+import json
 from pathlib import Path
 
 import numpy as np
@@ -17,6 +18,8 @@ from aiea_service.tasks.replay import make_case, replay
 
 DIR = Path(__file__).resolve().parents[1] / "fixtures" / "evogym_tasks"
 FILES = sorted(p.name for p in DIR.glob("*.npz"))
+# More EvoGym noisy replays of the most chaotic cases (benchmarks/evogym_envelope_extra.py).
+EXTRA = json.loads((DIR / "envelope_extra.json").read_text()) if (DIR / "envelope_extra.json").exists() else {}
 
 
 def actions_of(d) -> np.ndarray:
@@ -78,6 +81,7 @@ def test_ending_and_return(results, name):
     steps = len(ref["reward"])
     noisy_steps = list(map(int, ref["noisy_steps"]))
     assert abs(got["steps"] - steps) <= 0.02 * steps or got["steps"] in noisy_steps
-    rets = np.concatenate([[ref["reward"].sum()], ref["noisy_returns"]])
+    extra = EXTRA.get(name, {}).get("returns", [])
+    rets = np.concatenate([[ref["reward"].sum()], ref["noisy_returns"], extra])
     lo, hi = rets.min(), rets.max()
     assert lo - tol(lo) <= got["return"] <= hi + tol(hi), (got["return"], lo, hi)
