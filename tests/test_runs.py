@@ -26,7 +26,9 @@ def rows(root, run_id):
     for r in t:
         r.pop("created_at")
         r.pop("wall_s")
-        for k in [k for k in r if k.endswith("_cpu_s")]:
+        # Costs, like timestamps, are measurements: a resumed run recomputes the error estimates
+        # it had cached (same values, more error-estimation env steps).
+        for k in [k for k in r if k.endswith("_cpu_s") or k in ("surrogate_env_steps", "error_env_steps")]:
             r.pop(k)
         r.pop("worker")
     key = {"real": 0, "surrogate": 1}
@@ -34,7 +36,7 @@ def rows(root, run_id):
 
 
 def test_cli_run_verify_resume(tmp_path, capsys):
-    assert main(["run", *TINY, "--archive", str(tmp_path), "--run-id", "r1", "--json", "--quiet"]) == 0
+    assert main(["run", *TINY, "--local", "--archive", str(tmp_path), "--run-id", "r1", "--json", "--quiet"]) == 0
     out = json.loads(capsys.readouterr().out.strip().splitlines()[-1])
     assert out["run_id"] == "r1" and out["status"] == "completed" and out["evals_used"] == 3
     manifest = json.loads((tmp_path / "r1" / "manifest.json").read_text())
@@ -45,8 +47,8 @@ def test_cli_run_verify_resume(tmp_path, capsys):
     assert main(["verify", "r1", "--archive", str(tmp_path), "--json"]) == 0
     v = json.loads(capsys.readouterr().out.strip().splitlines()[-1])
     assert v["checked"] == 3 and v["mismatches"] == []
-    assert main(["resume", "r1", "--archive", str(tmp_path), "--json", "--quiet"]) == 0  # already complete
-    assert main(["run", *TINY, "--archive", str(tmp_path), "--run-id", "r1", "--quiet"]) == 2  # exists
+    assert main(["resume", "r1", "--local", "--archive", str(tmp_path), "--json", "--quiet"]) == 0  # already complete
+    assert main(["run", *TINY, "--local", "--archive", str(tmp_path), "--run-id", "r1", "--quiet"]) == 2  # exists
 
 
 def test_bad_run_config_is_one_line(capsys):
@@ -77,8 +79,9 @@ start_run(cfg, sys.argv[1], evaluator=Slow())
 """
 
 
-@pytest.mark.parametrize("algorithm", ["aiea", "ga"])
-def test_resume_after_kill_9_equals_uninterrupted(tmp_path, algorithm):
+@pytest.mark.parametrize("algorithm, kill_at", [("aiea", 3), ("aiea", 8), ("aiea", 12), ("ga", 8)])
+def test_resume_after_kill_9_equals_uninterrupted(tmp_path, algorithm, kill_at):
+    """kill -9 after ``kill_at`` committed files: during trainings, surrogate scoring or a write."""
     from tests.evolution.test_run import FakePPO
 
     cfg = RunConfig(task="Walker-v0", algorithm=algorithm, seed=4, pop_size=4, max_evals=14, ppo_updates=1,
@@ -90,15 +93,17 @@ def test_resume_after_kill_9_equals_uninterrupted(tmp_path, algorithm):
                             stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
     evals = root / "k" / "evaluations"
     deadline = time.time() + 120
-    while time.time() < deadline and len(list(evals.glob("*.parquet")) if evals.exists() else []) < 8:
-        time.sleep(0.05)
+    while time.time() < deadline and len(list(evals.glob("*.parquet")) if evals.exists() else []) < kill_at:
+        time.sleep(0.01)
     os.kill(proc.pid, signal.SIGKILL)
     proc.wait()
     assert json.loads((root / "k" / "manifest.json").read_text())["status"] == "running"
     again = FakePPO()
     summary = resume_run("k", root, evaluator=again)
     assert summary.status == "completed" and summary.evals_used == 14
-    assert rows(root, "k") == rows(tmp_path / "ref", "k")  # same archive, timestamps aside
+    got, want = rows(root, "k"), rows(tmp_path / "ref", "k")
+    diff = sorted({k for a, b in zip(got, want) for k in a if a[k] != b[k]})
+    assert len(got) == len(want) and diff == [], diff  # same archive, timestamps and costs aside
     assert len(again.trained) < 14  # stored trainings were not repeated
 
 
