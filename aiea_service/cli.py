@@ -221,26 +221,56 @@ def _archive_errors(fn):
         raise CliError(str(exc)) from None
 
 
+def _evaluator(args):
+    """The run's evaluator: Ray (the default; workers/) or, with --local, this process (None)."""
+    from workers.job import archive_problem  # no Ray import
+
+    problem = archive_problem(args.archive)
+    if problem:
+        raise CliError(problem)
+    if args.local:
+        return None
+    if (args.ray_cpus is not None and args.ray_cpus < 1) or (args.pool_size is not None and args.pool_size < 1) \
+            or args.ppo_cpus <= 0 or args.ppo_gpus < 0:
+        raise CliError("--ray-cpus and --pool-size must be >= 1, --ppo-cpus > 0, --ppo-gpus >= 0")
+    try:
+        from workers.evaluator import RayEvaluator
+    except ImportError as exc:
+        raise CliError(f"the Ray evaluator needs ray[default] ({exc}); install it or pass --local") from None
+    return RayEvaluator(num_cpus=args.ppo_cpus, num_gpus=args.ppo_gpus, pool_size=args.pool_size,
+                        local_cpus=args.ray_cpus)
+
+
+def _close(evaluator) -> None:
+    if evaluator is not None:
+        evaluator.close()
+
+
 def cmd_run(args) -> int:
     from .runs import start_run
 
     config = _config_from_args(args)
+    evaluator = _evaluator(args)
     progress = Progress(config.budget(), enabled=not args.quiet)
     try:
-        summary = _archive_errors(lambda: start_run(config, args.archive, on_progress=progress))
+        summary = _archive_errors(lambda: start_run(config, args.archive, evaluator=evaluator, on_progress=progress))
     finally:
         progress.close()
+        _close(evaluator)
     return _summary_out(summary, args)
 
 
 def cmd_resume(args) -> int:
     from .runs import resume_run
 
+    evaluator = _evaluator(args)
     progress = Progress(0, enabled=not args.quiet)
     try:
-        summary = _archive_errors(lambda: resume_run(args.run_id, args.archive, on_progress=progress))
+        summary = _archive_errors(lambda: resume_run(args.run_id, args.archive, evaluator=evaluator,
+                                                     on_progress=progress))
     finally:
         progress.close()
+        _close(evaluator)
     return _summary_out(summary, args)
 
 
@@ -320,6 +350,15 @@ def _run_flags(s) -> None:
                                                  "off budget, to measure the surrogate")
 
 
+def _evaluator_flags(s) -> None:
+    s.add_argument("--local", action="store_true", help="train and simulate in this process (no Ray)")
+    s.add_argument("--ray-cpus", type=int, default=None, help="CPUs of the private local Ray instance "
+                   "(default: all cores; ignored with RAY_ADDRESS or under a Ray job)")
+    s.add_argument("--ppo-cpus", type=float, default=1, help="Ray CPUs per PPO training")
+    s.add_argument("--ppo-gpus", type=float, default=0, help="Ray GPUs per PPO training")
+    s.add_argument("--pool-size", type=int, default=None, help="simulator actors for surrogate rollouts")
+
+
 def _bench_ppo(args) -> int:
     if args.envs < 1 or args.updates < 1:
         raise CliError("--envs and --updates must be positive")
@@ -376,16 +415,16 @@ def build_parser() -> argparse.ArgumentParser:
     s = sub.add_parser("run", help="one evolutionary run into the archive (progress on stderr)")
     s.add_argument("--task", required=True)
     _run_flags(s)
+    _evaluator_flags(s)
     s.add_argument("--archive", default="aiea-runs")
-    s.add_argument("--local", action="store_true", help="train and simulate in this process (today's only evaluator)")
     s.add_argument("--quiet", action="store_true")
     s.add_argument("--json", action="store_true")
     s.set_defaults(fn=cmd_run)
 
     s = sub.add_parser("resume", help="resume an interrupted run from its archive folder")
     s.add_argument("run_id")
+    _evaluator_flags(s)
     s.add_argument("--archive", default="aiea-runs")
-    s.add_argument("--local", action="store_true", help="train and simulate in this process (today's only evaluator)")
     s.add_argument("--quiet", action="store_true")
     s.add_argument("--json", action="store_true")
     s.set_defaults(fn=cmd_resume)

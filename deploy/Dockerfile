@@ -1,0 +1,40 @@
+# One image for the Ray head and the Ray workers of an aiea-service cluster (KubeRay, `ray up`).
+# Build from the repository root (.dockerignore there keeps tests, archives and venvs out):
+#   docker build -f deploy/Dockerfile -t aiea-service:ray2.60.1-py3.11 .
+# Ray and Python versions here must equal pyproject.toml's (tests/workers/test_deploy.py checks).
+ARG PYTHON_VERSION=3.11
+FROM python:${PYTHON_VERSION}-slim
+
+ARG RAY_VERSION=2.60.1
+ENV PYTHONUNBUFFERED=1 \
+    PIP_NO_CACHE_DIR=1 \
+    RAY_USAGE_STATS_ENABLED=0 \
+    AIEA_TAICHI_CACHE=/opt/aiea/taichi-cache
+
+# wget: KubeRay's readiness/liveness probes; procps: `ray stop` and debugging; tini: a proper PID 1.
+RUN apt-get update \
+ && apt-get install -y --no-install-recommends wget procps tini \
+ && rm -rf /var/lib/apt/lists/*
+
+# The CPU build of torch first (a bare `torch` spec would pull a multi-GB CUDA build).
+RUN pip install torch==2.13.0 --index-url https://download.pytorch.org/whl/cpu
+
+WORKDIR /opt/aiea/src
+COPY . .
+RUN pip install "ray[default]==${RAY_VERSION}" . \
+ && python -c "import ray, aiea_service, workers; assert ray.__version__ == '${RAY_VERSION}', ray.__version__"
+
+# Compile the simulator's Taichi kernels into the image's offline cache, so that every PPO
+# worker and simulator actor starts warm instead of paying the JIT.
+RUN python -c "import numpy as np; from aiea_service.tasks.rollout import rollout; \
+from aiea_service.sim.voxels import random_body, actuator_count; b = random_body(np.random.default_rng(0)); \
+rollout('Walker-v0', [b], [np.ones((2, actuator_count(b)))])"
+
+# Non-root, as KubeRay's samples run Ray; the archive volume is mounted at /data (deploy/README.md).
+RUN useradd --create-home --uid 1000 ray \
+ && mkdir -p /data \
+ && chown -R ray:ray /data /opt/aiea/taichi-cache
+USER ray
+WORKDIR /home/ray
+ENTRYPOINT ["/usr/bin/tini", "--"]
+CMD ["bash"]
