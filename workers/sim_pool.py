@@ -26,7 +26,7 @@ import numpy as np
 import ray
 from ray.exceptions import RayActorError
 
-from aiea_service.tasks.rollout import SHORT_MODES, RolloutResult
+from aiea_service.tasks.rollout import RolloutResult
 
 FIELDS = ("returns", "steps", "terminated", "truncated", "unstable")
 WARM_BODY = np.array([[0, 0, 0, 0, 0], [0, 0, 0, 0, 0], [3, 3, 3, 3, 3], [3, 3, 0, 3, 3], [3, 3, 0, 3, 3]],
@@ -69,21 +69,11 @@ def split(n: int, parts: int) -> list[tuple[int, int]]:
 
 def validate(task: str, bodies: list, actions: list, on_short: str) -> list[np.ndarray]:
     """The local rollout's input checks, done once in the driver (so errors name global indices)."""
-    from aiea_service.sim.voxels import actuator_count, as_body
     from aiea_service.tasks import get_task
+    from aiea_service.tasks.rollout import check_inputs
 
     get_task(task)
-    if on_short not in SHORT_MODES:
-        raise ValueError(f"on_short must be one of {SHORT_MODES}, got {on_short!r}")
-    if len(bodies) != len(actions):
-        raise ValueError(f"{len(bodies)} bodies but {len(actions)} action matrices")
-    bodies = [as_body(b) for b in bodies]
-    for i, (a, b) in enumerate(zip(actions, bodies)):
-        n = actuator_count(b)
-        a = np.asarray(a)
-        if a.ndim != 2 or a.shape[1] != n or len(a) == 0:
-            raise ValueError(f"action matrix {i} has shape {a.shape}, its body needs (T >= 1, {n})")
-    return bodies
+    return check_inputs(bodies, actions, on_short)
 
 
 class PendingRollout:

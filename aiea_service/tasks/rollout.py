@@ -24,6 +24,21 @@ class RolloutResult:
     unstable: np.ndarray  # (B,) bool (EvoGym's self-intersection abort)
 
 
+def check_inputs(bodies: list, actions: list, on_short: str) -> list[np.ndarray]:
+    """Validated bodies for a batched rollout; ValueError naming the first bad input."""
+    if on_short not in SHORT_MODES:
+        raise ValueError(f"on_short must be one of {SHORT_MODES}, got {on_short!r}")
+    if len(bodies) != len(actions):
+        raise ValueError(f"{len(bodies)} bodies but {len(actions)} action matrices")
+    bodies = [as_body(b) for b in bodies]
+    for i, (a, b) in enumerate(zip(actions, bodies)):
+        n = actuator_count(b)
+        a = np.asarray(a)
+        if a.ndim != 2 or a.shape[1] != n or len(a) == 0:
+            raise ValueError(f"action matrix {i} has shape {a.shape}, its body needs (T >= 1, {n})")
+    return bodies
+
+
 def rollout(task: str, bodies: list, actions: list[np.ndarray], on_short: str = "stop",
             seeds: list[int | None] | None = None, arch: str = "cpu") -> RolloutResult:
     """Replay ``actions[i]`` (T_i x n_actuators_i) open loop on ``bodies[i]``.
@@ -33,15 +48,7 @@ def rollout(task: str, bodies: list, actions: list[np.ndarray], on_short: str = 
     """
     from .runner import TaskBatch
 
-    if on_short not in SHORT_MODES:
-        raise ValueError(f"on_short must be one of {SHORT_MODES}, got {on_short!r}")
-    if len(bodies) != len(actions):
-        raise ValueError(f"{len(bodies)} bodies but {len(actions)} action matrices")
-    bodies = [as_body(b) for b in bodies]
-    for i, (a, b) in enumerate(zip(actions, bodies)):
-        n = actuator_count(b)
-        if a.ndim != 2 or a.shape[1] != n or len(a) == 0:
-            raise ValueError(f"action matrix {i} has shape {a.shape}, its body needs (T >= 1, {n})")
+    bodies = check_inputs(bodies, actions, on_short)
     tb = TaskBatch(task, bodies, arch=arch, seeds=seeds)
     B = tb.batch
     lengths = np.array([len(a) for a in actions])
