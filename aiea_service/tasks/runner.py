@@ -57,6 +57,7 @@ class TaskBatch:
         self.t = np.zeros(self.batch, dtype=np.int64)
         self.active = np.zeros(self.batch, dtype=bool)
         self._ort = np.zeros(self.batch)
+        self._coms: dict[str, np.ndarray] | None = None  # centres of mass of the current snapshot
 
     # ------------------------------------------------------------------
     def reset(self, mask: np.ndarray | None = None, seeds: list[int | None] | None = None) -> np.ndarray:
@@ -85,6 +86,7 @@ class TaskBatch:
                 self.observer = Observer(self.spec, self.sim)
         self._fresh = False
         self.sim.reset(m)
+        self._coms = None
         self.t[m] = 0
         self.active[m] = True
         st = self.sim.state()
@@ -99,8 +101,11 @@ class TaskBatch:
         return (pos * m[..., None]).sum(axis=1) / np.maximum(m.sum(axis=1), 1)[:, None]
 
     def coms(self) -> dict[str, np.ndarray]:
-        pos = self.sim.snapshot_pos()
-        return {name: self._com(pos, name) for name in self.observer.masks}
+        """Centres of mass of the current snapshot (the last step's "after" is the next "before")."""
+        if self._coms is None:
+            pos = self.sim.snapshot_pos()
+            self._coms = {name: self._com(pos, name) for name in self.observer.masks}
+        return {k: v.copy() for k, v in self._coms.items()}
 
     def observe(self) -> np.ndarray:
         st = self.sim.state()
@@ -121,6 +126,7 @@ class TaskBatch:
         status = self.sim.step(acts, live=stepped)
         st = self.sim.state()
         com1 = {name: self._com(st.pos, name) for name in self.observer.masks}
+        self._coms = {k: v.copy() for k, v in com1.items()}
         unstable = stepped & (status == 1)
         failed = stepped & (status == 2)
         self.t[stepped] += 1
