@@ -17,7 +17,7 @@ import numpy as np
 from .archive import RunReader, RunWriter
 from .archive.schema import actions_array, body_array
 from .config import RunConfig
-from .evolution.run import AUDIT_IDS, RunSummary, run_search
+from .evolution.run import RunSummary, run_search
 from .evolution.state import Candidate, RealDesign
 from .evolution.structures import body_hash
 
@@ -89,7 +89,7 @@ class ArchiveStore:
         self.writer.write_evaluations([row])
 
     def audited(self) -> set[int]:
-        return {i for i in self.writer.done_eval_ids if i >= AUDIT_IDS}
+        return self.writer.audited_ids()
 
     def load(self) -> tuple[list[Candidate], list[RealDesign]]:
         table = self.writer.reader().table() if self.writer.written_generations("real") or \
@@ -120,34 +120,60 @@ def new_run_id(config: RunConfig) -> str:
            f"{secrets.token_hex(2)}"
 
 
+def create_run(config: RunConfig, root: str | Path | None = None) -> RunWriter:
+    """A new run folder (status ``pending``) whose lease the caller now holds; drive it with :func:`drive_run`."""
+    run_id = config.run_id or new_run_id(config)
+    return RunWriter.create(run_id, config.model_dump(), root=root, seeds={"run": config.seed})
+
+
 def start_run(config: RunConfig, root: str | Path | None = None, evaluator=None, on_progress=None,
               should_stop=None) -> RunSummary:
-    run_id = config.run_id or new_run_id(config)
-    writer = RunWriter.create(run_id, config.model_dump(), root=root, seeds={"run": config.seed})
-    return _drive(writer, config, evaluator, on_progress, should_stop)
+    return drive_run(create_run(config, root), evaluator, on_progress, should_stop)
 
 
 def resume_run(run_id: str, root: str | Path | None = None, evaluator=None, on_progress=None,
                should_stop=None) -> RunSummary:
     writer = RunWriter.open(run_id, root=root)
-    config = RunConfig(**writer.manifest.config)
     if writer.manifest.status == "completed":
         writer.close()
-        best = RunReader(run_id, root=root).best_real()
-        reals = RunReader(run_id, root=root).real_evaluations()
-        return RunSummary(run_id, "completed", len(reals), config.budget(), -1,
-                          best["real_reward"] if best else None, best["eval_id"] if best else None)
-    return _drive(writer, config, evaluator, on_progress, should_stop)
+        return completed_summary(run_id, root)
+    return drive_run(writer, evaluator, on_progress, should_stop)
+
+
+def completed_summary(run_id: str, root: str | Path | None = None) -> RunSummary:
+    reader = RunReader(run_id, root=root)
+    config = RunConfig(**reader.manifest().config)
+    best = reader.best_real()
+    return RunSummary(run_id, "completed", len(reader.real_evaluations()), config.budget(), -1,
+                      best["real_reward"] if best else None, best["eval_id"] if best else None)
+
+
+def drive_run(writer: RunWriter, evaluator=None, on_progress=None, should_stop=None) -> RunSummary:
+    """Run (or resume) the run ``writer`` holds to its end; the writer is closed afterwards."""
+    return _drive(writer, RunConfig(**writer.manifest.config), evaluator, on_progress, should_stop)
 
 
 def _drive(writer: RunWriter, config: RunConfig, evaluator, on_progress, should_stop) -> RunSummary:
-    from .evolution.evaluator import LocalEvaluator
+    from .evolution.evaluator import LocalEvaluator, RunCancelled
 
     evaluator = evaluator or LocalEvaluator()
+
+    def progress(event: dict) -> None:
+        if event.get("event") == "generation":  # in the manifest, so every reader (and event stream) sees it
+            writer.record_generation({k: v for k, v in event.items() if k != "event"})
+        if on_progress:
+            on_progress(event)
+
     try:
         writer.set_status("running")
-        summary = run_search(config, ArchiveStore(writer, config), evaluator, writer.run_id, on_progress,
-                             should_stop)
+        try:
+            summary = run_search(config, ArchiveStore(writer, config), evaluator, writer.run_id, progress,
+                                 should_stop)
+        except RunCancelled:  # stopped mid-generation: what is stored stands, a resume redoes the rest
+            best = writer.reader().best_real() if writer.written_generations("real") else None
+            summary = RunSummary(writer.run_id, "cancelled", len(writer.done_eval_ids - writer.audited_ids()),
+                                 config.budget(), -1, best["real_reward"] if best else None,
+                                 best["eval_id"] if best else None)
         writer.set_status(summary.status, summary=asdict(summary))
         return summary
     except KeyboardInterrupt:

@@ -23,3 +23,19 @@ def load_case(name: str) -> dict:
 def envelope() -> dict:
     path = EVOGYM / "envelope.json"
     return json.loads(path.read_text())["cases"] if path.exists() else {}
+
+
+# One Ray instance for the whole test session (starting one costs seconds on this machine).
+@pytest.fixture(scope="session")
+def ray_session():
+    ray = pytest.importorskip("ray")
+    if ray.is_initialized():
+        yield ray
+        return
+    env = {k: os.environ.pop(k) for k in ("RAY_ADDRESS",) if k in os.environ}  # never a stray cluster
+    ray.init(address="local", num_cpus=2, include_dashboard=False, log_to_driver=False)
+    try:
+        yield ray
+    finally:
+        ray.shutdown()
+        os.environ.update(env)

@@ -16,9 +16,10 @@ from __future__ import annotations
 
 import logging
 import math
+import threading
 import time
 
-from aiea_service.evolution.evaluator import RealRequest, RealResult
+from aiea_service.evolution.evaluator import RealRequest, RealResult, RunCancelled
 
 from . import cluster
 
@@ -35,12 +36,17 @@ class RayEvaluator:
     :param pool_cpus: CPUs each simulator actor holds (fractional).
     :param local_cpus: CPUs of a private local Ray instance (default: this machine's cores).
     :param sim_arch: the pool actors' Taichi arch.
+    :param pool: a shared :class:`workers.sim_pool.SimPool` (several runs in one driver share one
+        pool; this evaluator then never closes it).
+
+    ``cancel`` (a threading.Event): when set, the trainings still running are cancelled
+    (``ray.cancel(force=True)``) and ``evaluate`` raises RunCancelled.
     """
 
     def __init__(self, *, num_cpus: float = 1, num_gpus: float = 0, resources: dict | None = None,
                  max_retries: int = 3, pool_size: int | None = None, pool_cpus: float = 0.25,
                  local_cpus: int | None = None, sim_arch: str = "cpu", min_chunk: int = 8,
-                 pool_scheduling_strategy=None):
+                 pool_scheduling_strategy=None, pool=None):
         if num_cpus <= 0 and not num_gpus and not resources:
             raise ValueError("a PPO training needs some resource (num_cpus > 0)")
         self.num_cpus, self.num_gpus, self.resources = num_cpus, num_gpus, resources
@@ -49,7 +55,9 @@ class RayEvaluator:
         self.pool_scheduling_strategy = pool_scheduling_strategy
         self.local_cpus = local_cpus
         self.connection: cluster.RayConnection | None = None
-        self.pool = None
+        self.pool = pool
+        self._own_pool = pool is None
+        self.cancel = threading.Event()
         self.stats = {"ray_wait_s": 0.0, "submit_s": 0.0, "trainings": 0, "failed": 0, "system_failures": 0,
                       "rollout_calls": 0, "rollouts": 0, "rollout_s": 0.0}
 
@@ -98,7 +106,7 @@ class RayEvaluator:
         return 0.0
 
     def close(self) -> None:
-        if self.pool is not None:
+        if self.pool is not None and self._own_pool:
             try:
                 self.pool.close()
             finally:
@@ -130,8 +138,10 @@ class RayEvaluator:
         out: list[RealResult | None] = [None] * len(requests)
         try:
             while index:
+                if self.cancel.is_set():
+                    raise RunCancelled(f"cancelled with {len(index)} trainings in flight")
                 t0 = time.perf_counter()
-                ready, _ = ray.wait(list(index), num_returns=1)
+                ready, _ = ray.wait(list(index), num_returns=1, timeout=0.5)
                 results = [(ref, self._result(ref, requests[index[ref]])) for ref in ready]
                 self.stats["ray_wait_s"] += time.perf_counter() - t0
                 for ref, res in results:
@@ -142,8 +152,8 @@ class RayEvaluator:
                     if progress is not None:
                         progress(res)
         except BaseException:
-            for ref in index:  # interrupted (Ctrl-C, a failing progress callback): stop what still runs
-                ray.cancel(ref)
+            for ref in index:  # cancelled, Ctrl-C, a failing progress callback: stop what still runs
+                ray.cancel(ref, force=True)
             raise
         return out
 
@@ -171,6 +181,8 @@ class RayEvaluator:
 
     def rollout(self, task: str, bodies: list, actions: list, on_short: str = "stop",
                 seeds: list[int | None] | None = None):
+        if self.cancel.is_set():
+            raise RunCancelled("cancelled before a surrogate rollout")
         pool = self._ensure_pool()
         t0 = time.perf_counter()
         pending = pool.submit(task, bodies, actions, on_short=on_short, seeds=seeds)  # checks input, splits

@@ -107,6 +107,9 @@ class Manifest:
     error: str | None = None
     summary: dict[str, Any] | None = None
     history: list[dict[str, Any]] = field(default_factory=list)
+    # one entry per finished generation: generation, evals_used, budget, best_reward, at, and
+    # batches (evaluation batch files committed by then: orders it among the rows for event streams)
+    generations: list[dict[str, Any]] = field(default_factory=list)
 
     def __post_init__(self) -> None:
         if not self.updated_at:

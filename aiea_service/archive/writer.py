@@ -19,6 +19,7 @@ pandas, polars) need no dedupe of their own.
 
 from __future__ import annotations
 
+import dataclasses
 import io
 import re
 import threading
@@ -42,7 +43,7 @@ from .errors import (
     SchemaError,
 )
 from .lease import DEFAULT_DURATION_S, Lease
-from .manifest import Manifest, code_version, normalise_seeds, read_manifest, to_json_object, write_manifest
+from .manifest import Manifest, code_version, normalise_seeds, read_manifest, to_json_object, utc_now, write_manifest
 from .names import MANIFEST, RunPaths, committed_files, default_root
 from .schema import build_table, check_file_schema, row_key
 
@@ -217,6 +218,10 @@ class RunWriter:
         """Eval ids of the real and audit evaluations committed so far (what a resume must not redo)."""
         return frozenset(k[1] for k in self._index.rows if k[0] == "eval_id")
 
+    def audited_ids(self) -> frozenset[int]:
+        """Eval ids of committed audit evaluations (off budget: ``eval_id >= AUDIT_IDS``)."""
+        return frozenset(k[1] for k, f in self._index.rows.items() if k[0] == "eval_id" and f[0] == "audit")
+
     @property
     def done_candidate_ids(self) -> frozenset[int]:
         """Candidate ids with a committed surrogate row."""
@@ -287,6 +292,17 @@ class RunWriter:
         """Move the run to ``status`` (manifest rewritten atomically); StatusTransitionError if illegal."""
         with self._lock:
             manifest = self._manifest.transition(status, error=error, summary=summary)
+            self._guard()
+            write_manifest(self.paths.manifest, manifest, self.paths.staging)
+            self._manifest = manifest
+            return manifest
+
+    def record_generation(self, entry: Mapping[str, Any]) -> Manifest:
+        """Log a finished generation in the manifest (a generation redone after a resume replaces its entry)."""
+        with self._lock:
+            item = to_json_object(entry, "generation entry") | {"at": utc_now(), "batches": self._seq}
+            gens = [g for g in self._manifest.generations if g.get("generation") != item.get("generation")]
+            manifest = dataclasses.replace(self._manifest, generations=[*gens, item], updated_at=item["at"])
             self._guard()
             write_manifest(self.paths.manifest, manifest, self.paths.staging)
             self._manifest = manifest

@@ -9,12 +9,17 @@ from __future__ import annotations
 
 import os
 import socket
+import threading
 import time
 import traceback
 from dataclasses import dataclass, field
 from typing import Protocol
 
 import numpy as np
+
+
+class RunCancelled(Exception):
+    """Raised by an evaluator whose ``cancel`` event is set: in-flight work was stopped."""
 
 
 @dataclass(frozen=True)
@@ -42,6 +47,9 @@ class RealResult:
 
 
 class Evaluator(Protocol):
+    """``cancel`` (optional attribute, a threading.Event): when set, ``evaluate`` stops what is
+    still running and raises RunCancelled; results already reported through ``progress`` stand."""
+
     def evaluate(self, requests: list[RealRequest], progress=None) -> list[RealResult]:
         """Train every request's body; results in request order. A training that raises is a
         ``failed`` result carrying the error, never an exception of this call."""
@@ -57,12 +65,15 @@ class LocalEvaluator:
     def __init__(self, arch: str = "cpu"):
         self.arch = arch
         self.worker = f"{socket.gethostname()}:{os.getpid()}"
+        self.cancel = threading.Event()
 
     def evaluate(self, requests: list[RealRequest], progress=None) -> list[RealResult]:
         from ..control.ppo import train_body
 
         out = []
         for req in requests:
+            if self.cancel.is_set():  # between trainings: one in progress runs to its end here
+                raise RunCancelled("cancelled")
             t0 = time.perf_counter()
             try:
                 res = train_body(req.task, req.body, req.settings, seed=req.seed)

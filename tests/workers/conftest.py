@@ -1,4 +1,4 @@
-"""One Ray instance for the whole test session (starting one costs seconds on this machine)."""
+"""Ray layer fixtures (the session-wide Ray instance is in tests/conftest.py)."""
 
 import os
 
@@ -6,21 +6,6 @@ import numpy as np
 import pytest
 
 os.environ.setdefault("RAY_USAGE_STATS_ENABLED", "0")
-
-
-@pytest.fixture(scope="session")
-def ray_session():
-    ray = pytest.importorskip("ray")
-    if ray.is_initialized():
-        yield ray
-        return
-    env = {k: os.environ.pop(k) for k in ("RAY_ADDRESS",) if k in os.environ}  # never a stray cluster
-    ray.init(address="local", num_cpus=2, include_dashboard=False, log_to_driver=False)
-    try:
-        yield ray
-    finally:
-        ray.shutdown()
-        os.environ.update(env)
 
 
 @pytest.fixture(scope="session")

@@ -1,0 +1,127 @@
+"""Run a study's members and report where they stand.
+
+A member is an ordinary run with a derived id (see :mod:`.spec`). ``run_study`` looks at the
+archive first: a ``completed`` member is skipped, an unfinished one whose writer is gone is
+resumed (its stored trainings are reused, not repeated), a member with a live writer elsewhere
+is left alone and waited for, a missing one is created. The actual driving is done by a run
+manager (``workers.manager.RunManager``: threads on one Ray connection, ``concurrent`` at once),
+passed in so this module needs no Ray.
+"""
+
+from __future__ import annotations
+
+import time
+from collections.abc import Callable
+from dataclasses import dataclass
+from pathlib import Path
+
+from ..archive import RunReader, list_runs
+from ..config import RunConfig
+from .spec import StudySpec
+
+
+class StudyConfigMismatch(ValueError):
+    """A member exists in the archive with a different config than the study file now gives."""
+
+
+@dataclass
+class MemberStatus:
+    run_id: str
+    task: str
+    algorithm: str
+    seed: int
+    status: str  # missing | pending | running | completed | failed | cancelled
+    evals_used: int
+    budget: int
+    best_reward: float | None
+    writer_live: bool
+
+    def to_json(self) -> dict:
+        return self.__dict__.copy()
+
+
+def _same(stored: dict, config: RunConfig) -> bool:
+    want = config.model_dump(mode="json")
+    return {k: stored.get(k) for k in want} == want
+
+
+def study_status(spec: StudySpec, root: str | Path) -> list[MemberStatus]:
+    """One line per member: its status in the archive (``missing`` if never started)."""
+    infos = {i.run_id: i for i in list_runs(root)}
+    out = []
+    for cfg in spec.members():
+        info = infos.get(cfg.run_id)
+        used, best = 0, None
+        if info is not None and info.status is not None:
+            reader = RunReader(cfg.run_id, root)
+            if not _same(reader.manifest().config, cfg):
+                raise StudyConfigMismatch(
+                    f"run {cfg.run_id} exists with another config than study {spec.name!r} gives now; "
+                    "rename the study or restore its settings")
+            if info.rows:
+                used = len(reader.real_evaluations())
+                b = reader.best_real()
+                best = b["real_reward"] if b else None
+        out.append(MemberStatus(cfg.run_id, cfg.task, cfg.algorithm, cfg.seed,
+                                info.status if info and info.status else "missing", used, cfg.budget(), best,
+                                bool(info and info.writer_live)))
+    return out
+
+
+def run_study(spec: StudySpec, root: str | Path, manager, on_member: Callable[[MemberStatus], None] | None = None,
+              poll_s: float = 2.0) -> list[MemberStatus]:
+    """Drive every unfinished member to its end with ``manager`` (launch/resume/wait/handle)."""
+    statuses = study_status(spec, root)  # refuses a changed study before anything starts
+    configs = {c.run_id: c for c in spec.members()}
+    mine, elsewhere = [], []
+    for st in statuses:
+        if st.status == "completed":
+            continue
+        if st.writer_live:
+            elsewhere.append(st.run_id)  # another process drives it: wait for it, do not touch it
+        elif st.status == "missing":
+            mine.append(manager.launch(configs[st.run_id]))
+        else:
+            mine.append(manager.resume(st.run_id))
+    done: set[str] = set()
+    while len(done) < len(mine) + len(elsewhere):
+        for rid in mine:
+            h = manager.handle(rid)
+            if rid not in done and (h is None or h.state == "done"):
+                done.add(rid)
+                if on_member:
+                    on_member(next(s for s in study_status(spec, root) if s.run_id == rid))
+        if elsewhere:
+            live = {i.run_id for i in list_runs(root) if i.writer_live}
+            for rid in elsewhere:
+                if rid not in done and rid not in live:
+                    done.add(rid)
+        if len(done) < len(mine) + len(elsewhere):
+            manager.wait([r for r in mine if r not in done][:1], timeout=poll_s) if mine else time.sleep(poll_s)
+    return study_status(spec, root)
+
+
+def estimate_cpu_hours(spec: StudySpec, seconds_per_update: float, overhead_s: float = 2.0) -> dict:
+    """CPU-hours of a study's trainings: members x budget x (updates x s/update + overhead).
+
+    ``seconds_per_update`` is one PPO update of ``ppo_steps`` steps at ``ppo_envs`` envs, learning
+    included (measure it with ``aiea bench ppo``); surrogate rollouts and audits come on top
+    (AIEA's surrogate costs a few % of its PPO time at the paper's settings).
+    """
+    from ..tasks import get_task
+
+    per_task = {}
+    total_s = 0.0
+    trainings = 0
+    for t in spec.tasks:
+        task = get_task(t)
+        budget = spec.max_evals or task.budget
+        updates = spec.ppo_updates or task.max_steps
+        audits = len(spec.audit) * 2 * spec.pop_size
+        n = len(spec.algorithms) * len(spec.seeds) * (budget + audits)
+        s = n * (updates * seconds_per_update + overhead_s)
+        per_task[t] = {"trainings": n, "updates": updates, "cpu_h": s / 3600}
+        total_s += s
+        trainings += n
+    return {"trainings": trainings, "cpu_hours": total_s / 3600, "seconds_per_update": seconds_per_update,
+            "overhead_s": overhead_s, "per_task": per_task}

@@ -1,0 +1,149 @@
+"""A study: tasks x algorithms x seeds with shared settings, from a YAML/JSON file or a preset.
+
+Every member is an ordinary run whose id is derived from the study name, task, algorithm and
+seed (``<study>--<task>--<algorithm>--s<seed>``, lower case), so a study finds its members in
+the archive again, and ``aiea runs``/the dashboard show them like any other run.
+"""
+
+from __future__ import annotations
+
+import json
+import re
+from pathlib import Path
+from typing import Literal
+
+from pydantic import BaseModel, ConfigDict, Field, field_validator, model_validator
+
+from ..config import ALGORITHMS, RunConfig
+
+Algorithm = Literal["aiea", "aiea-noe", "aieac", "ga", "gac", "bo", "rfea"]
+
+
+
+def paper_tasks() -> tuple[str, ...]:
+    """The paper's 31 tasks (Tables I-III: easy, medium, hard; Traverser-v0 left out, its footnote 1)."""
+    from ..tasks import TASKS
+
+    order = {"easy": 0, "medium": 1, "hard": 2}
+    tasks = [t for t in TASKS.values() if t.id != "Traverser-v0"]
+    return tuple(t.id for t in sorted(tasks, key=lambda t: order[t.difficulty]))
+
+
+class StudySpec(BaseModel):
+    """What to run and compare. Budget/PPO fields left ``None`` take the task's paper defaults."""
+
+    model_config = ConfigDict(extra="forbid", frozen=True)
+
+    name: str = Field(description="study name; prefixes its members' run ids")
+    tasks: tuple[str, ...] = Field(min_length=1)
+    algorithms: tuple[Algorithm, ...] = Field(min_length=1)
+    seeds: tuple[int, ...] = Field(min_length=1)
+    baseline: Algorithm = Field("aiea", description="compared against every other algorithm (Wilcoxon, Table IV)")
+    target: Algorithm = Field("ga", description="evaluations-to-target: evaluations to reach this one's final mean")
+    pop_size: int = Field(20, ge=2)
+    max_evals: int | None = Field(None, ge=1, description="budget; None: the task's paper budget (100/150/200)")
+    ppo_updates: int | None = Field(None, ge=1, description="None: the task's episode length")
+    ppo_envs: int = Field(1, ge=1)
+    ppo_steps: int = Field(128, ge=2)
+    eval_every: int = Field(50, ge=1)
+    audit: tuple[int, ...] = Field((), description="generations whose every candidate is also trained (tau, ranks)")
+    concurrent: int = Field(2, ge=1, description="members run at once")
+    notes: str = ""
+
+    @field_validator("name")
+    @classmethod
+    def _name(cls, v: str) -> str:
+        if not re.fullmatch(r"[A-Za-z0-9][A-Za-z0-9_.-]{0,63}", v):
+            raise ValueError("a study name is 1-64 letters, digits, '_', '.', '-', starting with a letter or digit")
+        return v
+
+    @field_validator("tasks")
+    @classmethod
+    def _tasks(cls, v: tuple[str, ...]) -> tuple[str, ...]:
+        from ..tasks import get_task
+
+        for t in v:
+            try:
+                get_task(t)
+            except KeyError as exc:
+                raise ValueError(str(exc).strip("'\"")) from None
+        return tuple(dict.fromkeys(v))
+
+    @field_validator("seeds")
+    @classmethod
+    def _seeds(cls, v: tuple[int, ...]) -> tuple[int, ...]:
+        if any(s < 0 for s in v):
+            raise ValueError("seeds are >= 0")
+        return tuple(dict.fromkeys(v))
+
+    @model_validator(mode="after")
+    def _members_valid(self) -> StudySpec:
+        for t in self.tasks:  # surface a bad shared setting (e.g. budget < population) once, up front
+            self.config(t, self.algorithms[0], self.seeds[0])
+        return self
+
+    def config(self, task: str, algorithm: str, seed: int) -> RunConfig:
+        return RunConfig(task=task, algorithm=algorithm, seed=seed, pop_size=self.pop_size, max_evals=self.max_evals,
+                         ppo_updates=self.ppo_updates, ppo_envs=self.ppo_envs, ppo_steps=self.ppo_steps,
+                         eval_every=self.eval_every, audit=self.audit,
+                         run_id=member_id(self.name, task, algorithm, seed))
+
+    def members(self) -> list[RunConfig]:
+        """Every run of the grid, task-major (so each task's comparison completes early)."""
+        return [self.config(t, a, s) for t in self.tasks for s in self.seeds for a in self.algorithms]
+
+
+def member_id(study: str, task: str, algorithm: str, seed: int) -> str:
+    return f"{study}--{task}--{algorithm}--s{seed}".lower()
+
+
+PRESETS: dict[str, dict] = {
+    # The paper's settings (Section IV-A): population 20, budgets 100/150/200 by difficulty,
+    # PPO updates = episode length, 5 seeds, its 31 tasks, GA/BO/RFEA/AIEA (+ AIEA-noE, Fig. 5).
+    "paper": dict(name="paper", tasks=None,  # filled by paper_tasks() on load
+                  algorithms=("aiea", "ga", "bo", "rfea", "aiea-noe"), seeds=(0, 1, 2, 3, 4), pop_size=20,
+                  concurrent=4),
+    # Under an hour on a 2-core machine: 2 tasks, 4 algorithms, 3 seeds; population 8, 24 real
+    # evaluations (8 initial + 16 chosen), 20 PPO updates of 128 steps per training (the paper: one
+    # update per episode step, e.g. 500), and one audit generation for the surrogate's tau.
+    "small": dict(name="small", tasks=("Walker-v0", "Carrier-v0"), algorithms=("aiea", "ga", "rfea", "aiea-noe"),
+                  seeds=(0, 1, 2), pop_size=8, max_evals=24, ppo_updates=20, eval_every=20, audit=(1,),
+                  concurrent=2,
+                  notes="reduced: population 8 (paper 20), 24 real evaluations (paper 100), 20 PPO updates "
+                        "(paper 500), 3 seeds (paper 5), 2 tasks (paper 31)"),
+}
+
+
+def load_study(source: str | Path, **overrides) -> StudySpec:
+    """A preset name (``paper``, ``small``) or a YAML/JSON file; ``overrides`` replace fields."""
+    text = str(source)
+    if text in PRESETS:
+        data = dict(PRESETS[text])
+    else:
+        path = Path(source)
+        if not path.is_file():
+            raise FileNotFoundError(f"no study file {path} (and not a preset: {', '.join(PRESETS)})")
+        raw = path.read_text()
+        try:
+            if path.suffix == ".json":
+                data = json.loads(raw)
+            else:
+                import yaml
+
+                data = yaml.safe_load(raw)
+        except Exception as exc:
+            raise ValueError(f"{path}: cannot parse: {exc}") from None
+        if not isinstance(data, dict):
+            raise ValueError(f"{path}: a study file holds a mapping (name, tasks, algorithms, seeds, ...)")
+        if "preset" in data:  # a file may start from a preset and change a few fields
+            base = data.pop("preset")
+            if base not in PRESETS:
+                raise ValueError(f"{path}: unknown preset {base!r}; use one of {', '.join(PRESETS)}")
+            data = dict(PRESETS[base]) | data
+    data |= {k: v for k, v in overrides.items() if v is not None}
+    if data.get("tasks") is None:
+        data["tasks"] = paper_tasks()
+    return StudySpec(**data)
+
+
+assert set(ALGORITHMS) >= {"aiea", "ga", "bo", "rfea"}
