@@ -473,6 +473,10 @@ def build_parser() -> argparse.ArgumentParser:
     s.add_argument("--arch", default="cpu", choices=["cpu", "cuda", "auto"])
     s.add_argument("--json", action="store_true")
     s.set_defaults(fn=cmd_bench)
+
+    from . import cli_study
+
+    cli_study.add_parser(sub)
     return p
 
 
@@ -482,6 +486,10 @@ def main(argv: list[str] | None = None) -> int:
     parser = build_parser()
     args = parser.parse_args(argv)
     try:
+        if args.command == "study":
+            from . import cli_study
+
+            return cli_study.run(args)
         return args.fn(args)
     except (CliError, InputError) as exc:
         print(f"aiea: error: {exc}", file=sys.stderr)

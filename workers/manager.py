@@ -13,6 +13,9 @@ pool, so ten concurrent runs do not start ten pools.
 - :meth:`resume_orphans` resumes every ``pending``/``running`` run of the archive whose lease
   expired (its writer died); runs with a live writer (a CLI run, a Ray job) are left alone.
 
+Build it in a thread that lives as long as the runs (the main thread): it starts a private local
+Ray there (see ``__init__``).
+
 Listeners (:meth:`subscribe`) get ``(run_id, event)`` for every progress event, from the run's
 thread; they must be quick (the coordinator only wakes its event streams).
 """
@@ -69,6 +72,11 @@ class RunManager:
         self._connection = None
         self._pool = None
         self._closed = False
+        if evaluator_factory is None:
+            # Connect now, from the constructing (long-lived) thread: a private local Ray's node
+            # processes get PR_SET_PDEATHSIG, so they die with the *thread* that started them;
+            # started from a run's thread, the cluster would vanish when that run ends.
+            self.connection()
 
     # -- shared Ray resources (used by the default evaluator factory) ---------------------------
     def connection(self):

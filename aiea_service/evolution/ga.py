@@ -15,9 +15,11 @@ from .structures import crossover, is_valid
 
 
 def survivors(pop_size: int, n_evals: int, max_evals: int) -> int:
-    """max(2, ceil(pop_size * 0.6 (max_evals - n_evals - 1) / (max_evals - 1)))."""
+    """max(2, ceil(pop_size * 0.6 (max_evals - n_evals - 1) / (max_evals - 1))), and at most
+    pop_size - 1 so every generation has a child to train (EvoGym's rule keeps a population of 2
+    whole for ever)."""
     s = 0.6 * (max_evals - n_evals - 1) / max(max_evals - 1, 1)
-    return max(2, math.ceil(pop_size * s))
+    return max(1, min(pop_size - 1, max(2, math.ceil(pop_size * s))))
 
 
 def ga_generation(state: SearchState, generation: int, rng: np.random.Generator, *, pop_size: int, max_evals: int,

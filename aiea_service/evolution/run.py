@@ -122,6 +122,9 @@ def run_search(config, store: Store, evaluator: Evaluator, run_id: str,
         if not store.candidates_written(generation):
             store.write_candidates(generation, plan.candidates, plan.costs)
         selected = [c for c in plan.candidates if c.selected]
+        if not selected and state.n_evals < budget:  # would loop for ever without spending budget
+            raise RuntimeError(f"{config.algorithm} proposed no candidate to train in generation {generation} "
+                               f"({state.n_evals}/{budget} evaluations used)")
         for i, c in enumerate(selected):
             c.eval_id = state.n_evals + i
         by_eval = {c.eval_id: c for c in selected}

@@ -17,7 +17,7 @@ from pathlib import Path
 
 from ..archive import RunReader, list_runs
 from ..config import RunConfig
-from .spec import StudySpec
+from .spec import SURROGATE_ALGORITHMS, StudySpec
 
 
 class StudyConfigMismatch(ValueError):
@@ -117,8 +117,8 @@ def estimate_cpu_hours(spec: StudySpec, seconds_per_update: float, overhead_s: f
         task = get_task(t)
         budget = spec.max_evals or task.budget
         updates = spec.ppo_updates or task.max_steps
-        audits = len(spec.audit) * 2 * spec.pop_size
-        n = len(spec.algorithms) * len(spec.seeds) * (budget + audits)
+        audits = len(spec.audit) * 2 * spec.pop_size * sum(a in SURROGATE_ALGORITHMS for a in spec.algorithms)
+        n = len(spec.seeds) * (len(spec.algorithms) * budget + audits)
         s = n * (updates * seconds_per_update + overhead_s)
         per_task[t] = {"trainings": n, "updates": updates, "cpu_h": s / 3600}
         total_s += s

@@ -16,6 +16,9 @@ from pydantic import BaseModel, ConfigDict, Field, field_validator, model_valida
 
 from ..config import ALGORITHMS, RunConfig
 
+# Algorithms that rank candidates with a model: audits (every candidate also trained) measure it.
+SURROGATE_ALGORITHMS = ("aiea", "aiea-noe", "aieac", "bo", "rfea")
+
 Algorithm = Literal["aiea", "aiea-noe", "aieac", "ga", "gac", "bo", "rfea"]
 
 
@@ -46,7 +49,8 @@ class StudySpec(BaseModel):
     ppo_envs: int = Field(1, ge=1)
     ppo_steps: int = Field(128, ge=2)
     eval_every: int = Field(50, ge=1)
-    audit: tuple[int, ...] = Field((), description="generations whose every candidate is also trained (tau, ranks)")
+    audit: tuple[int, ...] = Field((), description="generations whose every candidate is also trained (tau, ranks); "
+                                   "surrogate algorithms only (GA has nothing to measure)")
     concurrent: int = Field(2, ge=1, description="members run at once")
     notes: str = ""
 
@@ -85,7 +89,7 @@ class StudySpec(BaseModel):
     def config(self, task: str, algorithm: str, seed: int) -> RunConfig:
         return RunConfig(task=task, algorithm=algorithm, seed=seed, pop_size=self.pop_size, max_evals=self.max_evals,
                          ppo_updates=self.ppo_updates, ppo_envs=self.ppo_envs, ppo_steps=self.ppo_steps,
-                         eval_every=self.eval_every, audit=self.audit,
+                         eval_every=self.eval_every, audit=self.audit if algorithm in SURROGATE_ALGORITHMS else (),
                          run_id=member_id(self.name, task, algorithm, seed))
 
     def members(self) -> list[RunConfig]:
@@ -103,14 +107,15 @@ PRESETS: dict[str, dict] = {
     "paper": dict(name="paper", tasks=None,  # filled by paper_tasks() on load
                   algorithms=("aiea", "ga", "bo", "rfea", "aiea-noe"), seeds=(0, 1, 2, 3, 4), pop_size=20,
                   concurrent=4),
-    # Under an hour on a 2-core machine: 2 tasks, 4 algorithms, 3 seeds; population 8, 24 real
-    # evaluations (8 initial + 16 chosen), 20 PPO updates of 128 steps per training (the paper: one
-    # update per episode step, e.g. 500), and one audit generation for the surrogate's tau.
+    # Under an hour on a 2-core machine: 2 tasks, 4 algorithms, 3 seeds; population 8, 20 real
+    # evaluations (8 initial + 12 chosen), 16 PPO updates of 128 steps per training (the paper: one
+    # update per episode step, e.g. 500), and one audit generation (generation 1) for the surrogate's tau.
     "small": dict(name="small", tasks=("Walker-v0", "Carrier-v0"), algorithms=("aiea", "ga", "rfea", "aiea-noe"),
-                  seeds=(0, 1, 2), pop_size=8, max_evals=24, ppo_updates=20, eval_every=20, audit=(1,),
+                  seeds=(0, 1, 2), pop_size=8, max_evals=20, ppo_updates=16, eval_every=16, audit=(1,),
                   concurrent=2,
-                  notes="reduced: population 8 (paper 20), 24 real evaluations (paper 100), 20 PPO updates "
-                        "(paper 500), 3 seeds (paper 5), 2 tasks (paper 31)"),
+                  notes="reduced: population 8 (paper 20), 20 real evaluations (paper 100), 16 PPO updates of "
+                        "128 steps per training (paper: 500), 3 seeds (paper 5), 2 tasks (paper 31); audits of "
+                        "generation 1 (every candidate also trained, off budget) for the surrogate's accuracy"),
 }
 
 
