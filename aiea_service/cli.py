@@ -477,7 +477,28 @@ def build_parser() -> argparse.ArgumentParser:
     from . import cli_study
 
     cli_study.add_parser(sub)
+
+    s = sub.add_parser("serve", help="the coordinator: REST API, live event streams and the dashboard")
+    s.add_argument("--host", default="127.0.0.1", help="bind address (default loopback only)")
+    s.add_argument("--port", type=int, default=8000)
+    s.add_argument("--archive", default="aiea-runs")
+    s.add_argument("--max-concurrent", type=int, default=2, help="runs driven at once (the rest wait, pending)")
+    s.add_argument("--ray-cpus", type=int, default=None, help="CPUs of the private local Ray instance")
+    s.add_argument("--demo", action="store_true", help="launch a short demo run to watch at start")
+    s.set_defaults(fn=cmd_serve)
     return p
+
+
+def cmd_serve(args) -> int:
+    if not (0 <= args.port <= 65535) or args.max_concurrent < 1:
+        raise CliError("--port must be 0-65535 and --max-concurrent >= 1")
+    try:
+        from api.serve import serve
+    except ImportError as exc:
+        raise CliError(f"the coordinator needs fastapi and uvicorn ({exc})") from None
+    serve(args.host, args.port, args.archive, max_concurrent=args.max_concurrent, ray_cpus=args.ray_cpus,
+          demo=args.demo)
+    return 0
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -497,6 +518,9 @@ def main(argv: list[str] | None = None) -> int:
     except KeyboardInterrupt:
         print("aiea: interrupted", file=sys.stderr)
         return 130
+    except BrokenPipeError:  # output piped into head & co.
+        sys.stderr.close()
+        return 0
 
 
 if __name__ == "__main__":
