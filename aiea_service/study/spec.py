@@ -107,13 +107,13 @@ PRESETS: dict[str, dict] = {
     "paper": dict(name="paper", tasks=None,  # filled by paper_tasks() on load
                   algorithms=("aiea", "ga", "bo", "rfea", "aiea-noe"), seeds=(0, 1, 2, 3, 4), pop_size=20,
                   concurrent=4),
-    # Under an hour on a 2-core machine: 2 tasks, 4 algorithms, 3 seeds; population 8, 20 real
-    # evaluations (8 initial + 12 chosen), 16 PPO updates of 128 steps per training (the paper: one
+    # Under an hour on a 2-core machine: 2 tasks, 4 algorithms, 3 seeds; population 8, 24 real
+    # evaluations (8 initial + 16 chosen), 32 PPO updates of 128 steps per training (the paper: one
     # update per episode step, e.g. 500), and one audit generation (generation 1) for the surrogate's tau.
     "small": dict(name="small", tasks=("Walker-v0", "Carrier-v0"), algorithms=("aiea", "ga", "rfea", "aiea-noe"),
-                  seeds=(0, 1, 2), pop_size=8, max_evals=20, ppo_updates=16, eval_every=16, audit=(1,),
+                  seeds=(0, 1, 2), pop_size=8, max_evals=24, ppo_updates=32, eval_every=32, audit=(1,),
                   concurrent=2,
-                  notes="reduced: population 8 (paper 20), 20 real evaluations (paper 100), 16 PPO updates of "
+                  notes="reduced: population 8 (paper 20), 24 real evaluations (paper 100), 32 PPO updates of "
                         "128 steps per training (paper: 500), 3 seeds (paper 5), 2 tasks (paper 31); audits of "
                         "generation 1 (every candidate also trained, off budget) for the surrogate's accuracy"),
 }
