@@ -169,8 +169,15 @@ class RunManager:
             h.state = "running"
             self._emit(h.run_id, {"event": "status", "status": "running"})
             try:
-                h.evaluator = self.evaluator_factory(self)
-                h.evaluator.cancel = h.cancel
+                try:
+                    h.evaluator = self.evaluator_factory(self)
+                    h.evaluator.cancel = h.cancel
+                except BaseException as exc:  # no evaluator: the run fails (resumable), its lease is released
+                    try:
+                        writer.set_status("failed", error=f"no evaluator: {type(exc).__name__}: {exc}")
+                    finally:
+                        writer.close()
+                    raise
                 h.summary = drive_run(writer, h.evaluator, lambda e: self._emit(h.run_id, e),
                                       should_stop=h.cancel.is_set)
                 status = h.summary.status

@@ -1,0 +1,520 @@
+"""The coordinator: a FastAPI app over the run archive and a RunManager (docs/api-contract.md).
+
+- Reads (GET) come from the archive folders (:mod:`api.queries`, :mod:`api.events`), so runs launched
+  by ``aiea run`` or a Ray job on the same archive are listed and streamed like the coordinator's own;
+  they are read-only here (cancel: 409).
+- Writes (POST, bearer token) go to the :class:`workers.manager.RunManager`, which drives each run's
+  outer loop in a thread of this process and its PPO trainings and rollouts on Ray. This process never
+  runs a simulator or PPO itself: even a design's animation frames are a Ray task (:mod:`workers.frames`).
+- Startup resumes the archive's orphans (unfinished runs whose writer died). Shutdown cancels
+  nothing: runs stay ``running`` on disk, their leases expire with this process, and the next start
+  resumes them from the archive.
+"""
+
+import asyncio
+import logging
+import threading
+import time
+from collections import OrderedDict
+from collections.abc import Callable
+from contextlib import asynccontextmanager
+from pathlib import Path
+from typing import Annotated, Any, Literal
+
+import anyio
+from fastapi import APIRouter, Body, Depends, FastAPI, Header, HTTPException, Query, Request, Response
+from fastapi import Path as PathParam
+from fastapi.exceptions import RequestValidationError
+from fastapi.responses import FileResponse, JSONResponse, StreamingResponse
+from fastapi.staticfiles import StaticFiles
+
+from aiea_service.archive import (
+    ArchiveError,
+    InvalidNameError,
+    LeaseHeldError,
+    RunExistsError,
+    RunNotFoundError,
+    RunReader,
+    check_name,
+    lease_live,
+)
+from aiea_service.archive.manifest import RUN_STATUSES, TERMINAL, code_version
+from aiea_service.config import ALGORITHMS, RunConfig
+from aiea_service.sim.voxels import ACTUATORS, BodyError, actuator_count, as_body
+
+from . import events, queries
+from .models import (
+    Best,
+    BodyCheck,
+    BodyValidation,
+    ErrorDetail,
+    EvaluationPage,
+    Frames,
+    GenerationStats,
+    Health,
+    Report,
+    RunAction,
+    RunDetail,
+    RunList,
+    RunSummary,
+    TaskInfo,
+)
+from .security import BodyLimit, require_token, resolve_token
+
+logger = logging.getLogger(__name__)
+
+STATIC = Path(__file__).parent / "static"
+MAX_BODY_BYTES = 64 * 1024  # a RunConfig or a body is well under 1 KiB
+FRAME_CACHE_SIZE = 32
+RUN_ID_PATTERN = r"^[A-Za-z0-9][A-Za-z0-9._-]{0,127}$"  # archive.names.check_name (which also refuses "..")
+REPORT_SUFFIXES = {".md": "text/markdown; charset=utf-8", ".png": "image/png", ".json": "application/json",
+                   ".svg": "image/svg+xml", ".csv": "text/csv; charset=utf-8", ".txt": "text/plain; charset=utf-8"}
+RUN_EXAMPLE = {"task": "Walker-v0", "algorithm": "aiea", "seed": 0, "pop_size": 4, "max_evals": 8, "ppo_updates": 10}
+BODY_EXAMPLE = {"body": [[3, 3, 3, 3, 3], [3, 3, 3, 3, 3], [3, 3, 0, 3, 3], [3, 3, 0, 3, 3], [3, 3, 0, 3, 3]],
+                "task": "Walker-v0"}
+SSE_HEADERS = {"Cache-Control": "no-cache", "X-Accel-Buffering": "no"}
+
+RunId = Annotated[str, PathParam(pattern=RUN_ID_PATTERN, max_length=128, description="run id (the folder name)")]
+
+
+def _errors(*codes: int) -> dict[int | str, dict[str, Any]]:
+    return {c: {"model": ErrorDetail} for c in codes}
+
+
+# --------------------------------------------------------------------------- coordinator-owned run manager
+
+class _Either:
+    """Event-like view that is set when either event is (all an evaluator asks of ``cancel``)."""
+
+    def __init__(self, first: threading.Event, second: threading.Event):
+        self.first, self.second = first, second
+
+    def is_set(self) -> bool:
+        return self.first.is_set() or self.second.is_set()
+
+    def set(self) -> None:
+        self.first.set()
+
+
+class _StopsWithCoordinator:
+    """Evaluator wrapper for the coordinator's own runs, so that shutting down cancels nothing.
+
+    When the coordinator stops, ``stopping`` is set: the inner evaluator sees it as a cancel (its
+    in-flight Ray trainings are cancelled, nothing is written) and the run's thread then *parks*
+    instead of letting the run loop record a cancellation or a failure. The run stays ``running``
+    on disk, its lease dies with the process, and the next start resumes it. The run's own cancel
+    event (the manager's, also its ``should_stop``) is left alone.
+    """
+
+    def __init__(self, inner, stopping: threading.Event):
+        self.inner = inner
+        self.stopping = stopping
+        self.parked = False
+        self._cancel = inner.cancel
+
+    @property
+    def cancel(self) -> threading.Event:
+        return self._cancel
+
+    @cancel.setter
+    def cancel(self, event: threading.Event) -> None:
+        self._cancel = event
+        self.inner.cancel = _Either(event, self.stopping)
+
+    def evaluate(self, requests, progress=None):
+        return self._call(self.inner.evaluate, requests, progress)
+
+    def rollout(self, *args, **kwargs):
+        return self._call(self.inner.rollout, *args, **kwargs)
+
+    def _call(self, fn, *args, **kwargs):
+        self.park_if_stopping()
+        try:
+            return fn(*args, **kwargs)
+        except BaseException:
+            self.park_if_stopping()
+            raise
+
+    def park_if_stopping(self) -> None:
+        if self.stopping.is_set():
+            self.parked = True
+            threading.Event().wait()  # never returns: a daemon thread of a process that is exiting
+
+    def close(self) -> None:
+        if not self.stopping.is_set():
+            self.inner.close()
+
+    def __getattr__(self, name: str):
+        return getattr(self.inner, name)
+
+
+def _own_manager(root: Path, max_concurrent: int, ray_options: dict | None, stopping: threading.Event):
+    from workers.manager import RunManager, _ray_evaluator
+
+    def evaluator(manager):
+        if stopping.is_set():  # a queued run whose slot freed during shutdown: stays pending
+            threading.Event().wait()
+        return _StopsWithCoordinator(_ray_evaluator(manager), stopping)
+
+    manager = RunManager(root, evaluator_factory=evaluator, max_concurrent=max_concurrent, ray_options=ray_options)
+    # Connect from this long-lived thread: a private local Ray's processes die with the thread that
+    # started them (PR_SET_PDEATHSIG), which must not be a run's thread.
+    manager.connection()
+    return manager
+
+
+def _stop_own_manager(manager, stopping: threading.Event, grace_s: float = 5.0) -> None:
+    """Shutdown without cancelling: park the runs' threads, then let Ray go."""
+    stopping.set()
+    end = time.monotonic() + grace_s
+    while time.monotonic() < end:  # in-flight Ray calls notice within ~0.5 s
+        handles = [manager.handle(r) for r in manager.active()]
+        if all(h is None or h.state != "running" or getattr(h.evaluator, "parked", True) for h in handles):
+            break
+        time.sleep(0.05)
+    try:  # a thread still inside a Ray call must not silently re-connect to some other cluster
+        import ray._private.auto_init_hook as auto_init
+
+        auto_init.enable_auto_connect = False
+    except ImportError:
+        pass
+    manager.close(cancel=False, timeout=0)
+
+
+class _FrameCache:
+    """Least-recently-used cache of serialised frame responses (frames of a stored design never change)."""
+
+    def __init__(self, size: int = FRAME_CACHE_SIZE):
+        self.size = size
+        self._items: OrderedDict[tuple, bytes] = OrderedDict()
+        self._lock = threading.Lock()
+
+    def get(self, key: tuple) -> bytes | None:
+        with self._lock:
+            if key in self._items:
+                self._items.move_to_end(key)
+                return self._items[key]
+        return None
+
+    def put(self, key: tuple, value: bytes) -> None:
+        with self._lock:
+            self._items[key] = value
+            self._items.move_to_end(key)
+            while len(self._items) > self.size:
+                self._items.popitem(last=False)
+
+
+def _ray_frames(manager, task: str, body: list, actions: list, every: int) -> list[dict]:
+    manager.connection()  # the manager's Ray connection (already open for the coordinator's own manager)
+    from workers.frames import compute_frames
+
+    return compute_frames(task, body, actions, every)
+
+
+# --------------------------------------------------------------------------- the app
+
+def create_app(archive_root: str | Path, manager=None, token: str | None = None, *, max_concurrent: int = 2,
+               ray_options: dict | None = None, on_startup: Callable[[FastAPI], None] | None = None,
+               max_body_size: int = MAX_BODY_BYTES, poll_s: float = events.POLL_S,
+               keepalive_s: float = events.KEEPALIVE_S) -> FastAPI:
+    """The coordinator app.
+
+    :param archive_root: the run archive (``aiea run --archive``'s folder).
+    :param manager: a RunManager to use (tests); by default the app makes one on startup (Ray
+        evaluator, ``max_concurrent`` runs at once, ``ray_options``) and lets it go on shutdown.
+    :param token: the bearer token of POSTs (default ``$AIEA_API_TOKEN``, else generated: ``app.state.token``).
+    :param on_startup: called with the app once the manager is up and orphans are resumed (``serve(demo=True)``).
+    """
+    root = Path(archive_root)
+
+    @asynccontextmanager
+    async def lifespan(app: FastAPI):
+        state = app.state
+        state.notifier.bind(asyncio.get_running_loop())
+        owned = state.manager is None
+        stopping = threading.Event()
+        if owned:
+            state.manager = _own_manager(root, max_concurrent, ray_options, stopping)
+        state.manager.subscribe(state.notifier.listener)
+        resumed = await anyio.to_thread.run_sync(state.manager.resume_orphans)
+        if resumed:
+            logger.info("resumed %d orphaned run(s): %s", len(resumed), ", ".join(resumed))
+        if on_startup is not None:
+            on_startup(app)
+        try:
+            yield
+        finally:
+            state.notifier.bind(None)
+            if owned:
+                _stop_own_manager(state.manager, stopping)  # on the thread that connected Ray
+                state.manager = None
+
+    app = FastAPI(title="aiea-service coordinator", version=code_version(), lifespan=lifespan,
+                  description="Evolve voxel soft robots with AIEA: launch runs, follow them live, read the archive.")
+    app.add_middleware(BodyLimit, max_bytes=max_body_size)
+    app.state.root = root
+    app.state.token = resolve_token(token)
+    app.state.manager = manager
+    app.state.notifier = events.Notifier()
+    app.state.frames = _FrameCache()
+
+    @app.exception_handler(ArchiveError)
+    async def _archive_error(request: Request, exc: ArchiveError) -> JSONResponse:
+        logger.error("archive error on %s: %s", request.url.path, exc)
+        return JSONResponse({"detail": f"the archive could not be read: {exc}"}, status_code=500)
+
+    def the_manager(request: Request):
+        m = request.app.state.manager
+        if m is None:
+            raise HTTPException(503, "the coordinator is not running (startup has not finished or it is shutting down)")
+        return m
+
+    def managed(request: Request) -> set[str]:
+        m = request.app.state.manager
+        return set(m.active()) if m is not None else set()
+
+    def run_reader(run_id: RunId) -> RunReader:
+        try:
+            check_name(run_id)
+            return RunReader(run_id, root)
+        except (InvalidNameError, RunNotFoundError):
+            raise HTTPException(404, f"no run {run_id!r} in the archive") from None
+
+    Reader = Annotated[RunReader, Depends(run_reader)]
+    api = APIRouter(prefix="/api")
+    write = [Depends(require_token)]
+
+    # -- meta --------------------------------------------------------------------------------
+    @api.get("/health", operation_id="health", tags=["meta"], response_model=Health)
+    def health(request: Request) -> dict:
+        m = request.app.state.manager
+        return {"status": "ok", "version": code_version(), "active_runs": len(m.active()) if m else 0,
+                "archive": str(root)}
+
+    @api.get("/tasks", operation_id="list_tasks", tags=["meta"], response_model=list[TaskInfo])
+    def list_tasks() -> list[dict]:
+        from aiea_service.tasks import TASKS
+
+        return [{"id": t.id, "difficulty": t.difficulty, "max_steps": t.max_steps, "budget": t.budget}
+                for t in TASKS.values()]
+
+    @api.post("/bodies/validate", operation_id="validate_body", tags=["meta"], response_model=BodyValidation,
+              dependencies=write, responses=_errors(400, 401, 413))
+    def validate_body(check: Annotated[BodyCheck, Body(examples=[BODY_EXAMPLE])]) -> dict:
+        """Invalid bodies are ``valid: false`` with the reason; only a malformed request is a 422."""
+        from aiea_service.tasks import get_task
+        from aiea_service.tasks.replay import InputError, check_body_fits, robot_points
+
+        out: dict[str, Any] = {"valid": False, "error": None,
+                               "actuators": sum(v in ACTUATORS for row in check.body for v in row)}
+        try:
+            body = as_body(check.body)
+        except (BodyError, ValueError, OverflowError) as exc:
+            return out | {"error": str(exc)}
+        if check.task is not None:
+            spec = get_task(check.task)
+            try:
+                check_body_fits(spec, body)
+            except InputError as exc:
+                return out | {"error": str(exc)}
+            out |= {"obs_dim": spec.obs_dim(robot_points(body)), "act_dim": actuator_count(body)}
+        return out | {"valid": True}
+
+    # -- runs --------------------------------------------------------------------------------
+    @api.post("/runs", operation_id="create_run", tags=["runs"], status_code=201, response_model=RunSummary,
+              dependencies=write, responses=_errors(400, 401, 409, 413, 503))
+    def create_run(request: Request, config: Annotated[RunConfig, Body(examples=[RUN_EXAMPLE])],
+                   response: Response) -> dict:
+        """Launch a run (status ``pending`` until one of the coordinator's run slots is free)."""
+        manager = the_manager(request)
+        if config.run_id is not None:
+            try:
+                check_name(config.run_id)
+            except InvalidNameError as exc:
+                raise RequestValidationError([{"type": "value_error", "loc": ("body", "run_id"), "msg": str(exc),
+                                               "input": config.run_id}]) from None
+        try:
+            run_id = manager.launch(config)
+        except (RunExistsError, LeaseHeldError):
+            raise HTTPException(409, f"run id {config.run_id!r} is taken; pick another or leave run_id out") from None
+        except RuntimeError as exc:  # the manager is shut down
+            raise HTTPException(503, str(exc)) from None
+        response.headers["Location"] = f"/api/runs/{run_id}"
+        return queries.summarise(RunReader(run_id, root), managed(request))
+
+    @api.get("/runs", operation_id="list_runs", tags=["runs"], response_model=RunList)
+    def list_runs(request: Request, task: str | None = Query(None, max_length=200),
+                  algorithm: Literal[ALGORITHMS] | None = None, status: Literal[RUN_STATUSES] | None = None,
+                  limit: int = Query(100, ge=1, le=1000), offset: int = Query(0, ge=0)) -> dict:
+        """Runs of the archive, however they were launched, newest first."""
+        return queries.list_summaries(root, managed(request), task=task, algorithm=algorithm, status=status,
+                                      limit=limit, offset=offset)
+
+    @api.get("/runs/{run_id}", operation_id="get_run", tags=["runs"], response_model=RunDetail,
+             responses=_errors(404))
+    def get_run(request: Request, reader: Reader) -> dict:
+        return queries.summarise(reader, managed(request), detail=True)
+
+    @api.post("/runs/{run_id}/cancel", operation_id="cancel_run", tags=["runs"], status_code=202,
+              response_model=RunAction, dependencies=write, responses=_errors(401, 404, 409))
+    def cancel_run(request: Request, reader: Reader) -> dict:
+        """Stop a run this coordinator drives; what is stored stands (a later resume redoes the generation)."""
+        manager = the_manager(request)
+        run_id = reader.run_id
+        if manager.cancel(run_id):
+            return {"run_id": run_id, "status": "cancelling"}
+        m = reader.manifest()
+        if m.status in TERMINAL:
+            raise HTTPException(409, f"run {run_id!r} is already {m.status}")
+        if lease_live(reader.paths.run_dir):
+            raise HTTPException(409, f"run {run_id!r} is driven by another process (a CLI run or a Ray job); "
+                                     "stop it there")
+        raise HTTPException(409, f"run {run_id!r} is {m.status} on disk but nobody drives it (its writer died); "
+                                 "resume it first")
+
+    @api.post("/runs/{run_id}/resume", operation_id="resume_run", tags=["runs"], status_code=202,
+              response_model=RunAction, dependencies=write, responses=_errors(401, 404, 409, 503))
+    def resume_run(request: Request, reader: Reader) -> dict:
+        """Continue a cancelled, failed or orphaned run from its folder (``resuming``); a no-op if already driven."""
+        manager = the_manager(request)
+        run_id = reader.run_id
+        m = reader.manifest()
+        h = manager.handle(run_id)
+        if h is not None and h.state != "done":
+            return {"run_id": run_id, "status": m.status}
+        if m.status == "completed":
+            raise HTTPException(409, f"run {run_id!r} is completed")
+        if lease_live(reader.paths.run_dir):
+            raise HTTPException(409, f"run {run_id!r} has a live writer elsewhere (a CLI run or a Ray job)")
+        try:
+            manager.resume(run_id)
+        except LeaseHeldError:
+            raise HTTPException(409, f"run {run_id!r} was just taken over by another writer") from None
+        except RuntimeError as exc:
+            raise HTTPException(503, str(exc)) from None
+        return {"run_id": run_id, "status": "resuming"}
+
+    @api.get("/runs/{run_id}/evaluations", operation_id="list_evaluations", tags=["runs"],
+             response_model=EvaluationPage, responses=_errors(404))
+    def list_evaluations(reader: Reader, kind: Literal["real", "surrogate", "audit"] | None = None,
+                         generation: int | None = Query(None, ge=0, le=2**31 - 1),
+                         offset: int = Query(0, ge=0), limit: int = Query(100, ge=1, le=1000),
+                         sort: Literal[queries.SORT_KEYS] = "candidate_id",
+                         order: Literal["asc", "desc"] = "asc") -> dict:
+        """Rows of the run (every candidate, real or surrogate), filtered, sorted and paged."""
+        return queries.evaluation_page(reader, kind=kind, generation=generation, offset=offset, limit=limit,
+                                       sort=sort, order=order)
+
+    @api.get("/runs/{run_id}/best", operation_id="get_best", tags=["runs"], response_model=Best,
+             responses=_errors(404))
+    def get_best(reader: Reader) -> dict:
+        best = queries.best_design(reader)
+        if best is None:
+            raise HTTPException(404, f"run {reader.run_id!r} has no successful real evaluation yet")
+        return best
+
+    @api.get("/runs/{run_id}/generations", operation_id="list_generations", tags=["runs"],
+             response_model=list[GenerationStats], responses=_errors(404))
+    def list_generations(reader: Reader) -> list[dict]:
+        return queries.generation_stats(reader)
+
+    @api.get("/runs/{run_id}/designs/{eval_id}/frames", operation_id="get_frames", tags=["runs"],
+             response_model=Frames, responses=_errors(404, 503))
+    async def get_frames(request: Request, reader: Reader, eval_id: int = PathParam(ge=0, le=2**62),
+                         every: int = Query(4, ge=1, le=50)) -> Response:
+        """The stored design replaying its a* (simulated by a Ray task, cached)."""
+        manager = the_manager(request)
+        manifest = await anyio.to_thread.run_sync(reader.manifest)
+        key = (reader.run_id, manifest.created_at, eval_id, every)
+        cache: _FrameCache = request.app.state.frames
+        if (hit := cache.get(key)) is not None:
+            return Response(hit, media_type="application/json")
+        row = await anyio.to_thread.run_sync(queries.design, reader, eval_id)
+        if row is None:
+            raise HTTPException(404, f"run {reader.run_id!r} has no real evaluation {eval_id}")
+        if row["status"] != "ok" or row["actions"] is None:
+            raise HTTPException(404, f"evaluation {eval_id} of run {reader.run_id!r} failed: it has no a* to replay")
+        task = manifest.config["task"]
+        try:
+            frames = await anyio.to_thread.run_sync(_ray_frames, manager, task, row["body"], row["actions"], every)
+        except Exception as exc:
+            logger.exception("frames of %s/%s", reader.run_id, eval_id)
+            raise HTTPException(503, f"the frames could not be computed on Ray: {type(exc).__name__}: {exc}") from None
+        body = queries.dumps({"run_id": reader.run_id, "eval_id": eval_id, "task": task, "every": every,
+                              "steps": frames[-1]["step"] if frames else 0, "frames": frames}).encode()
+        cache.put(key, body)
+        return Response(body, media_type="application/json")
+
+    @api.get("/runs/{run_id}/archive.parquet", operation_id="download_archive", tags=["runs"],
+             response_class=Response, responses={
+                 200: {"description": "every evaluation row of the run as one Parquet file",
+                       "content": {"application/vnd.apache.parquet": {"schema": {"type": "string",
+                                                                                 "format": "binary"}}}},
+                 **_errors(404)})
+    def download_archive(reader: Reader) -> Response:
+        data = queries.archive_parquet(reader)
+        return Response(data, media_type="application/vnd.apache.parquet",
+                        headers={"Content-Disposition": f'attachment; filename="{reader.run_id}.parquet"'})
+
+    # -- event streams ---------------------------------------------------------------------------
+    sse_doc = {200: {"description": "text/event-stream", "content": {"text/event-stream": {"schema": {
+        "type": "string"}}}}}
+
+    @api.get("/runs/{run_id}/events", operation_id="run_events", tags=["events"], response_class=StreamingResponse,
+             responses={**sse_doc, **_errors(404)})
+    async def run_events(request: Request, run_id: RunId,
+                         last_event_id: int | None = Query(None, ge=0, le=2**62,
+                                                           description="resume after this event id"),
+                         last_event_id_header: int | None = Header(None, alias="Last-Event-ID", ge=0, le=2**62),
+                         token: str | None = Query(None, description="accepted (EventSource cannot send headers), "
+                                                                     "not required: streams are reads")) -> Response:
+        """The run's ``evaluation`` and ``generation`` events (integer ids, resumable) and ``status`` changes.
+
+        The ``Last-Event-ID`` header (what a browser sends when it reconnects by itself) wins over
+        ``?last_event_id=`` (the URL it first opened).
+        """
+        reader = await anyio.to_thread.run_sync(run_reader, run_id)
+        after = last_event_id_header if last_event_id_header is not None else (last_event_id or 0)
+        stream = events.run_stream(reader, after, request.app.state.notifier, poll=poll_s, keepalive=keepalive_s)
+        return StreamingResponse(stream, media_type="text/event-stream", headers=SSE_HEADERS)
+
+    @api.get("/events", operation_id="all_events", tags=["events"], response_class=StreamingResponse,
+             responses=sse_doc)
+    async def all_events(request: Request, token: str | None = Query(None, description="accepted, not required")
+                         ) -> Response:
+        """``run`` events (a RunSummary) whenever a run changes; on connect, every unfinished run."""
+        stream = events.runs_stream(root, lambda: managed(request), request.app.state.notifier, poll=poll_s,
+                                    keepalive=keepalive_s)
+        return StreamingResponse(stream, media_type="text/event-stream", headers=SSE_HEADERS)
+
+    # -- reports -------------------------------------------------------------------------------
+    @api.get("/reports", operation_id="list_reports", tags=["meta"], response_model=list[Report])
+    def list_reports() -> list[dict]:
+        """Study reports under ``<archive>/reports/<name>/report.md``."""
+        return queries.reports(root)
+
+    app.include_router(api)
+
+    @app.get("/reports/{name}/{file}", include_in_schema=False)
+    def report_file(name: str, file: str) -> FileResponse:
+        try:
+            check_name(name, "report name")
+            check_name(file, "file name")
+        except InvalidNameError:
+            raise HTTPException(404, "no such report file") from None
+        path = root / "reports" / name / file
+        media = REPORT_SUFFIXES.get(path.suffix.lower())
+        if media is None or not path.is_file():
+            raise HTTPException(404, "no such report file")
+        return FileResponse(path, media_type=media)
+
+    # -- the dashboard -------------------------------------------------------------------------------
+    @app.get("/", include_in_schema=False)
+    def index() -> FileResponse:
+        page = STATIC / "index.html"
+        if not page.is_file():
+            raise HTTPException(404, "the dashboard is not installed (api/static/index.html is missing)")
+        return FileResponse(page, media_type="text/html; charset=utf-8")
+
+    app.mount("/static", StaticFiles(directory=STATIC, check_dir=False), name="static")
+    return app

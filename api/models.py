@@ -1,0 +1,184 @@
+"""Pydantic models of the REST API's requests and responses (docs/api-contract.md).
+
+The run config itself is :class:`aiea_service.config.RunConfig` (the POST body of ``create_run``), so
+the CLI, the REST API and the manifest share one definition. Everything here is a response shape,
+except :class:`BodyCheck` (the body of ``validate_body``).
+"""
+
+from __future__ import annotations
+
+from datetime import datetime
+from typing import Annotated, Any, Literal
+
+from pydantic import BaseModel, ConfigDict, Field, field_validator
+
+from aiea_service.sim.voxels import FIXED
+
+# Bodies are 5x5 in every run; validation itself accepts what the simulator accepts (at most 16 a side),
+# and longer lists are refused by the schema before any code sees them.
+BodyRow = Annotated[list[int], Field(max_length=16)]
+BodyGrid = Annotated[list[BodyRow], Field(max_length=16, description="voxel codes, row 0 = top row (0 empty, "
+                                                                      "1 rigid, 2 soft, 3 h-actuator, 4 v-actuator)")]
+
+
+class ErrorDetail(BaseModel):
+    detail: str = Field(description="one clear sentence")
+
+
+class Health(BaseModel):
+    status: Literal["ok"]
+    version: str
+    active_runs: int = Field(description="runs this coordinator is driving or has queued")
+    archive: str
+
+
+class TaskInfo(BaseModel):
+    id: str
+    difficulty: str
+    max_steps: int
+    budget: int
+
+
+class BodyCheck(BaseModel):
+    model_config = ConfigDict(extra="forbid")
+
+    body: BodyGrid
+    task: str | None = Field(None, description="also check the body fits the task's world, and report sizes")
+
+    @field_validator("task")
+    @classmethod
+    def _known_task(cls, v: str | None) -> str | None:
+        if v is not None:
+            from aiea_service.tasks import get_task
+
+            try:
+                get_task(v)
+            except KeyError as exc:
+                raise ValueError(str(exc)) from None
+        return v
+
+
+class BodyValidation(BaseModel):
+    valid: bool
+    error: str | None = Field(description="why the body is invalid (null when valid)")
+    actuators: int = Field(description="voxels of code 3 or 4")
+    obs_dim: int | None = None
+    act_dim: int | None = None
+
+
+class RunSummary(BaseModel):
+    run_id: str
+    task: str | None
+    algorithm: str | None
+    seed: int | None
+    status: str = Field(description="pending | running | completed | failed | cancelled (as in the manifest)")
+    evals_used: int = Field(description="real (PPO) evaluations stored, failed ones included")
+    budget: int | None
+    best_reward: float | None
+    best_eval_id: int | None
+    generations: int = Field(description="finished generations (the manifest's generation log)")
+    created_at: datetime
+    updated_at: datetime
+    managed: bool = Field(description="this coordinator drives (or has queued) the run")
+    writer_live: bool = Field(description="some process holds the run's lease now")
+    error: str | None
+    config: dict[str, Any]
+
+
+class RunDetail(RunSummary):
+    history: list[dict[str, Any]] = Field(description="status changes, oldest first")
+    summary: dict[str, Any] | None = Field(description="the final summary the run loop recorded, if any")
+    attempts: int = Field(description="times the run entered 'running' (1 + resumes)")
+    started_at: datetime | None
+    finished_at: datetime | None
+
+
+class RunList(BaseModel):
+    total: int
+    runs: list[RunSummary]
+
+
+class RunAction(BaseModel):
+    run_id: str
+    status: str
+
+
+class Evaluation(BaseModel):
+    eval_id: int | None
+    candidate_id: int
+    generation: int
+    kind: Literal["real", "surrogate", "audit"]
+    origin: str
+    parent_eval_id: int | None
+    body: list[list[int]]
+    status: str
+    real_reward: float | None
+    surrogate_reward: float | None
+    error_estimate: float | None
+    score: float | None
+    selected: bool | None
+    matched_eval_id: int | None
+    ppo_timesteps: int | None
+    wall_s: float | None
+    worker: str | None
+    error: str | None = Field(description="message of a failed training")
+    created_at: datetime
+
+
+class EvaluationPage(BaseModel):
+    total: int
+    offset: int
+    limit: int
+    items: list[Evaluation]
+
+
+class Best(BaseModel):
+    eval_id: int
+    generation: int
+    real_reward: float
+    body: list[list[int]]
+    actuators: int
+    steps: int = Field(description="rows of a*")
+    actions: list[list[float]] = Field(description="a*, steps x actuators, env space (float32 values)")
+
+
+class GenerationStats(BaseModel):
+    generation: int
+    evals_used: int | None
+    budget: int | None
+    best_reward: float | None
+    mean_real: float | None = Field(description="mean reward of the generation's successful real evaluations")
+    max_real: float | None
+    n_candidates: int
+    n_real: int
+    n_selected: int
+    tau: float | None = Field(description="Kendall tau of score vs real reward over the selected candidates "
+                                          "with both; null if fewer than 3 pairs")
+    at: datetime | None
+
+
+class Polygon(BaseModel):
+    corners: list[list[float]] = Field(description="TL, TR, BR, BL in simulator units (voxel edge 0.1)")
+    material: int = Field(ge=0, le=FIXED, description="0 empty, 1 rigid, 2 soft, 3 h-act, 4 v-act, 5 fixed/terrain")
+    object: str = Field(description="'robot' or a world object name")
+
+
+class Frame(BaseModel):
+    step: int
+    robot_com: list[float]
+    polygons: list[Polygon]
+
+
+class Frames(BaseModel):
+    run_id: str
+    eval_id: int
+    task: str
+    every: int
+    steps: int
+    frames: list[Frame]
+
+
+class Report(BaseModel):
+    name: str
+    url: str
+    updated_at: datetime

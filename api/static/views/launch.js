@@ -1,0 +1,171 @@
+// Launch form: POST /api/runs with a RunConfig (field names exactly RunConfig's / the CLI's).
+
+import { ALGORITHMS, api, describeError, getToken } from "../api.js";
+import { h } from "../dom.js";
+
+// [name, label, kind, default, help]
+const FIELDS = [
+  ["task", "task", "task", "Walker-v0", "EvoGym task id"],
+  ["algorithm", "algorithm", "select:" + ALGORITHMS.join(","), "aiea", "aiea, aiea-noe, aieac, ga, gac, bo or rfea"],
+  ["seed", "seed", "int", "0", "run seed (≥ 0)"],
+  ["pop_size", "pop_size", "int", "20", "population N (2–1000)"],
+  ["max_evals", "max_evals", "int?", "", "budget of real (PPO) evaluations; blank = the task's budget"],
+  ["ppo_updates", "ppo_updates", "int?", "", "PPO updates per training; blank = episode length"],
+  ["ppo_envs", "ppo_envs", "int", "1", "parallel copies of the body per training (1–64)"],
+  ["ppo_steps", "ppo_steps", "int", "128", "steps per env per PPO update (≥ 2)"],
+  ["eval_every", "eval_every", "int", "50", "PPO updates between deterministic evaluation episodes"],
+  ["variant", "variant", "select:paper,code", "paper", "paper, or the authors' released code"],
+  ["audit", "audit", "list?", "", "generations to audit (train every candidate, off budget), e.g. 2,5"],
+  ["run_id", "run_id", "str?", "", "optional run id; blank = generated"],
+];
+
+function cliFlag(name) {
+  return "--" + name.replace(/_/g, "-");
+}
+
+export function launchView(root) {
+  let disposed = false;
+  const formError = h("div", { id: "launch-error", class: "error-box", hidden: true, role: "alert" });
+  const tokenHint = h("p", { id: "launch-token-hint", class: "muted small" });
+  const submit = h("button", { type: "submit", id: "launch-submit", class: "primary" }, "Launch run");
+  const preview = h("pre", { id: "launch-preview", class: "small" });
+  const taskInfo = h("span", { id: "launch-task-info", class: "muted small" });
+  const inputs = {};
+  const errs = {};
+  const rows = FIELDS.map(([name, label, kind, dflt, help]) => {
+    let input;
+    if (kind === "task") {
+      input = h("select", { id: `launch-${name}`, name, required: true }, h("option", { value: dflt }, dflt));
+    } else if (kind.startsWith("select:")) {
+      input = h("select", { id: `launch-${name}`, name }, kind.slice(7).split(",").map((v) => h("option", { value: v, selected: v === dflt }, v)));
+    } else {
+      const numeric = kind.startsWith("int");
+      input = h("input", {
+        id: `launch-${name}`,
+        name,
+        type: numeric ? "number" : "text",
+        step: numeric ? 1 : null,
+        min: numeric ? (name === "seed" ? 0 : 1) : null,
+        value: dflt,
+        placeholder: kind.endsWith("?") ? (name === "max_evals" ? "task budget" : name === "ppo_updates" ? "episode length" : "") : null,
+        spellcheck: "false",
+      });
+    }
+    inputs[name] = input;
+    errs[name] = h("small", { class: "field-error", "data-error-for": name, id: `launch-${name}-error`, role: "alert" });
+    return h(
+      "div",
+      { class: "field", "data-field": name },
+      h("label", { for: `launch-${name}` }, h("code", {}, label)),
+      input,
+      name === "task" ? taskInfo : null,
+      h("small", { class: "help muted" }, help, " · ", h("code", {}, cliFlag(name))),
+      errs[name],
+    );
+  });
+  const form = h("form", { id: "launch-form", "data-testid": "launch-form", novalidate: true }, rows, h("div", { class: "form-actions" }, submit, tokenHint), formError);
+  root.append(
+    h("div", { class: "view-head" }, h("a", { href: "#/", class: "back" }, "‹ runs"), h("h1", {}, "Launch a run")),
+    h("div", { class: "launch-grid" }, h("section", { class: "panel" }, form), h("section", { class: "panel" }, h("h3", {}, "Request"), preview)),
+  );
+
+  let tasks = [];
+  const showTaskInfo = () => {
+    const t = tasks.find((x) => x.id === inputs.task.value);
+    taskInfo.textContent = t ? `${t.difficulty} · ${t.max_steps} steps · default budget ${t.budget}` : "";
+  };
+
+  function body() {
+    const out = {};
+    for (const [name, , kind] of FIELDS) {
+      const raw = String(inputs[name].value ?? "").trim();
+      if (kind.endsWith("?") && raw === "") continue;
+      if (kind.startsWith("int")) out[name] = raw === "" ? raw : /^-?\d+$/.test(raw) ? Number(raw) : raw;
+      else if (kind.startsWith("list"))
+        out[name] = raw
+          .split(/[\s,]+/)
+          .filter(Boolean)
+          .map((v) => (/^-?\d+$/.test(v) ? Number(v) : v));
+      else out[name] = raw;
+    }
+    return out;
+  }
+
+  function renderPreview() {
+    const b = body();
+    const cli = ["aiea run", ...Object.entries(b).map(([k, v]) => `${cliFlag(k)} ${Array.isArray(v) ? v.join(",") : v}`)].join(" ");
+    preview.textContent = `POST /api/runs\n${JSON.stringify(b, null, 2)}\n\n# the same run from the command line:\n${cli}`;
+    const t = getToken();
+    tokenHint.textContent = t ? "sent with the saved API token" : "no API token saved: paste the token in the header first (the server answers 401 without it)";
+    tokenHint.className = t ? "muted small" : "error-text small";
+  }
+
+  function clearErrors() {
+    formError.hidden = true;
+    formError.replaceChildren();
+    for (const e of Object.values(errs)) e.textContent = "";
+    for (const i of Object.values(inputs)) i.removeAttribute("aria-invalid");
+  }
+
+  form.addEventListener("input", renderPreview);
+  form.addEventListener("change", () => {
+    showTaskInfo();
+    renderPreview();
+  });
+  window.addEventListener("aiea-token", renderPreview);
+  form.addEventListener("submit", async (ev) => {
+    ev.preventDefault();
+    clearErrors();
+    submit.disabled = true;
+    submit.textContent = "Launching…";
+    try {
+      const run = await api("/api/runs", { method: "POST", body: body() });
+      if (disposed) return;
+      window.location.hash = `#/runs/${encodeURIComponent(run.run_id)}`;
+    } catch (err) {
+      if (disposed) return;
+      const general = [];
+      if (err.status === 422 && Array.isArray(err.detail)) {
+        for (const d of err.detail) {
+          const loc = Array.isArray(d.loc) ? d.loc : [];
+          const field = loc.find((p) => typeof p === "string" && inputs[p]);
+          const msg = String(d.msg || JSON.stringify(d)).replace(/^Value error, /, "");
+          if (field) {
+            errs[field].textContent = (errs[field].textContent ? errs[field].textContent + "; " : "") + msg;
+            inputs[field].setAttribute("aria-invalid", "true");
+          } else general.push((loc.filter((p) => p !== "body").join(".") || "request") + ": " + msg);
+        }
+        formError.hidden = false;
+        formError.replaceChildren(h("b", {}, "The server refused this configuration (422)."), general.length ? h("ul", {}, general.map((g) => h("li", {}, g))) : " See the fields marked in red.");
+      } else {
+        formError.hidden = false;
+        formError.textContent = describeError(err);
+      }
+    } finally {
+      submit.disabled = false;
+      submit.textContent = "Launch run";
+    }
+  });
+
+  api("/api/tasks")
+    .then((list) => {
+      if (disposed) return;
+      tasks = list || [];
+      const cur = inputs.task.value;
+      inputs.task.replaceChildren(...tasks.map((t) => h("option", { value: t.id }, `${t.id}`)));
+      inputs.task.value = tasks.some((t) => t.id === cur) ? cur : tasks.length ? tasks[0].id : "";
+      inputs.task.dataset.loaded = "true";
+      form.dataset.ready = "true";
+      showTaskInfo();
+      renderPreview();
+    })
+    .catch((err) => {
+      formError.hidden = false;
+      formError.textContent = "Could not load the task list: " + describeError(err);
+    });
+  renderPreview();
+  return () => {
+    disposed = true;
+    window.removeEventListener("aiea-token", renderPreview);
+  };
+}

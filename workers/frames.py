@@ -1,0 +1,31 @@
+"""A design's rollout frames (the dashboard's animation) as a Ray task.
+
+The coordinator never runs the simulator itself: it asks Ray for the frames of a stored design
+(its body replaying its a* open loop, as ``aiea verify`` does) and caches the answer.
+
+The task reserves no CPU (``num_cpus=0``): it is one short single-body rollout, and a dashboard
+click must not queue behind a generation of PPO trainings that hold every CPU of the cluster.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+import ray
+
+
+def rollout_frames(task: str, body: list, actions: list, every: int, arch: str = "cpu") -> list[dict]:
+    """The body of the task (a plain function: callable without Ray for debugging)."""
+    from aiea_service.render import rollout_geometry
+    from aiea_service.sim import kernels
+
+    kernels.init(arch, threads=1)  # once per worker process
+    return rollout_geometry(task, np.asarray(body, dtype=np.int8), np.asarray(actions, dtype=np.float64),
+                            every=every)
+
+
+frames_task = ray.remote(num_cpus=0, max_retries=2)(rollout_frames)
+
+
+def compute_frames(task: str, body: list, actions: list, every: int, timeout: float = 300.0) -> list[dict]:
+    """Run :func:`rollout_frames` on the connected Ray cluster and wait for it (call from a thread)."""
+    return ray.get(frames_task.remote(task, body, actions, every), timeout=timeout)
