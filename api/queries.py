@@ -96,16 +96,40 @@ def config_budget(config: dict[str, Any]) -> int | None:
         return v if isinstance(v, int) else None
 
 
+_progress_cache: dict[str, tuple[int, tuple[int, float | None, int | None]]] = {}
+
+
+def run_progress(reader: RunReader) -> tuple[int, float | None, int | None]:
+    """(real evaluations, best reward, its eval id), recomputed only when the evaluations folder changed.
+
+    Batches are committed by rename into that folder, which moves its mtime: one stat per run
+    per request instead of listing and stat-ing every batch file (the runs list is polled hard).
+    """
+    d = reader.paths.evaluations
+    try:
+        key = d.stat().st_mtime_ns
+    except FileNotFoundError:
+        return 0, None, None
+    hit = _progress_cache.get(str(d))
+    if hit is not None and hit[0] == key:
+        return hit[1]
+    rows = [r for _, p in batch_files(reader) for r in real_rows(p)]
+    value = (sum(r["kind"] == "real" for r in rows), *best_of(rows))
+    if len(_progress_cache) > 4096:
+        _progress_cache.clear()
+    _progress_cache[str(d)] = (key, value)
+    return value
+
+
 def summarise(reader: RunReader, managed: set[str], manifest: Manifest | None = None,
               detail: bool = False) -> dict[str, Any]:
     """A RunSummary (or RunDetail with ``detail``) from the run's folder."""
     m = manifest or reader.manifest()
-    rows = [r for _, p in batch_files(reader) for r in real_rows(p)]
-    best, best_id = best_of(rows)
+    used, best, best_id = run_progress(reader)
     cfg = dict(m.config)
     out = {
         "run_id": m.run_id, "task": cfg.get("task"), "algorithm": cfg.get("algorithm"), "seed": cfg.get("seed"),
-        "status": m.status, "evals_used": sum(r["kind"] == "real" for r in rows), "budget": config_budget(cfg),
+        "status": m.status, "evals_used": used, "budget": config_budget(cfg),
         "best_reward": best, "best_eval_id": best_id, "generations": len(m.generations),
         "created_at": m.created_at, "updated_at": m.updated_at, "managed": m.run_id in managed,
         "writer_live": lease_live(reader.paths.run_dir), "error": m.error, "config": cfg,
