@@ -25,17 +25,26 @@ class Polygon:
     material: int
     obj: str
 
-    def as_dict(self) -> dict:
-        return {"corners": self.corners.round(5).tolist(), "material": int(self.material), "object": self.obj}
+    def as_dict(self, decimals: int = 5) -> dict:
+        return {"corners": self.corners.round(decimals).tolist(), "material": int(self.material), "object": self.obj}
 
 
-def frame_polygons(sim, b: int) -> list[Polygon]:
-    """Voxel quads of instance ``b`` of a BatchSimulator at its current snapshot."""
+def frame_polygons(sim, b: int, which: str = "all") -> list[Polygon]:
+    """Voxel quads of instance ``b`` of a BatchSimulator at its current snapshot.
+
+    ``which``: "all"; "moving" (the simulated objects: the robot, packages, beams, terrain pieces
+    with non-fixed voxels); or "static" (the objects made only of FIXED voxels, which the simulator
+    never integrates: their quads are the same in every frame)."""
+    if which not in ("all", "moving", "static"):
+        raise ValueError(f"which must be 'all', 'moving' or 'static', got {which!r}")
     inst = sim.instances[b]
-    pos = sim.snapshot_pos()[b]
+    pos = sim.snapshot_pos()[b] if which != "static" else None
     polys = []
     for i, obj in enumerate(inst.objects):
-        if i in inst.dynamic:
+        dynamic = i in inst.dynamic
+        if (which == "moving" and not dynamic) or (which == "static" and dynamic):
+            continue
+        if dynamic:
             pts = pos[inst.point_offset[obj.name]: inst.point_offset[obj.name] + obj.n_points]
         else:
             pts = obj.pos
@@ -61,19 +70,26 @@ def draw(polys: list[Polygon], centre: tuple[float, float], size=(480, 240), spa
 
 
 def rollout_geometry(task: str, body: np.ndarray, actions: np.ndarray, every: int = 1,
-                     seed: int | None = None) -> list[dict]:
+                     seed: int | None = None, split_static: bool = False) -> list[dict] | dict:
     """Frames of an open-loop rollout as plain data (for a browser animation): one dict per
     kept frame with ``step``, ``robot_com`` and ``polygons`` (corners TL, TR, BR, BL in
-    simulator units, material code, object name)."""
+    simulator units, material code, object name).
+
+    With ``split_static`` the answer is ``{"world": [polygon, ...], "frames": [...]}``: the
+    polygons of the all-FIXED world objects (ground, terrain), which never move, are given once
+    in ``world`` and each frame's ``polygons`` holds only the moving objects' (the robot,
+    packages, beams, ...); corners are rounded to 4 decimals (5 without ``split_static``)."""
     from .tasks.runner import TaskBatch
 
     tb = TaskBatch(task, [body], seeds=[seed])
     tb.reset()
     frames = []
+    which, decimals = ("moving", 4) if split_static else ("all", 5)
 
     def keep(step: int) -> None:
-        frames.append({"step": step, "robot_com": tb.coms()["robot"][0].tolist(),
-                       "polygons": [p.as_dict() for p in frame_polygons(tb.sim, 0)]})
+        com = tb.coms()["robot"][0]
+        frames.append({"step": step, "robot_com": com.round(decimals).tolist() if split_static else com.tolist(),
+                       "polygons": [p.as_dict(decimals) for p in frame_polygons(tb.sim, 0, which)]})
 
     keep(0)
     for t in range(min(len(actions), tb.spec.max_steps)):
@@ -82,6 +98,8 @@ def rollout_geometry(task: str, body: np.ndarray, actions: np.ndarray, every: in
             keep(t + 1)
         if r.terminated[0] or r.truncated[0]:
             break
+    if split_static:
+        return {"world": [p.as_dict(decimals) for p in frame_polygons(tb.sim, 0, "static")], "frames": frames}
     return frames
 
 

@@ -204,7 +204,8 @@ class _FrameCache:
                 self._items.popitem(last=False)
 
 
-def _ray_frames(manager, task: str, body: list, actions: list, every: int) -> list[dict]:
+def _ray_frames(manager, task: str, body: list, actions: list, every: int) -> dict:
+    """``{"world": [...], "frames": [...]}`` of :func:`workers.frames.rollout_frames`."""
     manager.connection()  # the manager's Ray connection (already open for the coordinator's own manager)
     from workers.frames import compute_frames
 
@@ -436,12 +437,14 @@ def create_app(archive_root: str | Path, manager=None, token: str | None = None,
             raise HTTPException(404, f"evaluation {eval_id} of run {reader.run_id!r} failed: it has no a* to replay")
         task = manifest.config["task"]
         try:
-            frames = await anyio.to_thread.run_sync(_ray_frames, manager, task, row["body"], row["actions"], every)
+            geometry = await anyio.to_thread.run_sync(_ray_frames, manager, task, row["body"], row["actions"], every)
         except Exception as exc:
             logger.exception("frames of %s/%s", reader.run_id, eval_id)
             raise HTTPException(503, f"the frames could not be computed on Ray: {type(exc).__name__}: {exc}") from None
+        frames = geometry["frames"]
         body = queries.dumps({"run_id": reader.run_id, "eval_id": eval_id, "task": task, "every": every,
-                              "steps": frames[-1]["step"] if frames else 0, "frames": frames}).encode()
+                              "steps": frames[-1]["step"] if frames else 0, "world": geometry["world"],
+                              "frames": frames}).encode()
         cache.put(key, body)
         return Response(body, media_type="application/json")
 

@@ -166,7 +166,8 @@ class Polygon(BaseModel):
 class Frame(BaseModel):
     step: int
     robot_com: list[float]
-    polygons: list[Polygon]
+    polygons: list[Polygon] = Field(description="the moving objects' quads at this step (the robot, packages, "
+                                                "beams, ...); the static world is in Frames.world")
 
 
 class Frames(BaseModel):
@@ -175,6 +176,8 @@ class Frames(BaseModel):
     task: str
     every: int
     steps: int
+    world: list[Polygon] = Field(description="quads of the objects that never move (all-FIXED world objects: "
+                                             "ground, terrain), sent once; draw them under every frame")
     frames: list[Frame]
 
 

@@ -13,19 +13,21 @@ import numpy as np
 import ray
 
 
-def rollout_frames(task: str, body: list, actions: list, every: int, arch: str = "cpu") -> list[dict]:
-    """The body of the task (a plain function: callable without Ray for debugging)."""
+def rollout_frames(task: str, body: list, actions: list, every: int, arch: str = "cpu") -> dict:
+    """The body of the task (a plain function: callable without Ray for debugging):
+    ``{"world": [polygon, ...], "frames": [{step, robot_com, polygons}, ...]}``, the static
+    (all-FIXED) world objects once in ``world`` and only the moving objects in each frame."""
     from aiea_service.render import rollout_geometry
     from aiea_service.sim import kernels
 
     kernels.init(arch, threads=1)  # once per worker process
     return rollout_geometry(task, np.asarray(body, dtype=np.int8), np.asarray(actions, dtype=np.float64),
-                            every=every)
+                            every=every, split_static=True)
 
 
 frames_task = ray.remote(num_cpus=0, max_retries=2)(rollout_frames)
 
 
-def compute_frames(task: str, body: list, actions: list, every: int, timeout: float = 300.0) -> list[dict]:
+def compute_frames(task: str, body: list, actions: list, every: int, timeout: float = 300.0) -> dict:
     """Run :func:`rollout_frames` on the connected Ray cluster and wait for it (call from a thread)."""
     return ray.get(frames_task.remote(task, body, actions, every), timeout=timeout)

@@ -47,7 +47,11 @@ export function voxelGrid(body, size = 30, title) {
   return svg;
 }
 
-/** Plays `/designs/{eval_id}/frames` payloads on a <canvas>: camera follows robot_com, y up, loops. */
+/**
+ * Plays `/designs/{eval_id}/frames` payloads on a <canvas>: camera follows robot_com, y up, loops.
+ * The static world (`world`: all-fixed objects such as the ground, sent once) is drawn under every
+ * frame's moving polygons (the robot, packages, beams, ...).
+ */
 export class RobotPlayer {
   constructor(canvas, { stepEl, playBtn, scrub, onChange } = {}) {
     this.canvas = canvas;
@@ -201,6 +205,7 @@ export class RobotPlayer {
     }
     ctx.stroke();
 
+    const world = this.data.world || [];
     const polys = f.polygons || [];
     const drawPoly = (p, robot) => {
       const c = p.corners;
@@ -222,6 +227,7 @@ export class RobotPlayer {
       ctx.lineWidth = robot ? 1 : 0.6;
       ctx.stroke();
     };
+    for (const p of world) if (p.material !== 0) drawPoly(p, false);
     for (const p of polys) if (p.object !== "robot" && p.material !== 0) drawPoly(p, false);
     for (const p of polys) if (p.object === "robot" && p.material !== 0) drawPoly(p, true);
 

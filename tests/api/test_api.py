@@ -223,6 +223,47 @@ def test_best_404_and_frames_404_before_any_real_row(client, archive, factory):
     assert {e["status"] for e in failed} == {"failed"} and "fake failure" in failed[0]["error"]
 
 
+def test_frames_send_the_static_world_once(client, manager, factory, monkeypatch):
+    """The all-FIXED world (Carrier-v0's ground) comes once in ``world``; frames hold only what moves (the robot
+    and the package), and together they are the full per-frame geometry of rollout_geometry."""
+    from aiea_service.render import rollout_geometry
+    from api import app as app_module
+    from workers.frames import rollout_frames
+
+    factory.kwargs["steps"] = 40
+    monkeypatch.setattr(app_module, "_ray_frames", lambda manager, task, body, actions, every:
+                        rollout_frames(task, body, actions, every))  # the Ray task's body, without Ray
+    run_id = completed_run(client, manager, task="Carrier-v0", max_evals=2)
+    best = client.get(f"/api/runs/{run_id}/best").json()
+    r = client.get(f"/api/runs/{run_id}/designs/{best['eval_id']}/frames", params={"every": 8})
+    assert r.status_code == 200, r.text
+    f = r.json()
+    assert [fr["step"] for fr in f["frames"]] == [0, 8, 16, 24, 32, 40] and f["steps"] == 40
+    world = f["world"]
+    assert world and {p["object"] for p in world} == {"ground"} and {p["material"] for p in world} == {5}
+    for fr in f["frames"]:
+        objs = [p["object"] for p in fr["polygons"]]
+        assert "ground" not in objs and "package" in objs and "robot" in objs
+        assert len(fr["robot_com"]) == 2
+    assert all(c == round(c, 4) for p in world + f["frames"][-1]["polygons"] for q in p["corners"] for c in q)
+
+    # the same rollout without the split: every frame is world + its moving polygons, and the package moves
+    full = rollout_geometry("Carrier-v0", np.asarray(best["body"]), np.asarray(best["actions"]), every=8)
+    assert len(full) == len(f["frames"])
+    for old, new in zip(full, f["frames"], strict=True):
+        static = [p for p in old["polygons"] if p["object"] == "ground"]
+        moving = [p for p in old["polygons"] if p["object"] != "ground"]
+        assert len(static) == len(world) and len(moving) == len(new["polygons"])
+        np.testing.assert_allclose([p["corners"] for p in static], [p["corners"] for p in world], atol=1e-4)
+        np.testing.assert_allclose([p["corners"] for p in moving], [p["corners"] for p in new["polygons"]],
+                                   atol=1e-4)
+        assert [p["object"] for p in moving] == [p["object"] for p in new["polygons"]]
+    package = [[p["corners"] for p in fr["polygons"] if p["object"] == "package"] for fr in f["frames"]]
+    assert package[0] != package[-1]  # the package is a moving object: it stays in the frames
+    again = client.get(f"/api/runs/{run_id}/designs/{best['eval_id']}/frames", params={"every": 8})
+    assert again.content == r.content  # cached
+
+
 def test_cancel_mid_run_then_resume(client, manager, factory, archive):
     factory.delay = 0.15
     run_id = launch(client, pop_size=2, max_evals=10)
@@ -408,7 +449,8 @@ def test_end_to_end_on_ray_with_frames(ray_session, archive):
             robot = [p for p in f["frames"][0]["polygons"] if p["object"] == "robot"]
             assert len(robot) == int((np.array(best["body"]) > 0).sum())
             assert all(len(p["corners"]) == 4 for p in robot) and len(f["frames"][0]["robot_com"]) == 2
-            assert any(p["material"] == 5 for p in f["frames"][0]["polygons"])  # the terrain
+            assert any(p["material"] == 5 for p in f["world"])  # the terrain, sent once
+            assert not any(p["object"] == "ground" for fr in f["frames"] for p in fr["polygons"])
             again = client.get(f"/api/runs/{run_id}/designs/{best['eval_id']}/frames", params={"every": 50})
             assert again.content == r.content  # from the cache
             print(f"end-to-end run {time.monotonic() - t0:.1f} s")

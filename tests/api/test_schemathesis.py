@@ -55,8 +55,11 @@ class CancelsAtOnce:
 def fake_frames(manager, task, body, actions, every):
     """Stand-in for the Ray task (this test starts no Ray): rollout_geometry's shape."""
     quad = [[0.0, 0.1], [0.1, 0.1], [0.1, 0.0], [0.0, 0.0]]
-    return [{"step": s, "robot_com": [0.05, 0.05], "polygons": [{"corners": quad, "material": 3, "object": "robot"}]}
-            for s in range(0, len(actions) + 1, every)]
+    ground = [[-1.0, 0.0], [1.0, 0.0], [1.0, -0.1], [-1.0, -0.1]]
+    return {"world": [{"corners": ground, "material": 5, "object": "ground"}],
+            "frames": [{"step": s, "robot_com": [0.05, 0.05],
+                        "polygons": [{"corners": quad, "material": 3, "object": "robot"}]}
+                       for s in range(0, len(actions) + 1, every)]}
 
 
 # schemathesis.pytest.from_fixture needs pytest internals that pytest 9 no longer has, so the app (and its
