@@ -95,9 +95,17 @@ def connect(num_cpus: int | None = None, num_gpus: int | None = None, headroom: 
     address = resolve_address()
     if address == LOCAL:
         cpus = int(num_cpus) if num_cpus else (os.cpu_count() or 1)
-        ray.init(address=LOCAL, num_cpus=cpus + max(0, int(headroom)), num_gpus=num_gpus,
-                 include_dashboard=bool(include_dashboard), logging_level=logging.WARNING,
-                 log_to_driver=bool(log_to_driver), configure_logging=True)
+        for attempt in (1, 2):  # a busy machine can miss Ray's node start-up deadline: try once more
+            try:
+                ray.init(address=LOCAL, num_cpus=cpus + max(0, int(headroom)), num_gpus=num_gpus,
+                         include_dashboard=bool(include_dashboard), logging_level=logging.WARNING,
+                         log_to_driver=bool(log_to_driver), configure_logging=True)
+                break
+            except Exception as exc:
+                if attempt == 2 or "timed out during startup" not in str(exc):
+                    raise
+                logging.getLogger(__name__).warning("local Ray did not start in time (%s); retrying once", exc)
+                ray.shutdown()
         return RayConnection(LOCAL, started=True, private=True)
     ray.init(address=address, runtime_env=runtime_env, logging_level=logging.WARNING,
              log_to_driver=True if log_to_driver is None else log_to_driver)
