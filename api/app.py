@@ -67,8 +67,14 @@ STATIC = Path(__file__).parent / "static"
 MAX_BODY_BYTES = 64 * 1024  # a RunConfig or a body is well under 1 KiB
 FRAME_CACHE_SIZE = 32
 RUN_ID_PATTERN = r"^[A-Za-z0-9][A-Za-z0-9._-]{0,127}$"  # archive.names.check_name (which also refuses "..")
-REPORT_SUFFIXES = {".md": "text/markdown; charset=utf-8", ".png": "image/png", ".json": "application/json",
-                   ".svg": "image/svg+xml", ".csv": "text/csv; charset=utf-8", ".txt": "text/plain; charset=utf-8"}
+REPORT_SUFFIXES = {".md": "text/markdown; charset=utf-8", ".html": "text/html; charset=utf-8", ".png": "image/png",
+                   ".json": "application/json", ".svg": "image/svg+xml", ".csv": "text/csv; charset=utf-8",
+                   ".txt": "text/plain; charset=utf-8"}
+# Report files are served from the dashboard's origin: whatever a page (or an SVG) holds, it runs no script,
+# loads nothing but the report's own files and cannot be framed; nothing is content-sniffed.
+REPORT_HEADERS = {"Content-Security-Policy": "default-src 'none'; img-src 'self'; style-src 'unsafe-inline'; "
+                                             "base-uri 'none'; form-action 'none'; frame-ancestors 'none'",
+                  "X-Content-Type-Options": "nosniff"}
 RUN_EXAMPLE = {"task": "Walker-v0", "algorithm": "aiea", "seed": 0, "pop_size": 4, "max_evals": 8, "ppo_updates": 10}
 BODY_EXAMPLE = {"body": [[3, 3, 3, 3, 3], [3, 3, 3, 3, 3], [3, 3, 0, 3, 3], [3, 3, 0, 3, 3], [3, 3, 0, 3, 3]],
                 "task": "Walker-v0"}
@@ -493,7 +499,7 @@ def create_app(archive_root: str | Path, manager=None, token: str | None = None,
     # -- reports -------------------------------------------------------------------------------
     @api.get("/reports", operation_id="list_reports", tags=["meta"], response_model=list[Report])
     def list_reports() -> list[dict]:
-        """Study reports under ``<archive>/reports/<name>/report.md``."""
+        """Study reports under ``<archive>/reports/<name>/``: ``url`` is its report.html, else its report.md."""
         return queries.reports(root)
 
     app.include_router(api)
@@ -509,7 +515,7 @@ def create_app(archive_root: str | Path, manager=None, token: str | None = None,
         media = REPORT_SUFFIXES.get(path.suffix.lower())
         if media is None or not path.is_file():
             raise HTTPException(404, "no such report file")
-        return FileResponse(path, media_type=media)
+        return FileResponse(path, media_type=media, headers=REPORT_HEADERS)
 
     # -- the dashboard -------------------------------------------------------------------------------
     @app.get("/", include_in_schema=False)

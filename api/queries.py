@@ -13,6 +13,7 @@ from __future__ import annotations
 import io
 import json
 import math
+import stat
 from collections.abc import Iterable
 from datetime import UTC, datetime
 from functools import lru_cache
@@ -259,21 +260,29 @@ def archive_parquet(reader: RunReader) -> bytes:
 
 # --------------------------------------------------------------------------- study reports
 
+REPORT_PAGES = ("report.html", "report.md")  # what a report's url points at, the browser page first
+
+
 def reports(root: Path) -> list[dict[str, Any]]:
-    """Study reports: ``<archive>/reports/<name>/report.md``, newest first."""
+    """Study reports: ``<archive>/reports/<name>/report.html`` (else ``report.md``), newest first."""
     base = root / "reports"
     if not base.is_dir():
         return []
     out = []
     for d in base.iterdir():
-        md = d / "report.md"
         try:
             check_name(d.name, "report name")
-            st = md.stat()
-        except (ValueError, OSError):
+        except ValueError:
             continue
-        out.append({"name": d.name, "url": f"/reports/{d.name}/report.md",
-                    "updated_at": datetime.fromtimestamp(st.st_mtime, UTC)})
+        for page in REPORT_PAGES:
+            try:
+                st = (d / page).stat()
+            except OSError:
+                continue
+            if stat.S_ISREG(st.st_mode):
+                out.append({"name": d.name, "url": f"/reports/{d.name}/{page}",
+                            "updated_at": datetime.fromtimestamp(st.st_mtime, UTC)})
+                break
     return sorted(out, key=lambda r: r["updated_at"], reverse=True)
 
 

@@ -1,4 +1,5 @@
-"""A study's report: ``report.md`` with PNG figures beside it, and ``report.json`` with every number.
+"""A study's report: ``report.md`` with PNG figures beside it, ``report.html`` (the same page for a browser:
+self-contained, inline CSS, no script) and ``report.json`` with every number.
 
 Everything shown comes from :func:`.stats.study_stats` (the dict written as ``report.json``), so
 the page, the JSON and the dashboard cannot disagree. The "Summary" section is generated from
@@ -19,6 +20,7 @@ import numpy as np
 from matplotlib.figure import Figure
 from matplotlib.ticker import MaxNLocator
 
+from .markdown_html import html_page
 from .spec import StudySpec
 from .stats import ALPHA, SIGNS, min_attainable_p, study_stats
 
@@ -52,8 +54,11 @@ def _dur(s: float | None) -> str:
 
 
 def _table(header: list[str], rows: list[list[str]]) -> list[str]:
-    out = ["| " + " | ".join(header) + " |", "|" + "---|" * len(header)]
-    out += ["| " + " | ".join(r) + " |" for r in rows]
+    def row(cells: list[str]) -> str:  # a pipe inside a cell (a name, a note) must not split it
+        return "| " + " | ".join(c.replace("|", "\\|") for c in cells) + " |"
+
+    out = [row(header), "|" + "---|" * len(header)]
+    out += [row(r) for r in rows]
     return out + [""]
 
 
@@ -463,7 +468,7 @@ def _accuracy_section(st: dict, out_dir: Path, figures: list[str]) -> list[str]:
 
 
 def write_report(spec: StudySpec, root: str | Path, out_dir: str | Path) -> Path:
-    """Write ``out_dir/report.md`` (+ PNGs, relative links) and ``out_dir/report.json``; return the .md path."""
+    """Write ``out_dir/report.md`` (+ PNGs, relative links), ``report.html``, ``report.json``; return the .md path."""
     out_dir = Path(out_dir)
     out_dir.mkdir(parents=True, exist_ok=True)
     st = study_stats(spec, root)
@@ -479,7 +484,9 @@ def write_report(spec: StudySpec, root: str | Path, out_dir: str | Path) -> Path
     lines += _cost_section(st, out_dir, figures)
     lines += _accuracy_section(st, out_dir, figures)
     md = out_dir / "report.md"
-    md.write_text("\n".join(lines))
+    text = "\n".join(lines)
+    md.write_text(text, encoding="utf-8")
+    (out_dir / "report.html").write_text(html_page(text, title=f"Study {st['settings']['name']}"), encoding="utf-8")
     doc: dict[str, Any] = {"generated_at": generated, "summary": summary, "figures": figures, **st}
     (out_dir / "report.json").write_text(json.dumps(doc, indent=1, ensure_ascii=False, allow_nan=False))
     return md

@@ -360,8 +360,23 @@ def test_reports_and_dashboard(client, archive):
     r = client.get(reports[0]["url"])
     assert r.status_code == 200 and r.text == "# Walker study\n"
     assert r.headers["content-type"].startswith("text/markdown")
+    (d / "report.html").write_text("<!DOCTYPE html><title>Walker study</title><h1>Walker study</h1>")
+    reports = client.get("/api/reports").json()  # the browser page, once there is one
+    assert [(r["name"], r["url"]) for r in reports] == [("walker-study", "/reports/walker-study/report.html")]
+    r = client.get(reports[0]["url"])
+    assert r.status_code == 200 and "<h1>Walker study</h1>" in r.text
+    assert r.headers["content-type"] == "text/html; charset=utf-8"
+    assert "script-src" not in r.headers["content-security-policy"]  # default-src 'none': no script runs
+    assert "default-src 'none'" in r.headers["content-security-policy"]
+    assert r.headers["x-content-type-options"] == "nosniff"
+    assert client.get("/reports/walker-study/report.md").headers["content-type"].startswith("text/markdown")
     assert client.get("/reports/walker-study/report.json").status_code == 200
     assert client.get("/reports/walker-study/notes.py").status_code == 404
+    (archive / "secret.html").write_text("<p>outside the report folder</p>")
+    for path in ("/reports/walker-study/..%2F..%2Fsecret.html", "/reports/..%2Fsecret.html/x",
+                 "/reports/%2E%2E/secret.html", "/reports/walker-study/%2E%2E", "/reports/walker-study/.report.html"):
+        r = client.get(path)
+        assert r.status_code == 404 and "outside" not in r.text, path
     assert client.get("/api/runs").json()["total"] == 0  # reports/ is not a run
     page = client.get("/")
     assert page.status_code == 200 and page.headers["content-type"].startswith("text/html")

@@ -1,9 +1,11 @@
-"""The study report: report.md with valid PNGs and relative links, report.json equal to the statistics."""
+"""The study report: report.md with valid PNGs and relative links, report.html rendering the same page,
+report.json equal to the statistics."""
 
 from __future__ import annotations
 
 import json
 import re
+from html import escape
 
 import pytest
 from PIL import Image
@@ -11,6 +13,7 @@ from PIL import Image
 from aiea_service.archive import RunWriter
 from aiea_service.study.report import write_report
 from aiea_service.study.stats import final_table, study_curves, wilcoxon_table
+from tests.study.test_markdown_html import Tree
 from tests.study.test_stats import audit_rows, grid_rewards, make_member, make_study, real_rows, small_spec
 
 
@@ -29,6 +32,36 @@ def _links(md: str) -> list[str]:
     return re.findall(r"!\[[^\]]*\]\(([^)]+)\)", md)
 
 
+def _md_tables(md: str) -> list[list[list[str]]]:
+    """The pipe tables of report.md as rows of cell text, Markdown marks (**, `, \\|) removed."""
+    tables, lines = [], md.split("\n")
+    for i, line in enumerate(lines):
+        if line.startswith("|---") and i and lines[i - 1].startswith("|"):
+            rows, j = [lines[i - 1]], i + 1
+            while j < len(lines) and lines[j].startswith("|"):
+                rows.append(lines[j])
+                j += 1
+            tables.append([[re.sub(r"\*\*|`", "", c.strip()).replace("\\|", "|")
+                            for c in re.split(r"(?<!\\)\|", r.strip()[1:-1])] for r in rows])
+    return tables
+
+
+def assert_html_matches(out, md: str) -> None:
+    """report.html beside report.md: every table of the .md as a <table> with the same cells, every figure
+    an <img> whose src is a file beside the page, no script and nothing loaded from elsewhere."""
+    page = (out / "report.html").read_text(encoding="utf-8")
+    assert page.startswith("<!DOCTYPE html>") and "<script" not in page and "<link" not in page
+    tree = Tree(page)
+    md_tables = _md_tables(md)
+    assert md_tables and tree.tables == md_tables
+    assert page.count("<table>") == len(md_tables)
+    srcs = [im["src"] for im in tree.images]
+    assert srcs == _links(md)
+    for src in srcs:
+        assert "/" not in src and ":" not in src and (out / src).is_file()
+    assert "<h1" in page and page.count("<h2") == md.count("\n## ")
+
+
 def test_report_files_figures_and_json(full_study, tmp_path):
     spec, root = full_study
     out = tmp_path / "report"
@@ -44,6 +77,10 @@ def test_report_files_figures_and_json(full_study, tmp_path):
             assert im.format == "PNG"
     doc = json.loads((out / "report.json").read_text())
     assert sorted(doc["figures"]) == sorted(links)
+    assert_html_matches(out, md)
+    page = (out / "report.html").read_text(encoding="utf-8")
+    assert "<title>Study t</title>" in page
+    assert all(f"<li>{escape(s, quote=False)}</li>" in page for s in doc["summary"])
 
     curves = study_curves(spec, root)
     ft = final_table(spec, curves)
@@ -88,6 +125,9 @@ def test_partial_study_lists_missing_and_running(tmp_path):
     for name in _links(md):
         with Image.open(tmp_path / "r" / name) as im:
             im.verify()
+    assert_html_matches(tmp_path / "r", md)
+    assert "<td><code>t--carrier-v0--ga--s0</code></td><td>interrupted</td><td>2 / 6</td>" in \
+        (tmp_path / "r" / "report.html").read_text(encoding="utf-8")
 
 
 def test_empty_study_still_writes(tmp_path):
@@ -96,6 +136,7 @@ def test_empty_study_still_writes(tmp_path):
     md = write_report(spec, tmp_path / "a", tmp_path / "r").read_text()
     assert "0 of 2 members completed" in md and "1 missing" in md
     json.loads((tmp_path / "r" / "report.json").read_text())
+    assert_html_matches(tmp_path / "r", md)
 
 
 def test_live_member_and_missing_baseline(tmp_path):

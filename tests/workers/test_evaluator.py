@@ -67,3 +67,31 @@ def test_pool_never_takes_the_last_ppo_slot(ray_session):
     assert ev._pool_cpus_that_fit() == 0.0
     ev.close()
     assert ray_session.is_initialized()
+
+
+def test_cancel_stops_trainings_in_flight(ray_session, tiny_settings):
+    """Setting ``cancel`` makes evaluate raise RunCancelled and force-cancels the Ray tasks still running."""
+    import threading
+
+    from aiea_service.evolution.evaluator import RunCancelled
+    from aiea_service.sim.voxels import random_body
+    from workers.evaluator import RayEvaluator
+
+    rng = np.random.default_rng(9)
+    long = dataclasses.replace(tiny_settings, updates=2000, n_steps=64, eval_every=2000)  # minutes each
+    requests = [RealRequest(900 + i, "Walker-v0", random_body(rng), i, long) for i in range(2)]
+    ev = RayEvaluator(pool_size=1)
+    seen = []
+    threading.Timer(3.0, ev.cancel.set).start()
+    with pytest.raises(RunCancelled, match="in flight"):
+        ev.evaluate(requests, progress=seen.append)
+    ev.close()
+    assert seen == []  # nothing finished: both were stopped, not waited for
+
+    import time
+
+    total = ray_session.cluster_resources().get("CPU", 0)
+    deadline = time.monotonic() + 60  # force-cancelled tasks give their CPUs back; finished ones would take minutes
+    while time.monotonic() < deadline and ray_session.available_resources().get("CPU", 0) < total:
+        time.sleep(0.5)
+    assert ray_session.available_resources().get("CPU", 0) == total
