@@ -56,7 +56,7 @@ def make_server(host: str = "127.0.0.1", port: int = 8000, archive: str | Path |
 
     def started(app) -> None:
         token_ = app.state.token
-        print(f"aiea serve: archive {root}, dashboard {dashboard_url(host, real_port, token_)}", file=out, flush=True)
+        print(f"aiea serve: archive {root.resolve()}, dashboard {dashboard_url(host, real_port, token_)}", file=out, flush=True)
         if demo:
             run_id = app.state.manager.launch(RunConfig(**DEMO_CONFIG))
             print(f"aiea serve: demo run {run_id}: {dashboard_url(host, real_port, token_, run_id)}", file=out,
