@@ -69,6 +69,8 @@ def _print_estimate(spec, est) -> None:
           f"PPO update of {spec.ppo_steps} steps + {est['overhead_s']:.0f} s per training "
           f"(~{est['cpu_hours'] / max(1, spec.concurrent):.1f} h wall at {spec.concurrent} at once, if that many "
           f"cores)", file=sys.stderr)
+    per = sorted({(v["updates"], v["cpu_h"] * 3600 / max(1, v["trainings"])) for v in est["per_task"].values()})
+    print("  seconds per training: " + ", ".join(f"{s:.0f} s ({u} updates)" for u, s in per), file=sys.stderr)
 
 
 def cmd_run(args) -> int:
