@@ -7,6 +7,7 @@ training ends, and the search state rebuilt from those rows on resume.
 
 from __future__ import annotations
 
+import dataclasses
 import secrets
 import time
 from dataclasses import asdict
@@ -148,12 +149,17 @@ def completed_summary(run_id: str, root: str | Path | None = None) -> RunSummary
                       best["real_reward"] if best else None, best["eval_id"] if best else None)
 
 
-def drive_run(writer: RunWriter, evaluator=None, on_progress=None, should_stop=None) -> RunSummary:
-    """Run (or resume) the run ``writer`` holds to its end; the writer is closed afterwards."""
-    return _drive(writer, RunConfig(**writer.manifest.config), evaluator, on_progress, should_stop)
+def drive_run(writer: RunWriter, evaluator=None, on_progress=None, should_stop=None, detached=None) -> RunSummary:
+    """Run (or resume) the run ``writer`` holds to its end; the writer is closed afterwards.
+
+    ``detached()`` true when the run stops (cancel event or ``should_stop``) means its driver is
+    going away, not that the user cancelled: the status stays ``running`` and the next driver
+    (e.g. the restarted coordinator) resumes it.
+    """
+    return _drive(writer, RunConfig(**writer.manifest.config), evaluator, on_progress, should_stop, detached)
 
 
-def _drive(writer: RunWriter, config: RunConfig, evaluator, on_progress, should_stop) -> RunSummary:
+def _drive(writer: RunWriter, config: RunConfig, evaluator, on_progress, should_stop, detached=None) -> RunSummary:
     from .evolution.evaluator import LocalEvaluator, RunCancelled
 
     evaluator = evaluator or LocalEvaluator()
@@ -174,12 +180,16 @@ def _drive(writer: RunWriter, config: RunConfig, evaluator, on_progress, should_
             summary = RunSummary(writer.run_id, "cancelled", len(writer.done_eval_ids - writer.audited_ids()),
                                  config.budget(), -1, best["real_reward"] if best else None,
                                  best["eval_id"] if best else None)
+        if summary.status == "cancelled" and detached is not None and detached():
+            return dataclasses.replace(summary, status="running")  # left as it is on disk for the next driver
         writer.set_status(summary.status, summary=asdict(summary))
         return summary
     except KeyboardInterrupt:
         writer.set_status("cancelled", summary={"reason": "interrupted"})
         raise
     except BaseException as exc:
+        if detached is not None and detached():
+            raise  # the driver went away under it (e.g. Ray shut down): not the run's failure, left for the next
         try:
             writer.set_status("failed", error=f"{type(exc).__name__}: {exc}")
         finally:

@@ -14,7 +14,6 @@
 import asyncio
 import logging
 import threading
-import time
 from collections import OrderedDict
 from collections.abc import Callable
 from contextlib import asynccontextmanager
@@ -78,6 +77,7 @@ REPORT_HEADERS = {"Content-Security-Policy": "default-src 'none'; img-src 'self'
 RUN_EXAMPLE = {"task": "Walker-v0", "algorithm": "aiea", "seed": 0, "pop_size": 4, "max_evals": 8, "ppo_updates": 10}
 BODY_EXAMPLE = {"body": [[3, 3, 3, 3, 3], [3, 3, 3, 3, 3], [3, 3, 0, 3, 3], [3, 3, 0, 3, 3], [3, 3, 0, 3, 3]],
                 "task": "Walker-v0"}
+SHUTDOWN_GRACE_S = 5.0  # in-flight Ray calls notice a cancel within ~0.5 s
 SSE_HEADERS = {"Cache-Control": "no-cache", "X-Accel-Buffering": "no"}
 
 RunId = Annotated[str, PathParam(pattern=RUN_ID_PATTERN, max_length=128, description="run id (the folder name)")]
@@ -89,102 +89,12 @@ def _errors(*codes: int) -> dict[int | str, dict[str, Any]]:
 
 # --------------------------------------------------------------------------- coordinator-owned run manager
 
-class _Either:
-    """Event-like view that is set when either event is (all an evaluator asks of ``cancel``)."""
+def _own_manager(root: Path, max_concurrent: int, ray_options: dict | None):
+    from workers.manager import RunManager
 
-    def __init__(self, first: threading.Event, second: threading.Event):
-        self.first, self.second = first, second
-
-    def is_set(self) -> bool:
-        return self.first.is_set() or self.second.is_set()
-
-    def set(self) -> None:
-        self.first.set()
-
-
-class _StopsWithCoordinator:
-    """Evaluator wrapper for the coordinator's own runs, so that shutting down cancels nothing.
-
-    When the coordinator stops, ``stopping`` is set: the inner evaluator sees it as a cancel (its
-    in-flight Ray trainings are cancelled, nothing is written) and the run's thread then *parks*
-    instead of letting the run loop record a cancellation or a failure. The run stays ``running``
-    on disk, its lease dies with the process, and the next start resumes it. The run's own cancel
-    event (the manager's, also its ``should_stop``) is left alone.
-    """
-
-    def __init__(self, inner, stopping: threading.Event):
-        self.inner = inner
-        self.stopping = stopping
-        self.parked = False
-        self._cancel = inner.cancel
-
-    @property
-    def cancel(self) -> threading.Event:
-        return self._cancel
-
-    @cancel.setter
-    def cancel(self, event: threading.Event) -> None:
-        self._cancel = event
-        self.inner.cancel = _Either(event, self.stopping)
-
-    def evaluate(self, requests, progress=None):
-        return self._call(self.inner.evaluate, requests, progress)
-
-    def rollout(self, *args, **kwargs):
-        return self._call(self.inner.rollout, *args, **kwargs)
-
-    def _call(self, fn, *args, **kwargs):
-        self.park_if_stopping()
-        try:
-            return fn(*args, **kwargs)
-        except BaseException:
-            self.park_if_stopping()
-            raise
-
-    def park_if_stopping(self) -> None:
-        if self.stopping.is_set():
-            self.parked = True
-            threading.Event().wait()  # never returns: a daemon thread of a process that is exiting
-
-    def close(self) -> None:
-        if not self.stopping.is_set():
-            self.inner.close()
-
-    def __getattr__(self, name: str):
-        return getattr(self.inner, name)
-
-
-def _own_manager(root: Path, max_concurrent: int, ray_options: dict | None, stopping: threading.Event):
-    from workers.manager import RunManager, _ray_evaluator
-
-    def evaluator(manager):
-        if stopping.is_set():  # a queued run whose slot freed during shutdown: stays pending
-            threading.Event().wait()
-        return _StopsWithCoordinator(_ray_evaluator(manager), stopping)
-
-    manager = RunManager(root, evaluator_factory=evaluator, max_concurrent=max_concurrent, ray_options=ray_options)
-    # Connect from this long-lived thread: a private local Ray's processes die with the thread that
-    # started them (PR_SET_PDEATHSIG), which must not be a run's thread.
-    manager.connection()
-    return manager
-
-
-def _stop_own_manager(manager, stopping: threading.Event, grace_s: float = 5.0) -> None:
-    """Shutdown without cancelling: park the runs' threads, then let Ray go."""
-    stopping.set()
-    end = time.monotonic() + grace_s
-    while time.monotonic() < end:  # in-flight Ray calls notice within ~0.5 s
-        handles = [manager.handle(r) for r in manager.active()]
-        if all(h is None or h.state != "running" or getattr(h.evaluator, "parked", True) for h in handles):
-            break
-        time.sleep(0.05)
-    try:  # a thread still inside a Ray call must not silently re-connect to some other cluster
-        import ray._private.auto_init_hook as auto_init
-
-        auto_init.enable_auto_connect = False
-    except ImportError:
-        pass
-    manager.close(cancel=False, timeout=0)
+    # The default (Ray) manager connects in its constructor, i.e. from this long-lived startup
+    # thread: a private local Ray's processes die with the thread that started them.
+    return RunManager(root, max_concurrent=max_concurrent, ray_options=ray_options)
 
 
 class _FrameCache:
@@ -239,9 +149,8 @@ def create_app(archive_root: str | Path, manager=None, token: str | None = None,
         state = app.state
         state.notifier.bind(asyncio.get_running_loop())
         owned = state.manager is None
-        stopping = threading.Event()
         if owned:
-            state.manager = _own_manager(root, max_concurrent, ray_options, stopping)
+            state.manager = _own_manager(root, max_concurrent, ray_options)
         state.manager.subscribe(state.notifier.listener)
         resumed = await anyio.to_thread.run_sync(state.manager.resume_orphans)
         if resumed:
@@ -252,8 +161,8 @@ def create_app(archive_root: str | Path, manager=None, token: str | None = None,
             yield
         finally:
             state.notifier.bind(None)
-            if owned:
-                _stop_own_manager(state.manager, stopping)  # on the thread that connected Ray
+            if owned:  # cancel nothing: the runs stay running on disk and the next start resumes them
+                state.manager.close(detach=True, timeout=SHUTDOWN_GRACE_S)  # on the thread that connected Ray
                 state.manager = None
 
     app = FastAPI(title="aiea-service coordinator", version=code_version(), lifespan=lifespan,

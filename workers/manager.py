@@ -10,6 +10,9 @@ pool, so ten concurrent runs do not start ten pools.
 - :meth:`resume` takes over a run whose writer is gone (stale lease) and drives it to its end.
 - :meth:`cancel` sets the run's cancel event: in-flight trainings are cancelled, what is stored
   stands, the status becomes ``cancelled`` (a later resume redoes the interrupted generation).
+- :meth:`close` with ``detach=True`` stops the runs without recording anything: they stay
+  ``running``/``pending`` with their leases released, for the next manager to resume
+  (the coordinator's shutdown: a restart carries on where it stopped).
 - :meth:`resume_orphans` resumes every ``pending``/``running`` run of the archive whose lease
   expired (its writer died); runs with a live writer (a CLI run, a Ray job) are left alone.
 
@@ -72,6 +75,7 @@ class RunManager:
         self._connection = None
         self._pool = None
         self._closed = False
+        self._detaching = threading.Event()
         if evaluator_factory is None:
             # Connect now, from the constructing (long-lived) thread: a private local Ray's node
             # processes get PR_SET_PDEATHSIG, so they die with the *thread* that started them;
@@ -158,13 +162,15 @@ class RunManager:
 
     def _drive(self, h: RunHandle, writer: RunWriter) -> None:
         with self._slots:
-            if h.cancel.is_set():  # cancelled while queued
+            if h.cancel.is_set():  # cancelled (or the manager detached) while queued
                 try:
-                    writer.set_status("cancelled", summary={"reason": "cancelled before it started"})
+                    if not self._detaching.is_set():
+                        writer.set_status("cancelled", summary={"reason": "cancelled before it started"})
                 finally:
                     writer.close()
                 h.state = "done"
-                self._emit(h.run_id, {"event": "status", "status": "cancelled"})
+                if not self._detaching.is_set():
+                    self._emit(h.run_id, {"event": "status", "status": "cancelled"})
                 return
             h.state = "running"
             self._emit(h.run_id, {"event": "status", "status": "running"})
@@ -179,11 +185,14 @@ class RunManager:
                         writer.close()
                     raise
                 h.summary = drive_run(writer, h.evaluator, lambda e: self._emit(h.run_id, e),
-                                      should_stop=h.cancel.is_set)
+                                      should_stop=h.cancel.is_set, detached=self._detaching.is_set)
                 status = h.summary.status
             except BaseException as exc:  # drive_run already marked the run failed in its manifest
                 h.error, status = f"{type(exc).__name__}: {exc}", "failed"
-                logger.error("run %s failed: %s", h.run_id, h.error)
+                if self._detaching.is_set():
+                    status = "running"  # stopped by the detach itself: nothing was recorded
+                else:
+                    logger.error("run %s failed: %s", h.run_id, h.error)
             finally:
                 if h.evaluator is not None and hasattr(h.evaluator, "close"):
                     h.evaluator.close()
@@ -222,15 +231,22 @@ class RunManager:
                     return False
         return True
 
-    def close(self, cancel: bool = True, timeout: float = 30.0) -> None:
-        """Stop accepting runs, cancel (or wait for) the active ones, release Ray."""
+    def close(self, cancel: bool = True, timeout: float = 30.0, detach: bool = False) -> None:
+        """Stop accepting runs, cancel (or wait for) the active ones, release Ray.
+
+        ``detach``: stop them without recording a cancellation (they stay ``running``/``pending``
+        for the next manager's :meth:`resume_orphans`).
+        """
         with self._lock:
             self._closed = True
             handles = list(self._handles.values())
-        if cancel:
+        if detach:
+            self._detaching.set()
+        if cancel or detach:
             for h in handles:
                 h.cancel.set()
-        self.wait(timeout=timeout)
+        if not self.wait(timeout=timeout):
+            _no_auto_connect()  # a thread still inside a Ray call must not silently join some other cluster
         if self._pool is not None:
             try:
                 self._pool.close()
@@ -240,6 +256,15 @@ class RunManager:
         if self._connection is not None:
             self._connection.close()
             self._connection = None
+
+
+def _no_auto_connect() -> None:
+    try:
+        import ray._private.auto_init_hook as auto_init  # private: Ray has no public switch for this
+
+        auto_init.enable_auto_connect = False
+    except ImportError:
+        pass
 
 
 def _ray_evaluator(manager: RunManager):

@@ -473,42 +473,35 @@ def test_end_to_end_on_ray_with_frames(ray_session, archive):
         manager.close()
 
 
-def test_shutdown_parks_runs_instead_of_cancelling_them():
-    """The coordinator's own runs: on shutdown the evaluator sees a cancel, but the run's thread parks, so the
-    run loop records nothing (the run stays 'running' on disk and is resumed by the next start)."""
-    from aiea_service.evolution.evaluator import RunCancelled
-    from api.app import _StopsWithCoordinator
+def test_shutdown_records_nothing_and_the_next_start_resumes(archive):
+    """The coordinator's shutdown (RunManager.close(detach=True)): the runs stop, nothing is recorded (the
+    run stays 'running' on disk, a queued one 'pending', leases released), and the next manager resumes both."""
+    from aiea_service.config import RunConfig
+    from workers.manager import RunManager
 
-    class Blocking:
-        def __init__(self):
-            self.cancel = threading.Event()
+    from .conftest import Factory
 
-        def evaluate(self, requests, progress=None):
-            while not self.cancel.is_set():  # as RayEvaluator polls its cancel event between ray.wait calls
-                time.sleep(0.01)
-            raise RunCancelled("cancelled")
+    config = dict(task="Walker-v0", algorithm="ga", pop_size=2, max_evals=4, ppo_updates=1, ppo_steps=16)
+    first = RunManager(archive, evaluator_factory=Factory(delay=0.3), max_concurrent=1)
+    running = first.launch(RunConfig(**config, seed=1))
+    queued = first.launch(RunConfig(**config, seed=2))
+    wait_for(lambda: len(RunReader(running, archive).eval_ids()) >= 1)
+    first.close(detach=True, timeout=30)
+    assert not first.active()
+    for run_id, status in ((running, "running"), (queued, "pending")):
+        reader = RunReader(run_id, archive)
+        assert reader.manifest().status == status  # no cancellation, no failure recorded
+        assert reader.lease() is None or reader.lease().stale_reason() is not None  # free for the next driver
+    stored = RunReader(running, archive).eval_ids()
 
-    stopping, user_cancel = threading.Event(), threading.Event()
-    wrapped = _StopsWithCoordinator(Blocking(), stopping)
-    wrapped.cancel = user_cancel  # what RunManager does
-    outcome = []
-
-    def run():
-        try:
-            wrapped.evaluate([])
-            outcome.append("returned")
-        except BaseException as exc:
-            outcome.append(type(exc).__name__)
-
-    thread = threading.Thread(target=run, daemon=True)
-    thread.start()
-    stopping.set()
-    wait_for(lambda: wrapped.parked, timeout=5)
-    thread.join(0.2)
-    assert thread.is_alive() and outcome == [] and not user_cancel.is_set()  # parked: nothing recorded
-
-    other = _StopsWithCoordinator(Blocking(), threading.Event())  # a user's cancel still raises as usual
-    other.cancel = threading.Event()
-    other.cancel.set()
-    with pytest.raises(RunCancelled):
-        other.evaluate([])
+    second = RunManager(archive, evaluator_factory=Factory(), max_concurrent=2)
+    try:
+        assert sorted(second.resume_orphans()) == sorted([running, queued])
+        assert second.wait(timeout=60)
+    finally:
+        second.close()
+    for run_id in (running, queued):
+        reader = RunReader(run_id, archive)
+        assert reader.manifest().status == "completed" and reader.check() == []
+        assert sorted(i for i in reader.eval_ids()) == [0, 1, 2, 3]
+    assert stored <= RunReader(running, archive).eval_ids()
