@@ -31,7 +31,7 @@ from typing import Any
 
 import anyio
 
-from aiea_service.archive import ArchiveError, Manifest, RunReader, check_name
+from aiea_service.archive import ArchiveError, Manifest, RunReader
 from aiea_service.archive.lease import read_lease
 from aiea_service.archive.manifest import TERMINAL
 from aiea_service.archive.names import LEASE, MANIFEST
@@ -151,15 +151,23 @@ async def run_stream(reader: RunReader, after: int, notifier: Notifier, *, poll:
             if status != last_status:
                 out.append(sse("status", status))
                 last_status = status
-            if out:
-                yield "".join(out)
-                quiet_since = time.monotonic()
-            elif time.monotonic() - quiet_since >= keepalive:
-                yield KEEPALIVE
-                quiet_since = time.monotonic()
+            chunk, quiet_since = _chunk(out, quiet_since, keepalive)
+            if chunk:
+                yield chunk
             if manifest.status in TERMINAL:
                 return
             await notifier.sleep(wake, poll)
+
+
+def _chunk(out: list[str], quiet_since: float, keepalive: float) -> tuple[str | None, float]:
+    """What to send now (the events, or a keep-alive comment after ``keepalive`` quiet seconds), and
+    the new start of the quiet time."""
+    now = time.monotonic()
+    if out:
+        return "".join(out), now
+    if now - quiet_since >= keepalive:
+        return KEEPALIVE, now
+    return None, quiet_since
 
 
 # --------------------------------------------------------------------------- the runs list
@@ -187,25 +195,18 @@ def _summaries(root: Path, managed: set[str], known: dict[str, tuple],
     """New signatures of every run, and the summaries of the runs whose signature changed
     (``unfinished_only``: of those not in a terminal status, which is all a new client needs)."""
     sigs, changed = {}, []
-    if root.is_dir():
-        for d in root.iterdir():
-            if d.name.startswith(".") or not (d / MANIFEST).is_file():
-                continue
+    for d in queries.run_dirs(root):
+        sig = _signature(d, d.name in managed)
+        sigs[d.name] = sig
+        if known.get(d.name) != sig:
             try:
-                check_name(d.name)
-            except ValueError:
-                continue
-            sig = _signature(d, d.name in managed)
-            sigs[d.name] = sig
-            if known.get(d.name) != sig:
-                try:
-                    reader = RunReader(d.name, root)
-                    manifest = reader.manifest()
-                    if unfinished_only and manifest.status in TERMINAL:
-                        continue
-                    changed.append(queries.summarise(reader, managed, manifest))
-                except (ArchiveError, OSError, ValueError):
-                    continue  # half-created or damaged: retried on the next change
+                reader = RunReader(d.name, root)
+                manifest = reader.manifest()
+                if unfinished_only and manifest.status in TERMINAL:
+                    continue
+                changed.append(queries.summarise(reader, managed, manifest))
+            except (ArchiveError, OSError, ValueError):
+                continue  # half-created or damaged: retried on the next change
     return sigs, changed
 
 
@@ -233,10 +234,7 @@ async def runs_stream(root: Path, managed: Callable[[], set[str]], notifier: Not
                 known.pop(gone)
                 last.pop(gone, None)
             first = False
-            if out:
-                yield "".join(out)
-                quiet_since = time.monotonic()
-            elif time.monotonic() - quiet_since >= keepalive:
-                yield KEEPALIVE
-                quiet_since = time.monotonic()
+            chunk, quiet_since = _chunk(out, quiet_since, keepalive)
+            if chunk:
+                yield chunk
             await notifier.sleep(wake, poll)

@@ -141,8 +141,8 @@ def summarise(reader: RunReader, managed: set[str], manifest: Manifest | None = 
     return out
 
 
-def scan_manifests(root: Path) -> list[Manifest]:
-    """Every readable run manifest under the archive root (unreadable runs are left out of listings)."""
+def run_dirs(root: Path) -> list[Path]:
+    """Run folders under the archive root: a valid run id with a manifest (temp and other folders skipped)."""
     if not root.is_dir():
         return []
     out = []
@@ -151,6 +151,17 @@ def scan_manifests(root: Path) -> list[Manifest]:
             continue
         try:
             check_name(d.name)
+        except ValueError:
+            continue
+        out.append(d)
+    return out
+
+
+def scan_manifests(root: Path) -> list[Manifest]:
+    """Every readable run manifest under the archive root (unreadable runs are left out of listings)."""
+    out = []
+    for d in run_dirs(root):
+        try:
             out.append(read_manifest(d / MANIFEST))
         except (ArchiveError, ValueError, OSError):
             continue
