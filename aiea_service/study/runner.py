@@ -45,27 +45,30 @@ def _same(stored: dict, config: RunConfig) -> bool:
     return {k: stored.get(k) for k in want} == want
 
 
+def member_status(config: RunConfig, info, root: str | Path, study: str) -> MemberStatus:
+    """One member's line; ``info`` is its ``list_runs`` entry (None: never started)."""
+    used, best = 0, None
+    if info is not None and info.status is not None:
+        reader = RunReader(config.run_id, root)
+        if not _same(reader.manifest().config, config):
+            raise StudyConfigMismatch(
+                f"run {config.run_id} exists with another config than study {study!r} gives now; "
+                "rename the study or restore its settings")
+        if info.rows:  # only the columns a status needs (not bodies and a* matrices)
+            rows = reader.table(["kind", "status", "real_reward"]).to_pylist()
+            real = [r for r in rows if r["kind"] == "real"]
+            used = len(real)
+            rewards = [r["real_reward"] for r in real if r["status"] == "ok" and r["real_reward"] is not None]
+            best = max(rewards, default=None)
+    return MemberStatus(config.run_id, config.task, config.algorithm, config.seed,
+                        info.status if info and info.status else "missing", used, config.budget(), best,
+                        bool(info and info.writer_live))
+
+
 def study_status(spec: StudySpec, root: str | Path) -> list[MemberStatus]:
     """One line per member: its status in the archive (``missing`` if never started)."""
     infos = {i.run_id: i for i in list_runs(root)}
-    out = []
-    for cfg in spec.members():
-        info = infos.get(cfg.run_id)
-        used, best = 0, None
-        if info is not None and info.status is not None:
-            reader = RunReader(cfg.run_id, root)
-            if not _same(reader.manifest().config, cfg):
-                raise StudyConfigMismatch(
-                    f"run {cfg.run_id} exists with another config than study {spec.name!r} gives now; "
-                    "rename the study or restore its settings")
-            if info.rows:
-                used = len(reader.real_evaluations())
-                b = reader.best_real()
-                best = b["real_reward"] if b else None
-        out.append(MemberStatus(cfg.run_id, cfg.task, cfg.algorithm, cfg.seed,
-                                info.status if info and info.status else "missing", used, cfg.budget(), best,
-                                bool(info and info.writer_live)))
-    return out
+    return [member_status(cfg, infos.get(cfg.run_id), root, spec.name) for cfg in spec.members()]
 
 
 def run_study(spec: StudySpec, root: str | Path, manager, on_member: Callable[[MemberStatus], None] | None = None,
@@ -90,7 +93,8 @@ def run_study(spec: StudySpec, root: str | Path, manager, on_member: Callable[[M
             if rid not in done and (h is None or h.state == "done"):
                 done.add(rid)
                 if on_member:
-                    on_member(next(s for s in study_status(spec, root) if s.run_id == rid))
+                    info = next((i for i in list_runs(root) if i.run_id == rid), None)
+                    on_member(member_status(configs[rid], info, root, spec.name))
         if elsewhere:
             live = {i.run_id for i in list_runs(root) if i.writer_live}
             for rid in elsewhere:
