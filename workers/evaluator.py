@@ -90,20 +90,7 @@ class RayEvaluator:
         return self.pool
 
     def _pool_cpus_that_fit(self) -> float:
-        """The pool actors' CPUs, or 0 when they would leave a single-node cluster no whole PPO slot
-        (the actors live as long as the run: the trainings would wait for ever)."""
-        import ray
-
-        nodes = [n for n in ray.nodes() if n.get("Alive")]
-        if len(nodes) != 1 or not self.num_cpus:
-            return self.pool_cpus
-        cpu = nodes[0].get("Resources", {}).get("CPU", 0.0)
-        if cpu - self._default_pool_size() * self.pool_cpus >= self.num_cpus or cpu < self.num_cpus:
-            return self.pool_cpus
-        logger.warning("a simulator pool of %d x %.2f CPU would leave no %.2g-CPU slot for PPO on this %g-CPU "
-                       "node; its actors reserve no CPU instead", self._default_pool_size(), self.pool_cpus,
-                       self.num_cpus, cpu)
-        return 0.0
+        return pool_cpus_that_fit(self._default_pool_size(), self.pool_cpus, self.num_cpus)
 
     def close(self) -> None:
         if self.pool is not None and self._own_pool:
@@ -196,6 +183,22 @@ class RayEvaluator:
             self.stats["rollout_s"] += t2 - t0
             self.stats["rollout_calls"] += 1
             self.stats["rollouts"] += len(bodies)
+
+
+def pool_cpus_that_fit(size: int, pool_cpus: float, ppo_cpus: float) -> float:
+    """The pool actors' CPUs, or 0 when ``size`` of them would leave a single-node cluster no whole
+    PPO slot (the actors live as long as the run: the trainings would wait for ever)."""
+    import ray
+
+    nodes = [n for n in ray.nodes() if n.get("Alive")]
+    if len(nodes) != 1 or not ppo_cpus:
+        return pool_cpus
+    cpu = nodes[0].get("Resources", {}).get("CPU", 0.0)
+    if cpu - size * pool_cpus >= ppo_cpus or cpu < ppo_cpus:
+        return pool_cpus
+    logger.warning("a simulator pool of %d x %.2f CPU would leave no %.2g-CPU slot for PPO on this %g-CPU "
+                   "node; its actors reserve no CPU instead", size, pool_cpus, ppo_cpus, cpu)
+    return 0.0
 
 
 def _cpu_count() -> int:

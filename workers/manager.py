@@ -97,13 +97,15 @@ class RunManager:
             if self._pool is None:
                 import ray
 
+                from .evaluator import pool_cpus_that_fit
                 from .sim_pool import SimPool
 
                 self.connection()
                 opts = self.ray_options
                 cpu = int(ray.cluster_resources().get("CPU", 1))
                 size = opts.get("pool_size") or max(1, min(8, cpu - 1))
-                self._pool = SimPool(size, num_cpus=opts.get("pool_cpus", 0.25) if cpu > 2 else 0.0)
+                self._pool = SimPool(size, num_cpus=pool_cpus_that_fit(size, opts.get("pool_cpus", 0.25),
+                                                                      opts.get("num_cpus", 1)))
             return self._pool
 
     # -- events --------------------------------------------------------------------------------
