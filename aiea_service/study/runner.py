@@ -17,7 +17,7 @@ from pathlib import Path
 
 from ..archive import RunReader, list_runs
 from ..config import RunConfig
-from .spec import SURROGATE_ALGORITHMS, StudySpec
+from .spec import SURROGATE_ALGORITHMS, StudySpec, config_differences
 
 
 class StudyConfigMismatch(ValueError):
@@ -40,17 +40,12 @@ class MemberStatus:
         return self.__dict__.copy()
 
 
-def _same(stored: dict, config: RunConfig) -> bool:
-    want = config.model_dump(mode="json")
-    return {k: stored.get(k) for k in want} == want
-
-
 def member_status(config: RunConfig, info, root: str | Path, study: str) -> MemberStatus:
     """One member's line; ``info`` is its ``list_runs`` entry (None: never started)."""
     used, best = 0, None
     if info is not None and info.status is not None:
         reader = RunReader(config.run_id, root)
-        if not _same(reader.manifest().config, config):
+        if config_differences(reader.manifest().config, config):
             raise StudyConfigMismatch(
                 f"run {config.run_id} exists with another config than study {study!r} gives now; "
                 "rename the study or restore its settings")

@@ -97,6 +97,12 @@ class StudySpec(BaseModel):
         return [self.config(t, a, s) for t in self.tasks for s in self.seeds for a in self.algorithms]
 
 
+def config_differences(stored: dict, config: RunConfig) -> list[str]:
+    """Fields where a member's stored config differs from what the study gives for it now."""
+    want = config.model_dump(mode="json")
+    return sorted(k for k, v in want.items() if stored.get(k) != v)
+
+
 def member_id(study: str, task: str, algorithm: str, seed: int) -> str:
     return f"{study}--{task}--{algorithm}--s{seed}".lower()
 

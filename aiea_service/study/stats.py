@@ -35,7 +35,7 @@ from ..archive import RunReader
 from ..archive.errors import ArchiveError
 from ..archive.manifest import TERMINAL, Manifest
 from ..evolution.accuracy import accuracy_from_rows
-from .spec import StudySpec
+from .spec import StudySpec, config_differences
 
 ALPHA = 0.05
 SIGNS = ("+", "≈", "−")  # baseline significantly better / no significant difference / significantly worse
@@ -299,15 +299,11 @@ class StudyData:
         return out
 
 
-def _config_differs(stored: Mapping[str, Any], want: Mapping[str, Any]) -> list[str]:
-    return sorted(k for k, v in want.items() if stored.get(k) != v)
-
-
 def _read_member(spec: StudySpec, root: Path, task: str, algorithm: str, seed: int) -> Member | str:
     cfg = spec.config(task, algorithm, seed)
     reader = RunReader(cfg.run_id, root)
     manifest = reader.manifest()
-    differs = _config_differs(manifest.config, cfg.model_dump(mode="json"))
+    differs = config_differences(manifest.config, cfg)
     if differs:
         return f"its stored config differs from the study's ({', '.join(differs)})"
     rows = reader.table(list(_COLUMNS)).to_pylist() if reader.files() else []
