@@ -198,8 +198,8 @@ def build_model(task: str, body: np.ndarray, settings: PPOSettings = PPOSettings
     norm = norm_cls(venv, norm_obs=settings.normalize_obs, norm_reward=settings.normalize_reward,
                     clip_obs=settings.clip_obs, gamma=settings.gamma)
     policy_kwargs = dict(net_arch=dict(pi=list(settings.hidden), vf=list(settings.hidden)), activation_fn=torch.nn.Tanh)
-    if settings.fused_adam:
-        policy_kwargs["optimizer_kwargs"] = dict(fused=True)
+    # Adam eps 1e-5 on both paths: SB3 sets it only when optimizer_kwargs is None (EvoGym uses 1e-5)
+    policy_kwargs["optimizer_kwargs"] = dict(eps=1e-5, fused=True) if settings.fused_adam else dict(eps=1e-5)
     model = algo(
         "MlpPolicy", norm, learning_rate=settings.learning_rate, n_steps=settings.n_steps,
         batch_size=settings.n_envs * settings.n_steps // settings.n_minibatches, n_epochs=settings.n_epochs,
