@@ -39,7 +39,7 @@ class ArchiveStore:
 
     def _base(self, c: Candidate) -> dict:
         row = {"candidate_id": c.candidate_id, "generation": c.generation, "origin": c.origin,
-               "parent_eval_id": c.parent_eval_id, "body": c.body, "body_hash": body_hash(c.body),
+               "parent_eval_id": c.parent_eval_id, "parent2_eval_id": c.parent2_eval_id, "body": c.body, "body_hash": body_hash(c.body),
                "selected": bool(c.selected)}
         s = c.score
         if s is not None:
@@ -105,7 +105,8 @@ class ArchiveStore:
                 continue
             cid = r["candidate_id"]
             if cid not in cands:
-                c = Candidate(cid, r["generation"], body_array(r["body"]), r["origin"], r["parent_eval_id"])
+                c = Candidate(cid, r["generation"], body_array(r["body"]), r["origin"], r["parent_eval_id"],
+                              parent2_eval_id=r.get("parent2_eval_id"))
                 c.selected = bool(r["selected"])
                 cands[cid] = c
             if r["kind"] == "real":

@@ -1,4 +1,6 @@
-"""EvoGym's GA, one generation (evogym-spec.md §10), and GAC (uniform crossover variant).
+"""EvoGym's GA, one generation (evogym-spec.md §10), and GAC (uniform crossover variant:
+the paper's crossover with probability 0.9, each voxel swapped with probability 0.3, then
+EvoGym's mutation at rate 0.1 of each child; both children of a pair are kept).
 
 Survivors keep their fitness and controller; the rest of the population is replaced by
 children of uniformly drawn survivors, each trained for real. No surrogate.
@@ -11,7 +13,6 @@ import math
 import numpy as np
 
 from .state import GenerationPlan, SearchState
-from .structures import crossover, is_valid
 
 
 def survivors(pop_size: int, n_evals: int, max_evals: int) -> int:
@@ -35,13 +36,23 @@ def ga_generation(state: SearchState, generation: int, rng: np.random.Generator,
     while len(out) < n_children:
         parent = keep[int(rng.integers(len(keep)))]  # ALGO LOGIC: uniformly drawn survivor
         if use_crossover and len(keep) >= 2:
-            other = keep[int(rng.integers(len(keep)))]
-            child = crossover(parent.body, other.body, rng).children[0]
-            body = child if (is_valid(child) and reg.claim(child)) else reg.new_mutant(child, rng)
-            origin = "crossover"
+            others = [d for d in keep if d.eval_id != parent.eval_id]  # two different parents
+            other = others[int(rng.integers(len(others)))]
+            # ALGO LOGIC: GAC, crossover (p 0.9, swap 0.3) then mutation (0.1) of both children
+            out += crossover_children(state, reg, generation, parent, other, rng, n_children - len(out))
         else:
-            body, origin = reg.new_mutant(parent.body, rng), "mutation"
-        c = state.new_candidate(generation, body, origin, parent.eval_id)
+            out.append(state.new_candidate(generation, reg.new_mutant(parent.body, rng), "mutation", parent.eval_id))
+    for c in out:
         c.selected = True  # every child is trained
-        out.append(c)
     return GenerationPlan(out, {})
+
+
+def crossover_children(state: SearchState, reg, generation: int, parent, other, rng: np.random.Generator,
+                       room: int) -> list:
+    """Candidates from one pair (``Registry.new_offspring``), at most ``room`` of them: child i of
+    parent i, origin ``crossover`` when the crossover draw applied it (else a mutant of its parent)."""
+    off = reg.new_offspring(parent.body, other.body, rng, n_children=min(2, room))
+    pairs = ((parent, other), (other, parent))
+    return [state.new_candidate(generation, body, "crossover", own.eval_id, second.eval_id)
+            if off.crossover.applied else state.new_candidate(generation, body, "mutation", own.eval_id)
+            for body, (own, second) in zip(off.children, pairs)]

@@ -24,6 +24,8 @@ class Candidate:
     predicted: float | None = None  # model prediction (BO posterior mean, RFEA forest)
     selected: bool = False
     eval_id: int | None = None  # set when selected for a real evaluation
+    parent2_eval_id: int | None = None  # the other parent of a crossover child
+    rf_score: float | None = None  # audited AIEA generations: the RFEA forest's prediction (Fig. 13)
 
 
 @dataclass
@@ -76,8 +78,10 @@ class SearchState:
     def registry(self) -> Registry:
         return Registry(d.body for d in self.designs)
 
-    def new_candidate(self, generation: int, body: np.ndarray, origin: str, parent: int | None) -> Candidate:
-        c = Candidate(self.next_candidate_id, generation, np.asarray(body, dtype=np.int8), origin, parent)
+    def new_candidate(self, generation: int, body: np.ndarray, origin: str, parent: int | None,
+                      parent2: int | None = None) -> Candidate:
+        c = Candidate(self.next_candidate_id, generation, np.asarray(body, dtype=np.int8), origin, parent,
+                      parent2_eval_id=parent2)
         self.next_candidate_id += 1
         return c
 

@@ -180,6 +180,15 @@ def crossover(parent_a: object, parent_b: object, rng: np.random.Generator, p_cr
     return CrossoverResult(children, applied=True, attempts=attempts, fell_back=(found[0] is None, found[1] is None))
 
 
+@dataclass(frozen=True)
+class Offspring:
+    """Children of one pair of parents by the paper's GAC/AIEAC operator: uniform crossover
+    (``crossover``, which may be skipped), then EvoGym's mutation of each child."""
+
+    children: tuple[np.ndarray, ...]  # after mutation: new, valid bodies
+    crossover: CrossoverResult  # the crossover step (its children are the ones before mutation)
+
+
 # ---------------------------------------------------------------------------------------------
 def body_hash(body: object) -> str:
     """Canonical id of a body: sha1 (hex) of its shape and its int8 cells in row-major order.
@@ -276,6 +285,19 @@ class Registry:
         """A new random valid body (initial population, BO pools)."""
         return self.search(lambda: random_body(rng, shape), what=f"a random {shape[0]}x{shape[1]} body",
                            max_draws=max_draws)
+
+    def new_offspring(self, parent_a: object, parent_b: object, rng: np.random.Generator,
+                      n_children: int = 2, p_crossover: float = CROSSOVER_PROB,
+                      p_swap: float = CROSSOVER_SWAP_PROB, rate: float = MUTATION_RATE) -> Offspring:
+        """The paper's crossover variants (§IV-D2): crossover with probability ``p_crossover``
+        (each voxel swapped with probability ``p_swap``), then EvoGym's mutation (``rate``) of
+        each child; the first ``n_children`` (1 or 2) children are returned. A mutation that
+        gives an invalid or already known body is redrawn from the same crossed child."""
+        if n_children not in (1, 2):
+            raise ValueError(f"n_children must be 1 or 2, got {n_children!r}")
+        crossed = crossover(parent_a, parent_b, rng, p_crossover, p_swap)
+        children = tuple(self.new_mutant(child, rng, rate) for child in crossed.children[:n_children])
+        return Offspring(children, crossed)
 
     def new_mutant(self, parent: object, rng: np.random.Generator, rate: float = MUTATION_RATE,
                    max_attempts: int = MUTATION_ATTEMPTS, max_draws: int = SEARCH_DRAWS) -> np.ndarray:
