@@ -27,7 +27,7 @@ class RunConfig(BaseModel):
     ppo_envs: int = Field(1, ge=1, le=64, description="parallel copies of the body per training")
     ppo_steps: int = Field(128, ge=2, description="steps per env per PPO update")
     eval_every: int = Field(50, ge=1, description="PPO updates between deterministic evaluation episodes")
-    variant: Literal["paper", "code"] = Field("paper", description="paper, or the authors' released code")
+    variant: Literal["paper", "code", "mutants"] = Field("paper", description="paper | code (AIEA) | mutants (BO)")
     audit: tuple[int, ...] = Field((), description="generations whose every candidate is also trained, off budget")
     run_id: str | None = None
 

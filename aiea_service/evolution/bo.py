@@ -1,10 +1,17 @@
 """BO baseline: a Gaussian process over one-hot bodies with a Hamming-type kernel, batch
-Thompson sampling over a pool of valid candidates (issue 4; the paper's BO uses GPyOpt's EI).
+Thompson sampling over a pool of valid candidates (issue 4; the paper's BO is EvoGym's, GPyOpt
+over a categorical genome of 25 cells with batch Thompson sampling).
 
 Each round: fit the GP to every real evaluation (hyperparameters by marginal likelihood on a
-small grid), build a pool of >= 1,000 new valid bodies (random ones and mutants of the top
-designs), draw one joint posterior sample over the pool per batch slot and take its argmax
-(distinct bodies), batch size = population size (capped by the budget).
+small grid), build a pool of 1,000 new valid bodies, draw one joint posterior sample over the
+pool per batch slot and take its argmax (distinct bodies), batch size = population size (capped
+by the budget).
+
+The pool (``variant``): ``paper`` (default) draws every candidate uniformly over valid bodies
+from EvoGym's distribution (``sample_robot``: i.i.d. voxels, redrawn until connected with an
+actuator), the search space GPyOpt's constrained categorical domain samples; ``mutants`` is
+half random bodies, half mutants of the current top designs, an evolutionary proposal the
+paper's BO does not have (it makes the baseline stronger).
 """
 
 from __future__ import annotations
@@ -15,6 +22,7 @@ from .encoding import hamming_matrix, one_hot
 from .state import GenerationPlan, SearchState
 
 POOL = 1000
+POOLS = ("paper", "mutants")  # BO's values of RunConfig.variant
 LENGTHS = (2.0, 4.0, 8.0, 16.0)
 NOISE = (1e-3, 1e-2, 1e-1)
 
@@ -56,15 +64,17 @@ class HammingGP:
 
 
 def bo_generation(state: SearchState, generation: int, rng: np.random.Generator, *, pop_size: int, max_evals: int,
-                  pool_size: int = POOL, **_) -> GenerationPlan:
+                  pool_size: int = POOL, variant: str = "paper", **_) -> GenerationPlan:
+    if variant not in POOLS:
+        raise ValueError(f"BO's variant must be one of {POOLS}, got {variant!r}")
     reg = state.registry()
     reg.start_generation()
     ok = state.ok()
     gp = HammingGP().fit(one_hot([d.body for d in ok]), np.array([d.fitness for d in ok]))
     top = state.ranked()[:pop_size]
     pool, origin, parent = [], [], []
-    while len(pool) < pool_size:  # half random, half mutants of the top designs
-        if len(pool) % 2 == 0:
+    while len(pool) < pool_size:  # ALGO LOGIC: uniform valid bodies; --variant mutants: every other one a mutant
+        if variant == "paper" or len(pool) % 2 == 0:
             pool.append(reg.new_random(rng))
             origin.append("init")  # drawn like the initial population
             parent.append(None)

@@ -35,6 +35,15 @@ ALGORITHMS: dict[str, tuple[Callable, dict]] = {
     "rfea": (rfea_generation, {}),
 }
 POPULATION_ALGORITHMS = ("ga", "gac", "rfea")  # keep an explicit population (survivors + children)
+#: RunConfig.variant values each algorithm has (GA and RFEA take "code" and ignore it, as before)
+VARIANTS_OF = {a: ("paper", "code") for a in ALGORITHMS} | {"bo": ("paper", "mutants")}
+
+
+def check_variant_for(algorithm: str, variant: str) -> None:
+    """Refuse a variant the algorithm does not have (e.g. ``mutants`` for AIEA) before anything runs."""
+    if variant not in VARIANTS_OF[algorithm]:
+        raise ValueError(f"algorithm {algorithm!r} has no variant {variant!r} (it has "
+                         f"{' | '.join(VARIANTS_OF[algorithm])})")
 
 
 @dataclass
@@ -98,6 +107,7 @@ def run_search(config, store: Store, evaluator: Evaluator, run_id: str,
                ) -> RunSummary:
     """Run (or resume) ``config`` (a RunConfig) to its budget of real evaluations."""
     generate, options = ALGORITHMS[config.algorithm]
+    check_variant_for(config.algorithm, config.variant)
     budget, n = config.budget(), config.pop_size
     settings = config.ppo_settings()
     candidates, reals = store.load()

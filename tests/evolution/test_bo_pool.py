@@ -1,0 +1,50 @@
+"""BO's candidate pool (issue 11, item 4): by default uniform over valid bodies from EvoGym's
+distribution, as the paper's (EvoGym's) BO searches; ``--variant mutants`` keeps the old pool of
+half mutants of the top designs."""
+
+import numpy as np
+import pytest
+
+from aiea_service.evolution.bo import bo_generation
+from aiea_service.evolution.state import RealDesign, SearchState
+from aiea_service.evolution.structures import is_valid, random_body
+
+
+def state_of_random_designs(n=6, seed=1) -> SearchState:
+    rng, st = np.random.default_rng(seed), SearchState()
+    for i in range(n):
+        b = random_body(rng)
+        st.designs.append(RealDesign(i, i, 0, b, "init", "ok", float(i), np.ones((3, int((b >= 3).sum())))))
+    st.next_candidate_id = n
+    return st
+
+
+def whole_pool(variant):
+    # batch = pool size, so every pool member comes back as a candidate
+    plan = bo_generation(state_of_random_designs(), 1, np.random.default_rng(0), pop_size=300, max_evals=10_000,
+                         pool_size=300, variant=variant)
+    return plan.candidates
+
+
+def test_default_pool_is_uniform_over_valid_bodies():
+    cands = whole_pool("paper")
+    assert len(cands) == 300 and all(c.origin == "init" and c.parent_eval_id is None for c in cands)
+    assert all(is_valid(c.body) for c in cands) and len({c.body.tobytes() for c in cands}) == 300
+    ref = np.stack([random_body(np.random.default_rng(100 + i)) for i in range(600)])
+    got = np.stack([c.body for c in cands])
+    for code in range(5):  # voxel frequencies of EvoGym's valid-body distribution
+        assert abs(np.mean(got == code) - np.mean(ref == code)) < 0.025, code
+
+
+def test_mutants_variant_keeps_the_half_mutant_pool():
+    cands = whole_pool("mutants")
+    origins = [c.origin for c in cands]
+    assert origins.count("mutation") == 150 and origins.count("init") == 150
+    top = {5, 4, 3, 2, 1, 0}
+    assert all(c.parent_eval_id in top for c in cands if c.origin == "mutation")
+
+
+def test_bo_refuses_other_variants():
+    with pytest.raises(ValueError, match="variant"):
+        bo_generation(state_of_random_designs(), 1, np.random.default_rng(0), pop_size=2, max_evals=10,
+                      variant="code")
