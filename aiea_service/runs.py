@@ -80,6 +80,7 @@ class ArchiveStore:
             "real_reward": result.fitness if result.status == "ok" else None,
             "actions": result.actions if result.status == "ok" else None,
             "error": result.error, "ppo_timesteps": int(result.env_steps), "ppo_env_steps": int(result.env_steps),
+            "reset_seed": getattr(result, "reset_seed", None) if result.status == "ok" else None,
             "ppo_cpu_s": float(t.get("train_cpu_s", 0.0)), "record_cpu_s": float(t.get("eval_cpu_s", 0.0)),
             "wall_s": float(t.get("wall_s", 0.0)), "worker": result.worker, "node_id": result.node_id,
             "task_id": result.task_id,
@@ -113,7 +114,8 @@ class ArchiveStore:
                 ok = r["status"] == "ok"
                 reals.append(RealDesign(r["eval_id"], cid, r["generation"], body_array(r["body"]), r["origin"],
                                         r["status"], r["real_reward"] if ok else None,
-                                        actions_array(r["actions"]) if ok else None))
+                                        actions_array(r["actions"]) if ok else None,
+                                        r.get("reset_seed") if ok else None))  # None in version-1 rows
         return list(cands.values()), sorted(reals, key=lambda d: d.eval_id)
 
 
@@ -203,7 +205,12 @@ def _drive(writer: RunWriter, config: RunConfig, evaluator, on_progress, should_
 
 
 def verify_run(run_id: str, root: str | Path | None = None) -> list[dict]:
-    """Replay every stored a* open loop and compare with its recorded reward."""
+    """Replay every stored a* open loop and compare with its recorded reward.
+
+    Each replay resets with the row's ``reset_seed`` (the seed of the episode a* was recorded in),
+    so Catcher-v0 and BidirectionalWalker-v0 meet the same drop or goals. Rows without one (archives
+    of schema version 1) are replayed as before: reset seed = the row's slot in the batch.
+    """
     from .tasks.rollout import rollout
 
     reader = RunReader(run_id, root=root)
@@ -211,7 +218,7 @@ def verify_run(run_id: str, root: str | Path | None = None) -> list[dict]:
     real = reader.real_evaluations()
     if len(real) == 0:
         return []
-    res = rollout(task, list(real.bodies), [a.astype(np.float64) for a in real.actions])
+    res = rollout(task, list(real.bodies), [a.astype(np.float64) for a in real.actions], seeds=real.reset_seeds)
     return [{"eval_id": int(e), "recorded": float(f), "replayed": float(r), "ok": bool(r == f)}
             for e, f, r in zip(real.eval_ids, real.rewards, res.returns)]
 

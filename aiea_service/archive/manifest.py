@@ -21,7 +21,7 @@ from typing import Any
 from .atomic import write_bytes_atomic
 from .errors import ArchiveCorruptError, ArchiveError, SchemaError, StatusTransitionError
 from .names import check_name
-from .schema import SCHEMA_VERSION
+from .schema import READABLE_SCHEMA_VERSIONS, SCHEMA_VERSION
 
 FORMAT = "aiea-run"
 RUN_STATUSES = ("pending", "running", "completed", "failed", "cancelled")
@@ -126,9 +126,10 @@ class Manifest:
         if not isinstance(data, Mapping) or data.get("format") != FORMAT:
             raise ArchiveCorruptError(f"{source} is not an aiea run manifest (format != {FORMAT!r})")
         version = data.get("schema_version")
-        if version != SCHEMA_VERSION:
+        if version not in READABLE_SCHEMA_VERSIONS:  # older versions: new columns read as null
+            readable = "/".join(map(str, READABLE_SCHEMA_VERSIONS))
             raise ArchiveError(f"{source} has archive schema version {version!r}; this code reads version "
-                               f"{SCHEMA_VERSION} (use the aiea-service version that wrote it)")
+                               f"{readable} (use the aiea-service version that wrote it)")
         names = {f.name for f in dataclasses.fields(cls)}
         try:
             m = cls(**{k: v for k, v in data.items() if k in names})

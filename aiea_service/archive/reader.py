@@ -34,6 +34,7 @@ class RealEvaluations:
     bodies: np.ndarray  # (N, H, W) int8
     rewards: np.ndarray  # (N,) float64
     actions: list[np.ndarray]  # N matrices (t x actuators of body i) float32
+    reset_seeds: list[int | None] | None = None  # a* episode's reset seed (None: not stored, version-1 rows)
 
     def __len__(self) -> int:
         return len(self.eval_ids)
@@ -102,7 +103,8 @@ class RunReader:
 
         Failed trainings are left out: they have no reward and are never parents or matches.
         """
-        t = self.table(["eval_id", "generation", "body", "real_reward", "actions"], self._real_ok(include_audit))
+        t = self.table(["eval_id", "generation", "body", "real_reward", "actions", "reset_seed"],
+                       self._real_ok(include_audit))
         bodies = matrices_from_arrow(t.column("body"), np.int8)
         return RealEvaluations(
             eval_ids=t.column("eval_id").to_pylist(),
@@ -110,6 +112,7 @@ class RunReader:
             bodies=np.stack(bodies) if bodies else np.zeros((0, 5, 5), np.int8),
             rewards=t.column("real_reward").to_numpy().astype(np.float64),
             actions=matrices_from_arrow(t.column("actions"), np.float32),
+            reset_seeds=t.column("reset_seed").to_pylist(),
         )
 
     def best_real(self, include_audit: bool = False) -> dict[str, Any] | None:

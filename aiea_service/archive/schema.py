@@ -36,8 +36,13 @@ from ..sim.voxels import BodyError, actuator_count, as_body
 from .errors import ArchiveCorruptError, InvalidNameError, SchemaError
 from .names import check_name
 
-SCHEMA_VERSION = 1
-"""Version of the evaluation schema; stored in every file's key-value metadata and in the manifest."""
+SCHEMA_VERSION = 2
+"""Version of the evaluation schema; stored in every file's key-value metadata and in the manifest.
+
+Version 2 added ``reset_seed`` and ``rf_score`` (:data:`ADDED_IN`). Version-1 files and
+manifests still read, resume and verify: a reader sees the new columns as null there."""
+ADDED_IN = {2: ("reset_seed", "rf_score")}
+READABLE_SCHEMA_VERSIONS = (1, 2)
 
 META_VERSION = b"aiea.schema_version"
 META_TABLE = b"aiea.table"
@@ -93,6 +98,12 @@ COLUMNS: tuple[Column, ...] = (
     _C("actions", ACTIONS_TYPE, True, "actions",
        "real/audit ok: a*, t x actuators float32, env space, env actuator order; null otherwise"),
     _C("seed", pa.int64(), True, "int", "seed of this evaluation"),
+    _C("reset_seed", pa.int64(), True, "int",
+       "real/audit ok: seed of the a* episode's reset-time draws (Catcher-v0's drop, BidirectionalWalker-v0's "
+       "goals); replays of this a* reset with it. Null in version-1 archives (replayed as before)"),
+    _C("rf_score", pa.float64(), True, "float",
+       "surrogate rows of audited AIEA generations: the RFEA forest's prediction of the same candidate, fitted "
+       "on the run's real evaluations so far (Fig. 13's comparison)"),
     _C("ppo_timesteps", pa.int64(), True, "count", "PPO training timesteps"),
     _C("ppo_env_steps", pa.int64(), True, "count", "env steps of the PPO phase (training + evaluation episodes)"),
     _C("ppo_cpu_s", pa.float64(), True, "seconds", "CPU seconds of the PPO phase"),
@@ -113,11 +124,20 @@ _BY_NAME = {c.name: c for c in COLUMNS}
 _ENUMS = {"kind": KINDS, "origin": ORIGINS, "status": EVAL_STATUSES}
 _DEFAULTED = ("run_id", "created_at")  # the writer fills these when a row leaves them out
 
-EVALUATION_SCHEMA = pa.schema(
-    [pa.field(c.name, c.type, nullable=c.nullable, metadata={"description": c.doc}) for c in COLUMNS],
-    metadata={META_VERSION: str(SCHEMA_VERSION).encode(), META_TABLE: b"evaluations"},
-)
+
+
+def _schema(version: int) -> pa.Schema:
+    later = {n for v, names in ADDED_IN.items() if v > version for n in names}
+    return pa.schema(
+        [pa.field(c.name, c.type, nullable=c.nullable, metadata={"description": c.doc})
+         for c in COLUMNS if c.name not in later],
+        metadata={META_VERSION: str(version).encode(), META_TABLE: b"evaluations"},
+    )
+
+
+EVALUATION_SCHEMA = _schema(SCHEMA_VERSION)
 """The schema of every file under ``<run>/evaluations/`` (with its version as key-value metadata)."""
+_READABLE = {v: _schema(v) for v in READABLE_SCHEMA_VERSIONS}
 
 
 # --------------------------------------------------------------------------- numpy <-> Arrow matrices
@@ -434,9 +454,10 @@ def file_schema_version(schema: pa.Schema) -> int | None:
 
 
 def check_file_schema(path: Path, schema: pa.Schema) -> None:
-    """Refuse a file written with another schema (version or columns)."""
+    """Refuse a file written with another schema (version or columns); older readable versions pass."""
     version = file_schema_version(schema)
-    if version != SCHEMA_VERSION:
-        raise ArchiveCorruptError(f"{path} has schema version {version!r}, expected {SCHEMA_VERSION}")
-    if not schema.equals(EVALUATION_SCHEMA, check_metadata=False):
-        raise ArchiveCorruptError(f"{path} does not have the evaluation schema")
+    if version not in _READABLE:
+        raise ArchiveCorruptError(f"{path} has schema version {version!r}, expected one of "
+                                  f"{READABLE_SCHEMA_VERSIONS}")
+    if not schema.equals(_READABLE[version], check_metadata=False):
+        raise ArchiveCorruptError(f"{path} does not have the evaluation schema (version {version})")

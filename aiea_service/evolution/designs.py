@@ -22,12 +22,16 @@ class EvaluatedDesign:
     :param actions: a*, the (T, l) action matrix in env space and env actuator order (row-major
         over the body), one column per actuator.
     :param fitness: the real (PPO-reported) reward f_m.
+    :param reset_seed: seed of the reset-time draws of the episode a* was recorded in (Catcher-v0,
+        BidirectionalWalker-v0); every replay of a* (error estimation, inheritance) resets with it.
+        None: unknown (archives before it was stored); replays then use the caller's default seed.
     """
 
     eval_id: int
     body: np.ndarray
     actions: np.ndarray
     fitness: float
+    reset_seed: int | None = None
 
     def __post_init__(self) -> None:
         if isinstance(self.eval_id, bool) or int(self.eval_id) != self.eval_id:

@@ -100,6 +100,8 @@ def estimate_errors(task: str, designs: Sequence[EvaluatedDesign],
     Perturbations are drawn design by design in the order given, columns in order, from
     ``rng`` or, when ``rng`` is a function, from ``rng(eval_id)`` — a stream of each design's
     own, which makes e_m a pure function of the design (a resumed run recomputes it exactly).
+    Every replay of design m resets with m's ``reset_seed`` (the seed its a* was recorded with);
+    ``seed`` only for designs that have none (archives before it was stored).
     """
     check_variant(variant)
     ids = [d.eval_id for d in designs]
@@ -107,13 +109,14 @@ def estimate_errors(task: str, designs: Sequence[EvaluatedDesign],
         raise ValueError("designs must have distinct eval_ids")
     if not designs:
         return ErrorBatch({}, 0, 0.0, 0.0, 0)
-    bodies, actions, spans = [], [], []
+    bodies, actions, spans, seeds = [], [], [], []
     for d in designs:
         mats = error_replays(d, rng(d.eval_id) if callable(rng) else rng, variant)
         spans.append((len(actions), len(actions) + len(mats)))
         bodies += [d.body] * len(mats)
         actions += mats
-    batch = replay_batch(rollout_fn, task, bodies, actions, on_short=on_short, seed=seed)
+        seeds += [d.reset_seed] * len(mats)
+    batch = replay_batch(rollout_fn, task, bodies, actions, on_short=on_short, seed=seed, seeds=seeds)
     estimates = {d.eval_id: error_from_returns(d, batch.returns[a:b], variant) for d, (a, b) in zip(designs, spans)}
     return ErrorBatch(estimates, batch.env_steps, batch.wall_s, batch.cpu_s, len(actions))
 

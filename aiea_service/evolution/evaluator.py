@@ -44,6 +44,7 @@ class RealResult:
     worker: str = ""
     node_id: str | None = None
     task_id: str | None = None
+    reset_seed: int | None = None  # seed of the a* episode's reset (None: the request's seed, train_body's rule)
 
 
 class Evaluator(Protocol):
@@ -78,7 +79,8 @@ class LocalEvaluator:
             try:
                 res = train_body(req.task, req.body, req.settings, seed=req.seed)
                 out.append(RealResult(req.eval_id, "ok", res.fitness, res.actions, res.policy,
-                                      res.env_steps + res.eval_env_steps, res.timings, worker=self.worker))
+                                      res.env_steps + res.eval_env_steps, res.timings, worker=self.worker,
+                                      reset_seed=req.seed))  # train_body resets its evaluation episodes with it
             except Exception as exc:  # a failed training is recorded, never scored 0
                 tail = "".join(traceback.format_exc().splitlines(True)[-3:])
                 out.append(RealResult(req.eval_id, "failed", error=f"{type(exc).__name__}: {exc}\n{tail}",

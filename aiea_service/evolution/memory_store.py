@@ -32,6 +32,7 @@ class MemoryStore:
 
     def load(self) -> tuple[list[Candidate], list[RealDesign]]:
         cands = [c for g in sorted(self.candidates) for c in self.candidates[g]]
-        reals = [RealDesign(r.eval_id, c.candidate_id, c.generation, c.body, c.origin, r.status, r.fitness, r.actions)
+        reals = [RealDesign(r.eval_id, c.candidate_id, c.generation, c.body, c.origin, r.status, r.fitness, r.actions,
+                             getattr(r, "reset_seed", None))
                  for c, r in (self.reals[k] for k in sorted(self.reals))]
         return cands, reals

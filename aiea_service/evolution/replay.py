@@ -35,11 +35,18 @@ def default_rollout() -> RolloutFn:
 
 
 def replay_batch(rollout_fn: RolloutFn | None, task: str, bodies: Sequence[np.ndarray],
-                 actions: Sequence[np.ndarray], on_short: str = "stop", seed: int | None = 0) -> ReplayBatch:
+                 actions: Sequence[np.ndarray], on_short: str = "stop", seed: int | None = 0,
+                 seeds: Sequence[int | None] | None = None) -> ReplayBatch:
     """One ``rollout_fn`` call over all pairs; ``seed`` (if not None) seeds every instance's reset draws
-    the same way, so a replay's return does not depend on its slot in the batch."""
+    the same way, so a replay's return does not depend on its slot in the batch. ``seeds`` gives each
+    replay its own reset seed instead (an entry None falls back to ``seed``)."""
     fn = default_rollout() if rollout_fn is None else rollout_fn
-    seeds = None if seed is None else [int(seed)] * len(bodies)
+    if seeds is not None:
+        if len(seeds) != len(bodies):
+            raise ValueError(f"{len(bodies)} replays but {len(seeds)} seeds")
+        seeds = [int(s) if s is not None else (None if seed is None else int(seed)) for s in seeds]
+    else:
+        seeds = None if seed is None else [int(seed)] * len(bodies)
     w0, c0 = time.perf_counter(), time.process_time()
     res = fn(task, list(bodies), list(actions), on_short=on_short, seeds=seeds)
     wall, cpu = time.perf_counter() - w0, time.process_time() - c0

@@ -142,6 +142,7 @@ def run_search(config, store: Store, evaluator: Evaluator, run_id: str,
                     for c in selected if c.eval_id not in stored]
 
         def keep(result, generation=generation, by_eval=by_eval) -> None:  # stored as each training ends
+            with_reset_seed(result, config.seed)
             store.write_real(by_eval[result.eval_id], result, {})
             if on_progress:
                 on_progress({"event": "evaluation", "generation": generation, "eval_id": result.eval_id,
@@ -157,7 +158,7 @@ def run_search(config, store: Store, evaluator: Evaluator, run_id: str,
             else:
                 r = results[c.eval_id]
                 new.append(RealDesign(r.eval_id, c.candidate_id, generation, c.body, c.origin, r.status,
-                                      r.fitness, r.actions))
+                                      r.fitness, r.actions, with_reset_seed(r, config.seed).reset_seed))
         stored = {}
         state.designs += new
         state.population += [d.eval_id for d in new if d.status == "ok"]
@@ -182,7 +183,15 @@ def audit_generation(config, store: Store, evaluator: Evaluator, candidates: lis
     by_id = {AUDIT_IDS + c.candidate_id: c for c in candidates}
     reqs = [RealRequest(i, config.task, c.body, eval_seed(config.seed, i), settings)
             for i, c in by_id.items() if i not in done]
-    evaluator.evaluate(reqs, progress=lambda r: store.write_audit(by_id[r.eval_id], r))
+    evaluator.evaluate(reqs, progress=lambda r: store.write_audit(by_id[r.eval_id], with_reset_seed(r, config.seed)))
+
+
+def with_reset_seed(result, run_seed: int):
+    """``result`` with the reset seed of its a* episode filled in when the evaluator left it out:
+    ``train_body`` resets its evaluation episodes with the training seed, ``eval_seed(run, eval_id)``."""
+    if result.status == "ok" and getattr(result, "reset_seed", None) is None:
+        result.reset_seed = eval_seed(run_seed, result.eval_id)
+    return result
 
 
 def _best(state: SearchState) -> tuple[float | None, int | None]:

@@ -38,6 +38,7 @@ class RealDesign:
     status: str  # ok | failed
     fitness: float | None
     actions: np.ndarray | None
+    reset_seed: int | None = None  # reset seed of the a* episode (None: an old archive without it)
 
 
 @dataclass
@@ -73,7 +74,7 @@ class SearchState:
         return r[0] if r else None
 
     def surrogate_designs(self) -> list[EvaluatedDesign]:
-        return [EvaluatedDesign(d.eval_id, d.body, d.actions, d.fitness) for d in self.ok()]
+        return [EvaluatedDesign(d.eval_id, d.body, d.actions, d.fitness, d.reset_seed) for d in self.ok()]
 
     def registry(self) -> Registry:
         return Registry(d.body for d in self.designs)

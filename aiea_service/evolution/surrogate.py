@@ -69,8 +69,10 @@ def score_generation(task: str, candidates: Sequence[object], designs: Sequence[
     :param with_error: False gives AIEA-noE (e = 0, no error replays).
     :param rollout_fn: batched rollout (default ``aiea_service.tasks.rollout.rollout``).
     :param on_short: how a matrix shorter than the episode ends (``stop``: the paper's).
-    :param seed: seed of every replay's reset-time draws (tasks that draw at reset); None = the
-        rollout's default.
+    :param seed: seed of the reset-time draws (tasks that draw at reset) of replays whose design has
+        no ``reset_seed`` (archives before it was stored); None = the rollout's default. A candidate's
+        inherited matrix resets with its matched design's ``reset_seed``, so it meets the same drop
+        position or goal sequence the matched a* was recorded against.
     :param error_rng: optional ``eval_id -> Generator`` for the error perturbations (each
         matched design's own stream); default: ``rng``.
 
@@ -100,7 +102,8 @@ def score_generation(task: str, candidates: Sequence[object], designs: Sequence[
     errors = estimate_errors(task, todo, error_rng or rng, variant, rollout_fn, on_short, seed)
     error_cache.update(errors.estimates)
 
-    cand = replay_batch(rollout_fn, task, bodies, [h.actions for h in inherited], on_short=on_short, seed=seed)
+    cand = replay_batch(rollout_fn, task, bodies, [h.actions for h in inherited], on_short=on_short, seed=seed,
+                        seeds=[m.design.reset_seed for m in matches])
     scores = []
     for m, h, r_hat in zip(matches, inherited, cand.returns):
         e = error_cache[m.eval_id].error if with_error else 0.0

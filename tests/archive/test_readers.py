@@ -10,7 +10,7 @@ import polars as pl
 import pyarrow.dataset as ds
 import pytest
 
-from aiea_service.archive import RunWriter, as_matrix, list_runs, open_run, read_evaluations
+from aiea_service.archive import SCHEMA_VERSION, RunWriter, as_matrix, list_runs, open_run, read_evaluations
 from tests.archive.helpers import real_row, surrogate_row
 
 
@@ -45,7 +45,7 @@ def check_matrices(kinds, candidate_ids, bodies, actions, expected):
 def test_pyarrow_dataset_reads_every_row(filled, writer):
     t = ds.dataset(writer.paths.evaluations).to_table()  # the contract call, no schema given
     assert t.num_rows == len(filled)
-    assert t.schema.metadata[b"aiea.schema_version"] == b"1"
+    assert t.schema.metadata[b"aiea.schema_version"] == str(SCHEMA_VERSION).encode()
     check_matrices(t.column("kind").to_pylist(), t.column("candidate_id").to_pylist(), t.column("body").to_pylist(), t.column("actions").to_pylist(),
                    filled)
 

@@ -22,10 +22,10 @@ def full_rows() -> list[dict]:
     t0 = datetime(2025, 1, 2, 3, 4, 5, 678901, tzinfo=UTC)
     real = real_row(0, generation=2, origin="crossover", parent_eval_id=10, parent2_eval_id=11,
                     wall_s=12.5, ppo_env_steps=64_000, ppo_cpu_s=11.0, record_env_steps=500, record_cpu_s=0.25,
-                    worker="w-3", node_id="node-a", task_id="task-9", created_at=t0)
+                    worker="w-3", node_id="node-a", task_id="task-9", reset_seed=123, created_at=t0)
     n = actuator_count(real["body"])
     sur = surrogate_row(1, generation=2, selected=True, surrogate_env_steps=500, surrogate_cpu_s=0.1,
-                        error_env_steps=5000, error_cpu_s=1.0, seed=-5, wall_s=0.0,
+                        error_env_steps=5000, error_cpu_s=1.0, seed=-5, wall_s=0.0, rf_score=0.25,
                         created_at=t0 + timedelta(seconds=1))
     failed = real_row(2, generation=2, kind="audit", status="failed", error="RuntimeError: boom", real_reward=None,
                       actions=None, origin="local_search", parent_eval_id=0, created_at=t0)
