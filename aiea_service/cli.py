@@ -292,16 +292,24 @@ def cmd_accuracy(args) -> int:
     from .archive import RunReader
     from .evolution.accuracy import accuracy_from_rows
 
-    rows = _archive_errors(lambda: RunReader(args.run_id, root=args.archive).table().to_pylist())
-    acc = accuracy_from_rows(rows)
+    def read():
+        reader = RunReader(args.run_id, root=args.archive)
+        return reader.table().to_pylist(), reader.manifest().config.get("algorithm")
+
+    rows, algorithm = _archive_errors(read)
+    acc = accuracy_from_rows(rows, algorithm)
     if args.json:
-        _print_json([a.__dict__ for a in acc])
+        _print_json([a.as_json() for a in acc])
     elif not acc:
         print(f"{args.run_id}: no audited generations (start a run with --audit 2,5 ...)")
     else:
-        for a in acc:
-            print(f"generation {a.generation}: Kendall tau {a.tau:+.3f} over {a.candidates} candidates; "
-                  f"survivors' true ranks {a.survivor_true_ranks}")
+        def tau(v):
+            return "—" if v is None or v != v else f"{v:+.3f}"  # None or NaN
+
+        for a in acc:  # both surrogates on the same candidates (Fig. 13)
+            print(f"generation {a.generation}, {a.candidates} audited candidates: Kendall tau "
+                  f"inheritance {tau(a.tau_inheritance)}, RF {tau(a.tau_rf)}; survivors' true ranks "
+                  f"inheritance {a.survivor_rank_inheritance or '—'}, RF {a.survivor_rank_rf or '—'}")
     return 0
 
 

@@ -3,6 +3,12 @@
 An audited generation has every candidate trained for real (off budget). Kendall's tau between
 the surrogate scores and the true rewards says how well the surrogate ranks; the survivors'
 true ranks say whether the ones it chose were really among the best.
+
+Fig. 13 compares action inheritance with RFEA's random forest **on the same candidates**: in an
+audited AIEA generation the run also stores the forest's prediction of every candidate
+(``rf_score``, fitted on the run's real evaluations so far, as RFEA fits it), so both taus come
+from one candidate set. An RFEA run's own tau is over its own offspring, another set: its
+``tau_rf`` is not comparable with an AIEA run's ``tau_inheritance``.
 """
 
 from __future__ import annotations
@@ -10,6 +16,8 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 import numpy as np
+
+INHERITANCE_ALGORITHMS = ("aiea", "aiea-noe", "aieac")
 
 
 def kendall_tau(x, y) -> float:
@@ -29,25 +37,69 @@ def kendall_tau(x, y) -> float:
 
 @dataclass
 class GenerationAccuracy:
+    """One audited generation. ``tau`` / ``survivor_true_ranks``: the run's own surrogate (AIEA's
+    r-hat + e, RFEA's forest, BO's GP mean). ``*_inheritance`` / ``*_rf``: action inheritance and
+    the RFEA forest on the same candidates (None where the run has no such score)."""
+
     generation: int
     candidates: int
-    tau: float  # Kendall tau between surrogate score and true reward
+    tau: float  # Kendall tau between the run's own surrogate score and the true reward
     survivor_true_ranks: list[int]  # 1 = best true reward of the generation
+    tau_inheritance: float | None = None
+    tau_rf: float | None = None
+    survivor_rank_inheritance: list[int] | None = None  # true ranks of the candidates it selected
+    survivor_rank_rf: list[int] | None = None  # true ranks of the forest's top k (k = the selected count)
+
+    def as_json(self) -> dict:
+        """The ``aiea accuracy --json`` record (NaN as None)."""
+        def clean(v):
+            return None if isinstance(v, float) and not np.isfinite(v) else v
+
+        return {"generation": self.generation, "candidates": self.candidates,
+                "tau_inheritance": clean(self.tau_inheritance), "tau_rf": clean(self.tau_rf),
+                "survivor_rank_inheritance": self.survivor_rank_inheritance,
+                "survivor_rank_rf": self.survivor_rank_rf}
 
 
-def accuracy_from_rows(rows: list[dict]) -> list[GenerationAccuracy]:
-    """From archive rows: surrogate rows (score, selected) joined to audit rows by candidate_id."""
-    score = {r["candidate_id"]: (r["generation"], r["score"], r["selected"]) for r in rows
-             if r["kind"] == "surrogate" and r.get("score") is not None}
+def _ranks(truth: np.ndarray) -> np.ndarray:
+    rank = np.empty(len(truth), dtype=int)
+    rank[np.argsort(-truth, kind="stable")] = np.arange(1, len(truth) + 1)
+    return rank
+
+
+def _top_k(score: np.ndarray, k: int) -> np.ndarray:
+    order = sorted(range(len(score)), key=lambda i: (-score[i], i))  # the selection's tie-break
+    return np.array(order[:k], dtype=int)
+
+
+def accuracy_from_rows(rows: list[dict], algorithm: str | None = None) -> list[GenerationAccuracy]:
+    """From archive rows: surrogate rows (score, selected, rf_score) joined to audit rows by candidate_id.
+
+    ``algorithm`` (the run's) says what its own score is: action inheritance for the AIEA family
+    (also recognised by ``matched_eval_id``), the forest for ``rfea``. Only audit rows with status
+    ok count; the candidate set of a generation is the same for every tau in its record.
+    """
     truth = {r["candidate_id"]: r["real_reward"] for r in rows if r["kind"] == "audit" and r["status"] == "ok"}
-    by_gen: dict[int, list[tuple[float, float, bool]]] = {}
-    for cid, (g, s, sel) in score.items():
-        if cid in truth:
-            by_gen.setdefault(g, []).append((s, truth[cid], bool(sel)))
+    by_gen: dict[int, list[tuple]] = {}
+    for r in rows:
+        if r["kind"] == "surrogate" and r.get("score") is not None and r["candidate_id"] in truth:
+            inherited = r.get("matched_eval_id") is not None or algorithm in INHERITANCE_ALGORITHMS
+            by_gen.setdefault(r["generation"], []).append(
+                (r["score"], truth[r["candidate_id"]], bool(r["selected"]), inherited, r.get("rf_score")))
     out = []
     for g in sorted(by_gen):
-        s, t, sel = map(np.array, zip(*by_gen[g]))
-        rank = np.empty(len(t), dtype=int)
-        rank[np.argsort(-t, kind="stable")] = np.arange(1, len(t) + 1)
-        out.append(GenerationAccuracy(g, len(t), kendall_tau(s, t), sorted(rank[sel].tolist())))
+        s, t, sel, inh, rf = zip(*by_gen[g])
+        s, t, sel = np.array(s, float), np.array(t, float), np.array(sel, bool)
+        rank = _ranks(t)
+        own_tau, own_ranks = kendall_tau(s, t), sorted(rank[sel].tolist())
+        acc = GenerationAccuracy(g, len(t), own_tau, own_ranks)
+        if all(inh):
+            acc.tau_inheritance, acc.survivor_rank_inheritance = own_tau, own_ranks
+            if all(v is not None for v in rf):
+                rf = np.array(rf, float)
+                acc.tau_rf = kendall_tau(rf, t)
+                acc.survivor_rank_rf = sorted(rank[_top_k(rf, int(sel.sum()))].tolist())
+        elif algorithm == "rfea":
+            acc.tau_rf, acc.survivor_rank_rf = own_tau, own_ranks
+        out.append(acc)
     return out

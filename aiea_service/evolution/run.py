@@ -22,7 +22,7 @@ from .aiea import aiea_generation
 from .bo import bo_generation
 from .evaluator import Evaluator, RealRequest, eval_seed
 from .ga import ga_generation
-from .rfea import rfea_generation
+from .rfea import rf_audit_scores, rfea_generation
 from .state import Candidate, GenerationPlan, RealDesign, SearchState, generation_rng
 
 ALGORITHMS: dict[str, tuple[Callable, dict]] = {
@@ -35,6 +35,7 @@ ALGORITHMS: dict[str, tuple[Callable, dict]] = {
     "rfea": (rfea_generation, {}),
 }
 POPULATION_ALGORITHMS = ("ga", "gac", "rfea")  # keep an explicit population (survivors + children)
+INHERITANCE = ("aiea", "aiea-noe", "aieac")  # scored by action inheritance
 #: RunConfig.variant values each algorithm has (GA and RFEA take "code" and ignore it, as before)
 VARIANTS_OF = {a: ("paper", "code") for a in ALGORITHMS} | {"bo": ("paper", "mutants")}
 
@@ -129,6 +130,8 @@ def run_search(config, store: Store, evaluator: Evaluator, run_id: str,
         else:
             plan = generate(state, generation, rng, task=config.task, pop_size=n, max_evals=budget,
                             evaluator=evaluator, variant=config.variant, error_rng=error_rng, **options)
+        if generation in getattr(config, "audit", ()) and generation > 0 and config.algorithm in INHERITANCE:
+            rf_audit_scores(state, plan.candidates, config.seed, generation)  # Fig. 13: RF on the same candidates
         if not store.candidates_written(generation):
             store.write_candidates(generation, plan.candidates, plan.costs)
         selected = [c for c in plan.candidates if c.selected]

@@ -90,18 +90,29 @@ def _curve_figure(task: str, st: dict, path: Path) -> None:
 
 
 def _accuracy_figure(task: str, per_alg: dict[str, list[dict]], path: Path) -> None:
-    """Kendall tau and survivors' mean true rank per audited generation (Figs. 6 and 13)."""
+    """Kendall tau and survivors' mean true rank per audited generation (Figs. 6 and 13): each
+    member's own surrogate solid, the RFEA forest on the same (AIEA) candidates dashed."""
     fig = Figure(figsize=(9.0, 3.6), layout="constrained")
     ax_tau, ax_rank = fig.subplots(1, 2)
+
+    def nan(v):
+        return np.nan if v is None else v
+
     for a, gens in per_alg.items():
         g = [e["generation"] for e in gens]
-        tau = [np.nan if e["tau_mean"] is None else e["tau_mean"] for e in gens]
-        rank = [np.nan if e["survivor_rank_mean"] is None else e["survivor_rank_mean"] for e in gens]
+        tau = [nan(e["tau_mean"]) for e in gens]
+        rank = [nan(e["survivor_rank_mean"]) for e in gens]
         (line,) = ax_tau.plot(g, tau, marker="o", label=_n(a))
         for e in gens:  # each seed, faint
-            ax_tau.scatter([e["generation"]] * len(e["tau"]), [np.nan if v is None else v for v in e["tau"]],
+            ax_tau.scatter([e["generation"]] * len(e["tau"]), [nan(v) for v in e["tau"]],
                            color=line.get_color(), alpha=0.3, s=12)
         ax_rank.plot(g, rank, marker="o", color=line.get_color(), label=_n(a))
+        if a != "rfea" and any(e.get("tau_rf_mean") is not None for e in gens):
+            label = f"RF on {_n(a)}'s candidates"
+            ax_tau.plot(g, [nan(e.get("tau_rf_mean")) for e in gens], marker="s", linestyle="--",
+                        color=line.get_color(), label=label)
+            ax_rank.plot(g, [nan(e.get("rank_rf_mean")) for e in gens], marker="s", linestyle="--",
+                         color=line.get_color(), label=label)
     ax_tau.set_ylim(-1.05, 1.05)
     ax_tau.axhline(0, color="grey", linewidth=0.5)
     ax_tau.set_xlabel("generation")
@@ -223,6 +234,8 @@ def _cost_sentence(st: dict) -> str | None:
 
 
 def _accuracy_sentences(st: dict) -> list[str]:
+    """Taus compared only on the same candidates (inheritance vs the forest on an AIEA member's
+    audited generation), with the per-seed count in both directions; other taus stated apart."""
     acc = st["accuracy"]["per_task"]
     if not acc:
         if st["accuracy"]["audited_members"]:
@@ -230,11 +243,21 @@ def _accuracy_sentences(st: dict) -> list[str]:
         return ["No member has audit rows, so the surrogate's accuracy (tau, survivors' ranks) was not measured."]
     out = []
     for t, per_alg in acc.items():
-        parts = []
         for a, gens in per_alg.items():
-            taus = [g["tau_mean"] for g in gens if g["tau_mean"] is not None]
-            parts.append(f"{_n(a)} {_f(float(np.mean(taus)), 2) if taus else '—'} over {len(gens)} generation(s)")
-        out.append(f"{t}: mean Kendall tau of surrogate score vs audited reward — " + "; ".join(parts) + ".")
+            pairs = [(i, r) for g in gens for i, r in zip(g["tau_inheritance"], g["tau_rf"])
+                     if i is not None and r is not None and np.isfinite(i) and np.isfinite(r)]
+            if pairs:
+                ti, tr = (float(np.mean(x)) for x in zip(*pairs))
+                hi, lo = sum(i > r for i, r in pairs), sum(i < r for i, r in pairs)
+                out.append(f"{t}, {_n(a)}'s audited candidates: mean Kendall tau of action inheritance "
+                           f"{_f(ti, 2)}, of the RFEA forest on the same candidates {_f(tr, 2)}; inheritance "
+                           f"ranks better in {hi} and the forest in {lo} of {len(pairs)} (seed, generation) pairs.")
+                continue
+            taus = [v for g in gens for v in g["tau"] if v is not None and np.isfinite(v)]
+            what = ("its own offspring, a candidate set of its own: not comparable with another algorithm's tau"
+                    if a == "rfea" else "its candidates, without forest scores to compare on the same set")
+            out.append(f"{t}, {_n(a)}: mean Kendall tau {_f(float(np.mean(taus)), 2) if taus else '—'} over "
+                       f"{len(taus)} (seed, generation) pair(s), on {what}.")
     return out
 
 
@@ -442,10 +465,13 @@ def _cost_section(st: dict, out_dir: Path, figures: list[str]) -> list[str]:
 def _accuracy_section(st: dict, out_dir: Path, figures: list[str]) -> list[str]:
     acc = st["accuracy"]["per_task"]
     lines = ["## Surrogate accuracy on audited generations (Figs. 6 and 13)", "",
-             "Audited generations train every candidate off budget. Kendall tau-b of the surrogate's score "
-             "(AIEA: r-hat + e; RFEA: the forest's prediction) against the audited real reward, and the "
-             "selected candidates' (survivors') mean true rank among the audited candidates (1 = best); "
-             "means over seeds.", ""]
+             "Audited generations train every candidate off budget. Kendall tau-b of a surrogate's score "
+             "against the audited real reward, and the survivors' mean true rank among the audited "
+             "candidates (1 = best); means over seeds. On an AIEA member's row both surrogates score the "
+             "same candidates: action inheritance (r-hat + e; its survivors are the ones selected) and the "
+             "RFEA forest fitted on the member's real evaluations so far (its survivors: its top k, k = the "
+             "number selected). An RFEA member's row is its forest on its own offspring, another candidate "
+             "set, so compare taus within a row, not across rows.", ""]
     if not acc:
         return lines + _accuracy_sentences(st) + [""]
     rows = []
@@ -456,9 +482,14 @@ def _accuracy_section(st: dict, out_dir: Path, figures: list[str]) -> list[str]:
         for a, gens in per_alg.items():
             for g in gens:
                 cands = sorted(set(g["candidates"]))
+                rf = a == "rfea"
+                ti, tr = (None, g["tau_mean"]) if rf else (g.get("tau_inheritance_mean"), g.get("tau_rf_mean"))
+                ri, rr = ((None, g["survivor_rank_mean"]) if rf else
+                          (g.get("rank_inheritance_mean"), g.get("rank_rf_mean")))
                 rows.append([t, _n(a), str(g["generation"]), str(len(g["seeds"])), "/".join(map(str, cands)),
-                             _f(g["tau_mean"], 2), _f(g["survivor_rank_mean"], 2)])
-    lines += _table(["task", "algorithm", "generation", "seeds", "candidates", "tau", "survivors' true rank"], rows)
+                             _f(ti, 2), _f(tr, 2), _f(ri, 2), _f(rr, 2)])
+    lines += _table(["task", "algorithm", "generation", "seeds", "candidates", "tau: inheritance", "tau: RF",
+                     "survivors' rank: inheritance", "survivors' rank: RF"], rows)
     lines += [f"![{t} accuracy](accuracy-{_slug(t)}.png)" for t in acc] + [""]
     missing = [a for a in st["settings"]["algorithms"] if not any(a in per for per in acc.values())]
     if missing:

@@ -41,7 +41,7 @@ ALPHA = 0.05
 SIGNS = ("+", "≈", "−")  # baseline significantly better / no significant difference / significantly worse
 CPU_PHASES = ("ppo_cpu_s", "record_cpu_s", "surrogate_cpu_s", "error_cpu_s")
 _COLUMNS = ("kind", "eval_id", "candidate_id", "generation", "status", "real_reward", "surrogate_reward", "score",
-            "selected", *CPU_PHASES, "wall_s", "created_at")
+            "selected", "matched_eval_id", "rf_score", *CPU_PHASES, "wall_s", "created_at")
 
 Key = tuple[str, str]  # (task, algorithm)
 
@@ -526,26 +526,45 @@ def surrogate_accuracy(data: StudyData) -> dict:
     """Per task, algorithm and audited generation: Kendall tau of the surrogate's score against the
     audited real reward, and the survivors' mean true rank (1 = best), each averaged over seeds.
 
+    ``tau`` / ``survivor_rank_mean``: the member's own surrogate. ``tau_inheritance`` /
+    ``tau_rf`` (and ``rank_inheritance`` / ``rank_rf``): action inheritance and the RFEA forest on
+    the SAME candidates (AIEA members audited with the forest's score stored); an RFEA member's
+    ``tau_rf`` is over its own offspring, a different candidate set.
+
     Only members with surrogate scores joined to audit rows contribute (aiea, aiea-noe, aieac, rfea).
     """
     out: dict[str, dict[str, list[dict]]] = {}
     audited_members = 0
+    keys = ("tau", "rank", "tau_inheritance", "tau_rf", "rank_inheritance", "rank_rf")
+
+    def mean_rank(ranks):
+        return float(np.mean(ranks)) if ranks else None
+
     for (t, a), ms in data.by_key().items():
         gens: dict[int, dict[str, list]] = {}
         for m in ms:
             if any(r["kind"] == "audit" for r in m.rows):
                 audited_members += 1
-            for g in accuracy_from_rows(m.rows):
-                e = gens.setdefault(g.generation, {"tau": [], "rank": [], "candidates": [], "seeds": []})
+            for g in accuracy_from_rows(m.rows, a):
+                e = gens.setdefault(g.generation, {k: [] for k in (*keys, "candidates", "seeds")})
                 e["tau"].append(g.tau)
-                e["rank"].append(float(np.mean(g.survivor_true_ranks)) if g.survivor_true_ranks else None)
+                e["rank"].append(mean_rank(g.survivor_true_ranks))
+                e["tau_inheritance"].append(g.tau_inheritance)
+                e["tau_rf"].append(g.tau_rf)
+                e["rank_inheritance"].append(mean_rank(g.survivor_rank_inheritance))
+                e["rank_rf"].append(mean_rank(g.survivor_rank_rf))
                 e["candidates"].append(g.candidates)
                 e["seeds"].append(m.seed)
         if gens:
             out.setdefault(t, {})[a] = [
                 {"generation": g, "seeds": e["seeds"], "candidates": e["candidates"], "tau": e["tau"],
                  "tau_mean": _mean_or_none(e["tau"]), "survivor_rank_mean": _mean_or_none(e["rank"]),
-                 "survivor_ranks": e["rank"]}
+                 "survivor_ranks": e["rank"],
+                 "tau_inheritance": e["tau_inheritance"], "tau_rf": e["tau_rf"],
+                 "tau_inheritance_mean": _mean_or_none(e["tau_inheritance"]),
+                 "tau_rf_mean": _mean_or_none(e["tau_rf"]),
+                 "rank_inheritance_mean": _mean_or_none(e["rank_inheritance"]),
+                 "rank_rf_mean": _mean_or_none(e["rank_rf"])}
                 for g, e in sorted(gens.items())]
     return {"audited_members": audited_members, "per_task": out}
 

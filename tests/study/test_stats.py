@@ -60,15 +60,16 @@ def real_rows(rewards: list[float | None], cpu: float = 1.0) -> list[dict]:
 
 
 def audit_rows(scores: list[float], truth: list[float], selected: list[bool], generation: int = 1,
-               cid0: int = 500) -> list[dict]:
-    """A surrogate-scored, fully audited generation: candidate k has score[k] and audited reward truth[k]."""
+               cid0: int = 500, rf: list[float] | None = None) -> list[dict]:
+    """A surrogate-scored, fully audited generation: candidate k has score[k] and audited reward truth[k]
+    (and, given ``rf``, the RFEA forest's score rf[k] of the same candidate)."""
     rows = []
     for k, (s, t, sel) in enumerate(zip(scores, truth, selected)):
         cid = cid0 + k
         common = dict(candidate_id=cid, generation=generation, origin="mutation", parent_eval_id=0, body=BODY,
                       body_hash="h", selected=sel)
         rows.append(common | dict(kind="surrogate", status="ok", surrogate_reward=s, score=s, surrogate_cpu_s=0.5,
-                                  error_cpu_s=0.25))
+                                  error_cpu_s=0.25, rf_score=None if rf is None else rf[k]))
         rows.append(common | dict(kind="audit", eval_id=AUDIT_IDS + cid, status="ok", real_reward=t,
                                   actions=ACTIONS, ppo_cpu_s=3.0, record_cpu_s=0.5))
     return rows
