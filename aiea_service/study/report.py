@@ -189,7 +189,39 @@ def _versus_sentences(st: dict) -> list[str]:
             text += (f"; pooled over {pooled['n']} (task, seed) pairs of per-task normalised finals: "
                      f"p = {_p(pooled['p'])} ({pooled['sign']})")
         out.append(text + ".")
+        paired = _seed_pairs_sentence(s["tasks"], cells, base, a)
+        if paired:
+            out.append(paired)
     return out
+
+
+def _seed_pairs_sentence(tasks, cells: dict, base: str, other: str) -> str | None:
+    """Per task, on how many shared seeds each of the two has the higher final (both directions),
+    naming a direction that holds on every seed: means alone hide it (or invent one)."""
+    parts, unanimous = [], []
+    for t in tasks:
+        b, o = cells.get(f"{t}|{base}"), cells.get(f"{t}|{other}")
+        if not b or not o:
+            continue
+        fb = {s: v for s, v in zip(b["seeds"], b["finals"]) if v is not None}
+        fo = {s: v for s, v in zip(o["seeds"], o["finals"]) if v is not None}
+        shared = sorted(set(fb) & set(fo))
+        if not shared:
+            continue
+        hi = sum(fb[s] > fo[s] for s in shared)
+        lo = sum(fb[s] < fo[s] for s in shared)
+        parts.append(f"{t} {hi} higher, {lo} lower, {len(shared) - hi - lo} tied")
+        if len(shared) > 1 and max(hi, lo) == len(shared):
+            win, lose = (base, other) if hi else (other, base)
+            unanimous.append(f"{_n(win)} beats {_n(lose)} on all {len(shared)} seeds of {t} ("
+                             + ", ".join(f"{_f(max(fb[s], fo[s]))} vs {_f(min(fb[s], fo[s]))}" for s in shared)
+                             + ")")
+    if not parts:
+        return None
+    text = f"Per seed, {_n(base)}'s final against {_n(other)}'s: " + "; ".join(parts)
+    if unanimous:
+        text += "; consistent: " + "; ".join(unanimous)
+    return text + "."
 
 
 def _rank_sentence(st: dict) -> str | None:
@@ -207,6 +239,15 @@ def _target_sentences(st: dict) -> list[str]:
     s, ett = st["settings"], st["evaluations_to_target"]
     tgt = s["target"]
     out = []
+    for t in s["tasks"]:  # what the target stands on: a mean of few seeds can be one seed's result
+        cell = st["finals"]["cells"].get(f"{t}|{tgt}")
+        target = ett[t]["target"]
+        if target is None or not cell:
+            continue
+        finals = [v for v in cell["finals"] if v is not None]
+        above = sum(v >= target for v in finals)
+        out.append(f"{t}: {_n(tgt)}'s final mean {_f(target)} (the target below) is the mean of its seeds' finals "
+                   + ", ".join(_f(v) for v in finals) + f"; {above} of {len(finals)} seed(s) reach it.")
     for a in s["algorithms"]:
         if a == tgt:
             continue
@@ -230,7 +271,9 @@ def _cost_sentence(st: dict) -> str | None:
         return None
     parts = [f"{_n(a)} {_dur(c['mean_per_run']['cpu_s'])} CPU and {_dur(c['mean_per_run']['wall_s'])} wall-clock "
              f"over {c['runs']} run(s)" for a, c in per.items()]
-    return "Mean cost per completed run (budgeted phases, audits excluded): " + "; ".join(parts) + "."
+    return ("Mean cost per completed run (CPU: budgeted phases, audits excluded; wall-clock: the whole run, "
+            "audits and waiting for a shared CPU included, over however many generations the algorithm "
+            "needs for the budget): " + "; ".join(parts) + ".")
 
 
 def _accuracy_sentences(st: dict) -> list[str]:
@@ -244,7 +287,7 @@ def _accuracy_sentences(st: dict) -> list[str]:
     out = []
     for t, per_alg in acc.items():
         for a, gens in per_alg.items():
-            pairs = [(i, r) for g in gens for i, r in zip(g["tau_inheritance"], g["tau_rf"])
+            pairs = [(i, r) for g in gens for i, r in zip(g.get("tau_inheritance", []), g.get("tau_rf", []))
                      if i is not None and r is not None and np.isfinite(i) and np.isfinite(r)]
             if pairs:
                 ti, tr = (float(np.mean(x)) for x in zip(*pairs))
@@ -255,7 +298,8 @@ def _accuracy_sentences(st: dict) -> list[str]:
                 continue
             taus = [v for g in gens for v in g["tau"] if v is not None and np.isfinite(v)]
             what = ("its own offspring, a candidate set of its own: not comparable with another algorithm's tau"
-                    if a == "rfea" else "its candidates, without forest scores to compare on the same set")
+                    if a == "rfea" else "its own candidates (no forest score stored for them, so no comparison "
+                    "with RF on the same set)")
             out.append(f"{t}, {_n(a)}: mean Kendall tau {_f(float(np.mean(taus)), 2) if taus else '—'} over "
                        f"{len(taus)} (seed, generation) pair(s), on {what}.")
     return out
@@ -483,9 +527,11 @@ def _accuracy_section(st: dict, out_dir: Path, figures: list[str]) -> list[str]:
             for g in gens:
                 cands = sorted(set(g["candidates"]))
                 rf = a == "rfea"
-                ti, tr = (None, g["tau_mean"]) if rf else (g.get("tau_inheritance_mean"), g.get("tau_rf_mean"))
+                # statistics from before tau_inheritance existed: an AIEA member's own tau is inheritance's
+                ti, tr = (None, g["tau_mean"]) if rf else (g.get("tau_inheritance_mean", g["tau_mean"]),
+                                                            g.get("tau_rf_mean"))
                 ri, rr = ((None, g["survivor_rank_mean"]) if rf else
-                          (g.get("rank_inheritance_mean"), g.get("rank_rf_mean")))
+                          (g.get("rank_inheritance_mean", g["survivor_rank_mean"]), g.get("rank_rf_mean")))
                 rows.append([t, _n(a), str(g["generation"]), str(len(g["seeds"])), "/".join(map(str, cands)),
                              _f(ti, 2), _f(tr, 2), _f(ri, 2), _f(rr, 2)])
     lines += _table(["task", "algorithm", "generation", "seeds", "candidates", "tau: inheritance", "tau: RF",
@@ -500,10 +546,14 @@ def _accuracy_section(st: dict, out_dir: Path, figures: list[str]) -> list[str]:
 
 def write_report(spec: StudySpec, root: str | Path, out_dir: str | Path) -> Path:
     """Write ``out_dir/report.md`` (+ PNGs, relative links), ``report.html``, ``report.json``; return the .md path."""
+    return render_report(study_stats(spec, root), out_dir)
+
+
+def render_report(st: dict, out_dir: str | Path, generated: str | None = None) -> Path:
+    """The report files of ``st`` (``study_stats``, or the statistics of an earlier report.json)."""
     out_dir = Path(out_dir)
     out_dir.mkdir(parents=True, exist_ok=True)
-    st = study_stats(spec, root)
-    generated = datetime.now(UTC).strftime("%Y-%m-%d %H:%M UTC")
+    generated = generated or datetime.now(UTC).strftime("%Y-%m-%d %H:%M UTC")
     figures: list[str] = []
     summary = summary_sentences(st)
     lines = _header(st, generated) + _members_section(st)
