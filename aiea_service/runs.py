@@ -39,8 +39,8 @@ class ArchiveStore:
 
     def _base(self, c: Candidate) -> dict:
         row = {"candidate_id": c.candidate_id, "generation": c.generation, "origin": c.origin,
-               "parent_eval_id": c.parent_eval_id, "parent2_eval_id": c.parent2_eval_id, "body": c.body, "body_hash": body_hash(c.body),
-               "selected": bool(c.selected)}
+               "parent_eval_id": c.parent_eval_id, "parent2_eval_id": c.parent2_eval_id, "body": c.body,
+               "body_hash": body_hash(c.body), "selected": bool(c.selected)}
         s = c.score
         if s is not None:
             row.update(matched_eval_id=s.matched_eval_id, match_distance=s.distance,
