@@ -42,6 +42,15 @@ class RunConfig(BaseModel):
             raise ValueError(str(exc)) from None
         return v
 
+    @field_validator("variant")
+    @classmethod
+    def _variant_of_algorithm(cls, v: str, info) -> str:
+        from .evolution.run import check_variant_for  # the rule lives beside the algorithms
+
+        if "algorithm" in info.data:  # else the algorithm's own error is reported
+            check_variant_for(info.data["algorithm"], v)
+        return v
+
     @field_validator("audit")
     @classmethod
     def _audit_generations(cls, v: tuple[int, ...]) -> tuple[int, ...]:

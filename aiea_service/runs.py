@@ -126,9 +126,6 @@ def new_run_id(config: RunConfig) -> str:
 
 def create_run(config: RunConfig, root: str | Path | None = None) -> RunWriter:
     """A new run folder (status ``pending``) whose lease the caller now holds; drive it with :func:`drive_run`."""
-    from .evolution.run import check_variant_for
-
-    check_variant_for(config.algorithm, config.variant)  # before a folder exists
     run_id = config.run_id or new_run_id(config)
     return RunWriter.create(run_id, config.model_dump(), root=root, seeds={"run": config.seed})
 

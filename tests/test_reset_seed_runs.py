@@ -3,12 +3,15 @@ archives of schema version 1 (no reset_seed column) still read, resume and verif
 
 import json
 
+import numpy as np
 import pyarrow as pa
 import pyarrow.parquet as pq
 import pytest
 
 from aiea_service.archive import RunReader
 from aiea_service.cli import main
+from aiea_service.evolution.designs import EvaluatedDesign
+from aiea_service.evolution.error_estimation import estimate_errors
 from aiea_service.evolution.evaluator import eval_seed
 
 
@@ -23,6 +26,11 @@ def test_tiny_run_on_a_task_that_draws_at_reset_verifies(tmp_path, capsys, task)
     assert main(["verify", "r", "--archive", str(tmp_path), "--json"]) == 0
     out = json.loads(capsys.readouterr().out)
     assert out["checked"] == 8 and out["mismatches"] == []
+    # the error estimate's replay of each a* (the reference F(s_m, a*_m)) resets with the design's seed too
+    designs = [EvaluatedDesign(e, b, a, f, s) for e, b, a, f, s in
+               zip(real.eval_ids, real.bodies, real.actions, real.rewards, real.reset_seeds)]
+    est = estimate_errors(task, designs, np.random.default_rng(0))
+    assert [est.estimates[d.eval_id].reference for d in designs] == [d.fitness for d in designs]
 
 
 def downgrade_to_schema_1(run_dir):

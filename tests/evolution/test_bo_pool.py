@@ -48,3 +48,18 @@ def test_bo_refuses_other_variants():
     with pytest.raises(ValueError, match="variant"):
         bo_generation(state_of_random_designs(), 1, np.random.default_rng(0), pop_size=2, max_evals=10,
                       variant="code")
+
+
+def test_a_variant_the_algorithm_lacks_is_a_config_error(capsys):
+    from pydantic import ValidationError
+
+    from aiea_service.cli import main
+    from aiea_service.config import RunConfig
+
+    assert RunConfig(task="Walker-v0", algorithm="bo", variant="mutants").variant == "mutants"
+    for algorithm, variant in (("aiea", "mutants"), ("bo", "code")):
+        with pytest.raises(ValidationError, match="has no variant"):
+            RunConfig(task="Walker-v0", algorithm=algorithm, variant=variant)
+    assert main(["run", "--task", "Walker-v0", "--variant", "mutants", "--max-evals", "30", "--local"]) == 2
+    err = capsys.readouterr().err.strip()
+    assert err.count("\n") == 0 and "has no variant 'mutants'" in err
