@@ -57,6 +57,9 @@ def make_server(host: str = "127.0.0.1", port: int = 8000, archive: str | Path |
     def started(app) -> None:
         token_ = app.state.token
         print(f"aiea serve: archive {root.resolve()}, dashboard {dashboard_url(host, real_port, token_)}", file=out, flush=True)
+        ray_conn = getattr(app.state.manager, "_connection", None)  # the default manager's (tests inject others)
+        if ray_conn is not None:  # joined a cluster or private: a deployment must be able to tell
+            print(f"aiea serve: Ray: {ray_conn.describe()}", file=out, flush=True)
         if demo:
             run_id = app.state.manager.launch(RunConfig(**DEMO_CONFIG))
             print(f"aiea serve: demo run {run_id}: {dashboard_url(host, real_port, token_, run_id)}", file=out,

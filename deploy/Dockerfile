@@ -1,4 +1,5 @@
-# One image for the Ray head and the Ray workers of an aiea-service cluster (KubeRay, `ray up`).
+# One image for the Ray head, the Ray workers and the coordinator of an aiea-service cluster
+# (KubeRay, `ray up`, or `docker run` alone). Its default command is the coordinator.
 # Build from the repository root (.dockerignore there keeps tests, archives and venvs out):
 #   docker build -f deploy/Dockerfile -t aiea-service:ray2.60.1-py3.11 .
 # Ray and Python versions here must equal pyproject.toml's (tests/workers/test_deploy.py checks).
@@ -37,4 +38,16 @@ RUN useradd --create-home --uid 1000 ray \
 USER ray
 WORKDIR /home/ray
 ENTRYPOINT ["/usr/bin/tini", "--"]
-CMD ["bash"]
+# Default: the coordinator, listening on all interfaces of the container on port 8000, archive
+# on the /data volume. Without RAY_ADDRESS it starts a private Ray inside the container (one
+# machine); with RAY_ADDRESS=host:6379 it joins that cluster. The token comes from
+# AIEA_API_TOKEN (else one is generated and printed). KubeRay and `ray up` give the Ray
+# containers their own commands, so this default matters only to the coordinator.
+#   docker run -p 8000:8000 -e AIEA_API_TOKEN -v /data:/data aiea-service:ray2.60.1-py3.11
+EXPOSE 8000
+CMD ["aiea", "serve", "--host", "0.0.0.0", "--port", "8000", "--archive", "/data/aiea-runs"]
+# Docker's health check: the coordinator's /api/health on the default port (open GET, loopback
+# Host). Kubernetes ignores it (the manifests have their own probes); `ray up` turns it off on
+# workers, which run no coordinator.
+HEALTHCHECK --interval=30s --timeout=5s --start-period=120s --retries=3 \
+    CMD wget -q -O /dev/null http://127.0.0.1:8000/api/health || exit 1

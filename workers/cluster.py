@@ -7,7 +7,10 @@ Ray already initialised in this        use it as is (tests' session fixture, a s
 process                                called ``ray.init(address=cluster.address)``)
 inside a Ray job (``ray job submit``)  the job's cluster (the job supervisor sets
                                        ``RAY_ADDRESS`` for the entrypoint)
-``RAY_ADDRESS=host:6379`` set          that cluster
+``RAY_ADDRESS=host:6379`` set          that cluster; if nothing answers there within
+                                       ``connect_timeout_s`` (``$AIEA_RAY_CONNECT_TIMEOUT``,
+                                       default 60 s), :class:`ClusterUnreachableError` --
+                                       never a private instance instead
 no ``RAY_ADDRESS``                     a **private** local Ray (``address="local"``), shut
                                        down when the run ends; never attaches silently to
                                        another cluster running on the machine
@@ -26,10 +29,20 @@ from __future__ import annotations
 import json
 import logging
 import os
+import socket
+import time
 from dataclasses import dataclass
 
 LOCAL = "local"
 JOB_ENV = "RAY_JOB_CONFIG_JSON_ENV_VAR"  # set by Ray's job supervisor for a job's entrypoint process
+CONNECT_TIMEOUT_ENV = "AIEA_RAY_CONNECT_TIMEOUT"
+CONNECT_TIMEOUT_S = 60.0  # a head started beside us (same pod) is up well within this
+
+logger = logging.getLogger(__name__)
+
+
+class ClusterUnreachableError(ConnectionError):
+    """``RAY_ADDRESS`` names a cluster that does not answer (Ray itself would retry for ever)."""
 
 
 def in_ray_job(environ=None) -> bool:
@@ -67,6 +80,22 @@ class RayConnection:
     started: bool  # this object called ray.init (and close() calls ray.shutdown)
     private: bool  # a private local instance (its resources are exactly what we declared)
 
+    def describe(self) -> str:
+        """One line for people: which Ray this process uses, and how big it is."""
+        import ray
+
+        try:
+            nodes = [n for n in ray.nodes() if n.get("Alive")]
+            cpus = sum(n.get("Resources", {}).get("CPU", 0) for n in nodes)
+            size = f"{len(nodes)} node{'s' if len(nodes) != 1 else ''}, {cpus:g} CPUs"
+        except Exception as exc:  # only a description: never fail the caller
+            size = f"size unknown: {type(exc).__name__}"
+        if self.private:
+            return f"a private local instance ({size}), shut down on exit"
+        if self.address == "existing":
+            return f"the Ray this process had already joined ({size})"
+        return f"joined the Ray cluster at {self.address} ({size})"
+
     def close(self) -> None:
         if self.started:
             import ray
@@ -76,9 +105,38 @@ class RayConnection:
             self.started = False
 
 
+def wait_for_gcs(address: str, timeout_s: float | None = None) -> None:
+    """Return once ``host:port`` accepts a TCP connection; :class:`ClusterUnreachableError` after
+    ``timeout_s`` (default ``$AIEA_RAY_CONNECT_TIMEOUT`` or 60 s). ``ray.init`` against a dead
+    address retries for ever without a word, so this is what tells a coordinator's user."""
+    host, sep, port = address.rpartition(":")
+    if not sep or not port.isdigit():
+        return  # "auto" and the like: Ray resolves those itself
+    if timeout_s is None:
+        try:
+            timeout_s = float(os.environ.get(CONNECT_TIMEOUT_ENV) or CONNECT_TIMEOUT_S)
+        except ValueError:
+            timeout_s = CONNECT_TIMEOUT_S
+    end = time.monotonic() + timeout_s
+    warned = False
+    while True:
+        try:
+            with socket.create_connection((host.strip("[]"), int(port)), timeout=min(5.0, max(0.5, timeout_s))):
+                return
+        except OSError as exc:
+            if time.monotonic() >= end:
+                raise ClusterUnreachableError(
+                    f"cannot reach the Ray cluster at {address} (RAY_ADDRESS) within {timeout_s:g} s: {exc}; "
+                    "start it, fix RAY_ADDRESS, or unset it for a private local Ray") from None
+            if not warned:
+                logger.warning("Ray cluster at %s not reachable yet (%s); waiting up to %g s", address, exc, timeout_s)
+                warned = True
+            time.sleep(1.0)
+
+
 def connect(num_cpus: int | None = None, num_gpus: int | None = None, headroom: int = 1,
             include_dashboard: bool | None = None, runtime_env: dict | None = None,
-            log_to_driver: bool | None = None) -> RayConnection:
+            log_to_driver: bool | None = None, connect_timeout_s: float | None = None) -> RayConnection:
     """Connect this process to Ray according to the policy above.
 
     :param num_cpus: private instance only: CPUs for PPO tasks (default: the machine's cores).
@@ -86,6 +144,7 @@ def connect(num_cpus: int | None = None, num_gpus: int | None = None, headroom: 
     :param headroom: private instance only: extra logical CPUs that host the simulator pool.
     :param runtime_env: when joining a cluster from outside a job (e.g. ``{"py_modules": [...]}``
         if the cluster's image lacks this package); inside a job the job's own env applies.
+    :param connect_timeout_s: joining only: how long the cluster's address may not answer.
     """
     import ray
 
@@ -107,6 +166,7 @@ def connect(num_cpus: int | None = None, num_gpus: int | None = None, headroom: 
                 logging.getLogger(__name__).warning("local Ray did not start in time (%s); retrying once", exc)
                 ray.shutdown()
         return RayConnection(LOCAL, started=True, private=True)
+    wait_for_gcs(address, connect_timeout_s)
     ray.init(address=address, runtime_env=runtime_env, logging_level=logging.WARNING,
              log_to_driver=True if log_to_driver is None else log_to_driver)
     return RayConnection(address, started=True, private=False)
