@@ -117,21 +117,32 @@ def wait_for_gcs(address: str, timeout_s: float | None = None) -> None:
             timeout_s = float(os.environ.get(CONNECT_TIMEOUT_ENV) or CONNECT_TIMEOUT_S)
         except ValueError:
             timeout_s = CONNECT_TIMEOUT_S
+    host = host.strip("[]")
+    hosts = [host]
+    if host in ("127.0.0.1", "localhost", "::1"):  # Ray dials the node's own IP for these: accept either
+        try:
+            from ray._private.services import resolve_ip_for_localhost  # private, hence the guard
+
+            hosts.append(resolve_ip_for_localhost(host))
+        except Exception:
+            pass
     end = time.monotonic() + timeout_s
     warned = False
     while True:
-        try:
-            with socket.create_connection((host.strip("[]"), int(port)), timeout=min(5.0, max(0.5, timeout_s))):
-                return
-        except OSError as exc:
-            if time.monotonic() >= end:
-                raise ClusterUnreachableError(
-                    f"cannot reach the Ray cluster at {address} (RAY_ADDRESS) within {timeout_s:g} s: {exc}; "
-                    "start it, fix RAY_ADDRESS, or unset it for a private local Ray") from None
-            if not warned:
-                logger.warning("Ray cluster at %s not reachable yet (%s); waiting up to %g s", address, exc, timeout_s)
-                warned = True
-            time.sleep(1.0)
+        for h in dict.fromkeys(hosts):
+            try:
+                with socket.create_connection((h, int(port)), timeout=min(5.0, max(0.5, timeout_s))):
+                    return
+            except OSError as e:
+                exc = e
+        if time.monotonic() >= end:
+            raise ClusterUnreachableError(
+                f"cannot reach the Ray cluster at {address} (RAY_ADDRESS) within {timeout_s:g} s: {exc}; "
+                "start it, fix RAY_ADDRESS, or unset it for a private local Ray") from None
+        if not warned:
+            logger.warning("Ray cluster at %s not reachable yet (%s); waiting up to %g s", address, exc, timeout_s)
+            warned = True
+        time.sleep(1.0)
 
 
 def connect(num_cpus: int | None = None, num_gpus: int | None = None, headroom: int = 1,

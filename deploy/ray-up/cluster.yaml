@@ -59,7 +59,7 @@ head_start_ray_commands:
     if [ -f /tmp/aiea-serve.pid ]; then kill "$(cat /tmp/aiea-serve.pid)" 2>/dev/null; sleep 5; fi;
     RAY_ADDRESS=127.0.0.1:6379 RAY_USAGE_STATS_ENABLED=0 setsid nohup sh -c
     'echo $$ > /tmp/aiea-serve.pid; trap "kill \$child; exit 0" TERM;
-    while true; do aiea serve --host 127.0.0.1 --port 8000 --archive /data/aiea-runs --max-concurrent 2 & child=$!; wait $child; sleep 5; done'
+    while true; do aiea serve --host 127.0.0.1 --port 8000 --archive /data/aiea-runs --max-concurrent 2 & child=$!; wait $child; sleep 5 & wait $!; done'
     >> /tmp/aiea-serve.log 2>&1 < /dev/null &
 
 worker_start_ray_commands:
