@@ -42,8 +42,9 @@ def python_versions(text: str) -> set[str]:
 
 def test_the_deploy_files_exist():
     names = {p.relative_to(DEPLOY).as_posix() for p in DEPLOY.rglob("*") if p.is_file()}
-    assert {"Dockerfile", "README.md", "kuberay/raycluster.yaml", "kuberay/rayjob.yaml",
-            "ray-up/cluster.yaml"} <= names
+    assert {"Dockerfile", "README.md", "kuberay/raycluster.yaml", "kuberay/rayjob.yaml", "kuberay/archive-pvc.yaml",
+            "kuberay/coordinator-service.yaml", "kuberay/coordinator-ingress.yaml", "ray-up/cluster.yaml",
+            "e2e_local.py"} <= names
 
 
 @pytest.mark.parametrize("path", YAMLS, ids=lambda p: p.relative_to(DEPLOY).as_posix())
