@@ -33,6 +33,8 @@ import socket
 import time
 from dataclasses import dataclass
 
+from aiea_service.cli import CliError
+
 LOCAL = "local"
 JOB_ENV = "RAY_JOB_CONFIG_JSON_ENV_VAR"  # set by Ray's job supervisor for a job's entrypoint process
 CONNECT_TIMEOUT_ENV = "AIEA_RAY_CONNECT_TIMEOUT"
@@ -41,8 +43,9 @@ CONNECT_TIMEOUT_S = 60.0  # a head started beside us (same pod) is up well withi
 logger = logging.getLogger(__name__)
 
 
-class ClusterUnreachableError(ConnectionError):
-    """``RAY_ADDRESS`` names a cluster that does not answer (Ray itself would retry for ever)."""
+class ClusterUnreachableError(ConnectionError, CliError):
+    """``RAY_ADDRESS`` names a cluster that does not answer (Ray itself would retry for ever).
+    A CliError too: bad input from the environment, so ``aiea run`` says it in one line."""
 
 
 def in_ray_job(environ=None) -> bool:

@@ -423,3 +423,18 @@ def test_wait_for_gcs_returns_once_something_listens():
     with pytest.raises(ClusterUnreachableError, match="within 0.5 s"):
         wait_for_gcs(f"127.0.0.1:{port}", timeout_s=0.5)
     wait_for_gcs("auto", timeout_s=0.1)  # not host:port: Ray resolves it
+
+
+def test_aiea_run_against_an_unreachable_cluster_is_one_error_line(tmp_path):
+    with socket.socket() as s:
+        s.bind(("127.0.0.1", 0))
+        port = s.getsockname()[1]
+    env = {"RAY_ADDRESS": f"127.0.0.1:{port}", "AIEA_RAY_CONNECT_TIMEOUT": "1", "RAY_USAGE_STATS_ENABLED": "0",
+           "PATH": "/usr/bin:/bin", "HOME": os.environ.get("HOME", "/tmp")}
+    r = subprocess.run([sys.executable, "-m", "aiea_service", "run", "--task", "Walker-v0", "--pop-size", "2",
+                        "--max-evals", "2", "--ppo-updates", "1", "--archive", str(tmp_path / "runs")],
+                       cwd=ROOT, env=env, capture_output=True, text=True, timeout=120)
+    assert r.returncode == 2, r.stderr[-2000:]
+    lines = r.stderr.strip().splitlines()
+    assert lines[-1].startswith(f"aiea: error: cannot reach the Ray cluster at 127.0.0.1:{port}"), r.stderr[-2000:]
+    assert "Traceback" not in r.stderr
