@@ -1,6 +1,6 @@
 """The KubeRay head pod on one machine: a Ray head, a second raylet, and the coordinator joined to them.
 
-    .venv/bin/python deploy/e2e_local.py [--json FILE] [--keep]
+    .venv/bin/python deploy/e2e_local.py [--signal KILL|TERM] [--no-unreachable] [--json FILE] [--keep]
 
 What it does, mirroring deploy/kuberay/raycluster.yaml:
 
@@ -15,7 +15,8 @@ What it does, mirroring deploy/kuberay/raycluster.yaml:
    joined the cluster (not a private Ray), and answer ``/api/health`` with a loopback Host as
    the probes send it.
 3. A tiny run launched over REST; once some of its trainings are stored the coordinator is
-   SIGKILLed (a container crash) and started again: the run resumes on the same cluster and
+   SIGKILLed (a container crash; ``--signal TERM``: stopped as the kubelet stops a container) and
+   started again: the run resumes on the same cluster and
    completes with eval ids 0..N-1 exactly once, every training on the second raylet (node ids in
    the archive against the raylets' own ``--node_id``).
 4. A coordinator whose ``RAY_ADDRESS`` points at nothing: what it says and how long it takes.
@@ -212,9 +213,14 @@ class Coordinator:
             time.sleep(0.5)
         raise RuntimeError("coordinator not healthy in time: " + self.output()[-3000:])
 
-    def kill9(self) -> None:
-        self.proc.send_signal(signal.SIGKILL)  # the coordinator alone, as a crashed container
-        self.proc.wait(30)
+    def stop(self, sig: int = signal.SIGKILL) -> int:
+        """Signal the coordinator alone (KILL: a crashed container; TERM: the kubelet stopping it)."""
+        self.proc.send_signal(sig)
+        try:
+            return self.proc.wait(60)
+        except subprocess.TimeoutExpired:  # the kubelet too sends KILL after the grace period
+            self.proc.kill()
+            return self.proc.wait(30)
 
 
 def wait_run(port: int, run_id: str, pred, timeout: float) -> dict:
@@ -278,6 +284,7 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--json", default=None, help="also write the result here")
     ap.add_argument("--keep", action="store_true", help="keep the temporary folder (logs, archive)")
     ap.add_argument("--no-unreachable", action="store_true", help="skip check 4")
+    ap.add_argument("--signal", choices=["KILL", "TERM"], default="KILL", help="how the coordinator is stopped")
     args = ap.parse_args(argv)
 
     t_start = time.monotonic()
@@ -347,8 +354,11 @@ def main(argv: list[str] | None = None) -> int:
             raise RuntimeError(f"POST /api/runs: {status} {created}")
         run_id = created["run_id"]
         wait_run(port, run_id, lambda r: r["evals_used"] >= 2, 300)
-        c1.kill9()
-        out["kill"] = {"after_s": round(time.monotonic() - t_run, 1)}
+        t_sig = time.monotonic()
+        code = c1.stop(getattr(signal, f"SIG{args.signal}"))
+        out["kill"] = {"signal": f"SIG{args.signal}", "after_s": round(t_sig - t_run, 1), "exit_code": code,
+                       "exit_s": round(time.monotonic() - t_sig, 1),
+                       "traceback_in_output": "Traceback" in c1.output()}
         from aiea_service.archive import RunReader
 
         time.sleep(1)
@@ -381,6 +391,7 @@ def main(argv: list[str] | None = None) -> int:
                          and out["kill"]["status_on_disk"] == "running" and 0 < len(stored) < n
                          and run["status"] == "completed" and ids == list(range(n))
                          and nodes == {worker_id} and m.attempts == 2 and reader.check() == []
+                         and (args.signal == "KILL" or not out["kill"]["traceback_in_output"])
                          and (not isinstance(out["allowed_hosts"], dict)
                               or out["allowed_hosts"] == {"aiea-coordinator": 200, "evil.example": 400}))
         for c in coordinators:

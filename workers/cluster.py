@@ -26,11 +26,15 @@ Nothing here imports Ray at module level.
 
 from __future__ import annotations
 
+import contextlib
 import json
 import logging
 import os
+import signal
 import socket
+import threading
 import time
+from collections.abc import Iterator
 from dataclasses import dataclass
 
 from aiea_service.cli import CliError
@@ -148,6 +152,21 @@ def wait_for_gcs(address: str, timeout_s: float | None = None) -> None:
         time.sleep(1.0)
 
 
+@contextlib.contextmanager
+def keep_sigterm_handler() -> Iterator[None]:
+    """``ray.init`` replaces the main thread's SIGTERM handler with one that raises SystemExit
+    wherever the process is. A handler the process had installed itself (uvicorn's graceful
+    shutdown in ``aiea serve``, which a Kubernetes container stop relies on) is put back; the
+    default one (``aiea run``) is left to Ray's, which at least runs the clean-ups."""
+    main = threading.current_thread() is threading.main_thread()
+    before = signal.getsignal(signal.SIGTERM) if main else None
+    try:
+        yield
+    finally:
+        if main and callable(before) and signal.getsignal(signal.SIGTERM) is not before:
+            signal.signal(signal.SIGTERM, before)
+
+
 def connect(num_cpus: int | None = None, num_gpus: int | None = None, headroom: int = 1,
             include_dashboard: bool | None = None, runtime_env: dict | None = None,
             log_to_driver: bool | None = None, connect_timeout_s: float | None = None) -> RayConnection:
@@ -170,9 +189,10 @@ def connect(num_cpus: int | None = None, num_gpus: int | None = None, headroom: 
         cpus = int(num_cpus) if num_cpus else (os.cpu_count() or 1)
         for attempt in (1, 2):  # a busy machine can miss Ray's node start-up deadline: try once more
             try:
-                ray.init(address=LOCAL, num_cpus=cpus + max(0, int(headroom)), num_gpus=num_gpus,
-                         include_dashboard=bool(include_dashboard), logging_level=logging.WARNING,
-                         log_to_driver=bool(log_to_driver), configure_logging=True)
+                with keep_sigterm_handler():
+                    ray.init(address=LOCAL, num_cpus=cpus + max(0, int(headroom)), num_gpus=num_gpus,
+                             include_dashboard=bool(include_dashboard), logging_level=logging.WARNING,
+                             log_to_driver=bool(log_to_driver), configure_logging=True)
                 break
             except Exception as exc:
                 if attempt == 2 or "timed out during startup" not in str(exc):
@@ -181,6 +201,7 @@ def connect(num_cpus: int | None = None, num_gpus: int | None = None, headroom: 
                 ray.shutdown()
         return RayConnection(LOCAL, started=True, private=True)
     wait_for_gcs(address, connect_timeout_s)
-    ray.init(address=address, runtime_env=runtime_env, logging_level=logging.WARNING,
-             log_to_driver=True if log_to_driver is None else log_to_driver)
+    with keep_sigterm_handler():
+        ray.init(address=address, runtime_env=runtime_env, logging_level=logging.WARNING,
+                 log_to_driver=True if log_to_driver is None else log_to_driver)
     return RayConnection(address, started=True, private=False)

@@ -438,3 +438,41 @@ def test_aiea_run_against_an_unreachable_cluster_is_one_error_line(tmp_path):
     lines = r.stderr.strip().splitlines()
     assert lines[-1].startswith(f"aiea: error: cannot reach the Ray cluster at 127.0.0.1:{port}"), r.stderr[-2000:]
     assert "Traceback" not in r.stderr
+
+
+@pytest.mark.parametrize("own_handler", [True, False])
+def test_joining_keeps_the_sigterm_handler_of_the_process(monkeypatch, own_handler):
+    """ray.init installs a SIGTERM handler that raises SystemExit anywhere; the coordinator's own
+    (uvicorn's graceful shutdown: what a Kubernetes container stop sends) must survive joining.
+    ray.init is replaced by a stand-in that does just that to the handler (the real one is in
+    deploy/e2e_local.py --signal TERM)."""
+    import signal
+
+    import ray
+
+    from workers import cluster
+
+    def ray_init(**kwargs):  # what Ray's init does to the handler
+        signal.signal(signal.SIGTERM, lambda *a: None)
+
+    def mine(signum, frame):
+        pass
+
+    original = signal.getsignal(signal.SIGTERM)
+    with socket.socket() as gcs:
+        gcs.bind(("127.0.0.1", 0))
+        gcs.listen()
+        monkeypatch.setenv("RAY_ADDRESS", f"127.0.0.1:{gcs.getsockname()[1]}")
+        monkeypatch.setattr(ray, "is_initialized", lambda: False)
+        monkeypatch.setattr(ray, "init", ray_init)
+        try:
+            signal.signal(signal.SIGTERM, mine if own_handler else signal.SIG_DFL)
+            conn = cluster.connect(connect_timeout_s=2)
+            after = signal.getsignal(signal.SIGTERM)
+        finally:
+            signal.signal(signal.SIGTERM, original)
+    assert not conn.private and conn.started
+    if own_handler:
+        assert after is mine
+    else:
+        assert callable(after) and after is not mine  # nothing of ours to keep: Ray's stays
