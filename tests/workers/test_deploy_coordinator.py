@@ -104,6 +104,35 @@ def get_routes() -> set[str]:
     return {path for path, ops in app.openapi()["paths"].items() if "get" in ops}
 
 
+class _Manager:
+    """Stands in for the Ray run manager in the app's lifespan: the probes need no Ray."""
+
+    def subscribe(self, fn):
+        pass
+
+    def resume_orphans(self):
+        return []
+
+    def active(self):
+        return []
+
+
+def serve_app(coordinator: dict, tmp_path: Path, monkeypatch):
+    """The app `aiea serve` builds (api.serve.make_server), configured as the container is:
+    AIEA_ALLOWED_HOSTS from the manifest (also passed as a keyword if make_server takes one)."""
+    from api.serve import make_server
+
+    hosts = allowed_hosts(coordinator)
+    monkeypatch.setenv("AIEA_ALLOWED_HOSTS", ",".join(hosts))
+    params = inspect.signature(make_server).parameters
+    kwargs = {k: hosts for k in ("allowed_hosts", "allowed_host") if k in params}
+    args = parse_serve(coordinator["command"])
+    server, sock = make_server("127.0.0.1", 0, tmp_path / "archive", "t", args.max_concurrent, manager=_Manager(),
+                               out=io.StringIO(), **kwargs)
+    sock.close()
+    return server.config.app
+
+
 # --------------------------------------------------------------------------- Kubernetes schemas
 
 def _validate(doc: dict) -> None:
@@ -217,8 +246,6 @@ def test_probes_hit_the_health_route_with_an_accepted_host(coordinator, monkeypa
     Host header), the real `aiea serve` app answers 200."""
     from fastapi.testclient import TestClient
 
-    from api.serve import make_server
-
     routes = get_routes()
     ports = {p["name"]: p["containerPort"] for p in coordinator["ports"]}
     probes = [coordinator[k] for k in ("startupProbe", "readinessProbe", "livenessProbe")]
@@ -226,22 +253,7 @@ def test_probes_hit_the_health_route_with_an_accepted_host(coordinator, monkeypa
         assert p["httpGet"]["path"] == "/api/health" and p["httpGet"]["path"] in routes
         assert ports[p["httpGet"]["port"]] == ports["http"]
 
-    class Manager:  # stands in for the Ray run manager: the probe needs no Ray
-        def subscribe(self, fn):
-            pass
-
-        def resume_orphans(self):
-            return []
-
-        def active(self):
-            return []
-
-    monkeypatch.setenv("AIEA_ALLOWED_HOSTS", ",".join(allowed_hosts(coordinator)))
-    args = parse_serve(coordinator["command"])
-    server, sock = make_server("127.0.0.1", 0, tmp_path / "archive", "t", args.max_concurrent,
-                               manager=Manager(), out=io.StringIO())
-    sock.close()
-    with TestClient(server.config.app, base_url="http://localhost") as client:
+    with TestClient(serve_app(coordinator, tmp_path, monkeypatch), base_url="http://localhost") as client:
         for p in probes:
             headers = {h["name"]: h["value"] for h in p["httpGet"].get("httpHeaders", [])}
             r = client.get(p["httpGet"]["path"], headers=headers)
@@ -307,26 +319,7 @@ def test_allowed_hosts_setting_exists_in_aiea_serve(coordinator, monkeypatch, tm
         pytest.skip("`aiea serve --allowed-host` / AIEA_ALLOWED_HOSTS is not in this tree yet")
     from fastapi.testclient import TestClient
 
-    from api.serve import make_server
-
-    class Manager:
-        def subscribe(self, fn):
-            pass
-
-        def resume_orphans(self):
-            return []
-
-        def active(self):
-            return []
-
-    hosts = allowed_hosts(coordinator)
-    monkeypatch.setenv("AIEA_ALLOWED_HOSTS", ",".join(hosts))
-    params = inspect.signature(make_server).parameters
-    kwargs = {k: hosts for k in ("allowed_hosts", "allowed_host") if k in params}  # if it takes them directly
-    server, sock = make_server("127.0.0.1", 0, tmp_path / "archive", "t", manager=Manager(), out=io.StringIO(),
-                               **kwargs)
-    sock.close()
-    with TestClient(server.config.app, base_url="http://localhost") as client:
+    with TestClient(serve_app(coordinator, tmp_path, monkeypatch), base_url="http://localhost") as client:
         assert client.get("/api/health", headers={"Host": "aiea-coordinator"}).status_code == 200
         assert client.get("/api/health", headers={"Host": "evil.example"}).status_code == 400
 
