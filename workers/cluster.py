@@ -115,7 +115,8 @@ class RayConnection:
 def wait_for_gcs(address: str, timeout_s: float | None = None) -> None:
     """Return once ``host:port`` accepts a TCP connection; :class:`ClusterUnreachableError` after
     ``timeout_s`` (default ``$AIEA_RAY_CONNECT_TIMEOUT`` or 60 s). ``ray.init`` against a dead
-    address retries for ever without a word, so this is what tells a coordinator's user."""
+    address retries for ever (5 min measured, still "Failed to connect to GCS" log lines), so
+    this is what tells a coordinator's user, and its startup probe, that the address is wrong."""
     host, sep, port = address.rpartition(":")
     if not sep or not port.isdigit():
         return  # "auto" and the like: Ray resolves those itself
