@@ -191,6 +191,8 @@ def _config_from_args(args):
                   max_evals=args.max_evals, ppo_updates=args.ppo_updates, ppo_envs=args.ppo_envs,
                   ppo_steps=args.ppo_steps, eval_every=args.eval_every, variant=args.variant, run_id=args.run_id,
                   audit=_int_list(args.audit))
+    if args.ppo_engine is not None:  # else RunConfig's default engine
+        fields["ppo_engine"] = args.ppo_engine
     try:
         return RunConfig(**fields)
     except ValidationError as exc:
@@ -228,8 +230,14 @@ def _evaluator(args):
     problem = archive_problem(args.archive)
     if problem:
         raise CliError(problem)
+    if args.ppo_group_size is not None and args.ppo_group_size < 1:
+        raise CliError("--ppo-group-size must be >= 1")
     if args.local:
-        return None
+        if args.ppo_group_size is None:
+            return None
+        from .evolution.evaluator import LocalEvaluator
+
+        return LocalEvaluator(group_size=args.ppo_group_size)
     if (args.ray_cpus is not None and args.ray_cpus < 1) or (args.pool_size is not None and args.pool_size < 1) \
             or args.ppo_cpus <= 0 or args.ppo_gpus < 0:
         raise CliError("--ray-cpus and --pool-size must be >= 1, --ppo-cpus > 0, --ppo-gpus >= 0")
@@ -238,7 +246,7 @@ def _evaluator(args):
     except ImportError as exc:
         raise CliError(f"the Ray evaluator needs ray[default] ({exc}); install it or pass --local") from None
     return RayEvaluator(num_cpus=args.ppo_cpus, num_gpus=args.ppo_gpus, pool_size=args.pool_size,
-                        local_cpus=args.ray_cpus)
+                        local_cpus=args.ray_cpus, group_size=args.ppo_group_size)
 
 
 def _close(evaluator) -> None:
@@ -346,6 +354,9 @@ def _run_flags(s) -> None:
     s.add_argument("--eval-every", type=int, default=50)
     s.add_argument("--variant", default="paper", help="paper | code (the authors' released code)")
     s.add_argument("--run-id", default=None)
+    s.add_argument("--ppo-engine", choices=["batched", "sb3"], default=None,
+                   help="PPO learner: batched (a generation's bodies trained together) or sb3 (one by one); "
+                        "default: RunConfig's (stored in the manifest; resume keeps the run's)")
     s.add_argument("--audit", default=None, help="e.g. 2,5: also train every candidate of these generations, "
                                                  "off budget, to measure the surrogate")
 
@@ -357,6 +368,9 @@ def _evaluator_flags(s) -> None:
     s.add_argument("--ppo-cpus", type=float, default=1, help="Ray CPUs per PPO training")
     s.add_argument("--ppo-gpus", type=float, default=0, help="Ray GPUs per PPO training")
     s.add_argument("--pool-size", type=int, default=None, help="simulator actors for surrogate rollouts")
+    s.add_argument("--ppo-group-size", type=int, default=None,
+                   help="bodies per PPO training group (one Ray task or one local batch); default: batched "
+                        "engine: a generation spread evenly over the PPO slots, sb3: 1")
 
 
 def _bench_ppo(args) -> int:

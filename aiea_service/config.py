@@ -29,6 +29,9 @@ class RunConfig(BaseModel):
     eval_every: int = Field(50, ge=1, description="PPO updates between deterministic evaluation episodes")
     variant: Literal["paper", "code"] = Field("paper", description="paper, or the authors' released code")
     audit: tuple[int, ...] = Field((), description="generations whose every candidate is also trained, off budget")
+    ppo_engine: Literal["batched", "sb3"] = Field(
+        "sb3", description="PPO learner: batched (a generation's bodies trained together) or sb3 (one by one); "
+                           "a stored config without it was made with sb3 (see stored_config)")
     run_id: str | None = None
 
     @field_validator("task")
@@ -70,4 +73,14 @@ class RunConfig(BaseModel):
         from .control.ppo import PPOSettings
 
         return PPOSettings(updates=self.updates(), n_envs=self.ppo_envs, n_steps=self.ppo_steps,
-                           eval_every=min(self.eval_every, self.updates()))
+                           eval_every=min(self.eval_every, self.updates()), engine=self.ppo_engine)
+
+
+# Fields added after runs were first stored, with the value their absence in a stored config
+# means: the setting those runs were made with (a resumed old run must give the same results).
+STORED_DEFAULTS = {"ppo_engine": "sb3"}
+
+
+def stored_config(config: dict) -> RunConfig:
+    """The RunConfig of a stored (manifest) config, old ones included (``STORED_DEFAULTS``)."""
+    return RunConfig(**{**STORED_DEFAULTS, **config})

@@ -17,7 +17,7 @@ import numpy as np
 
 from .archive import RunReader, RunWriter
 from .archive.schema import actions_array, body_array
-from .config import RunConfig
+from .config import RunConfig, stored_config
 from .evolution.run import RunSummary, run_search
 from .evolution.state import Candidate, RealDesign
 from .evolution.structures import body_hash
@@ -143,7 +143,7 @@ def resume_run(run_id: str, root: str | Path | None = None, evaluator=None, on_p
 
 def completed_summary(run_id: str, root: str | Path | None = None) -> RunSummary:
     reader = RunReader(run_id, root=root)
-    config = RunConfig(**reader.manifest().config)
+    config = stored_config(reader.manifest().config)
     best = reader.best_real()
     return RunSummary(run_id, "completed", len(reader.real_evaluations()), config.budget(), -1,
                       best["real_reward"] if best else None, best["eval_id"] if best else None)
@@ -156,7 +156,7 @@ def drive_run(writer: RunWriter, evaluator=None, on_progress=None, should_stop=N
     going away, not that the user cancelled: the status stays ``running`` and the next driver
     (e.g. the restarted coordinator) resumes it.
     """
-    return _drive(writer, RunConfig(**writer.manifest.config), evaluator, on_progress, should_stop, detached)
+    return _drive(writer, stored_config(writer.manifest.config), evaluator, on_progress, should_stop, detached)
 
 
 def _drive(writer: RunWriter, config: RunConfig, evaluator, on_progress, should_stop, detached=None) -> RunSummary:

@@ -1,8 +1,11 @@
 """RayEvaluator: the Evaluator protocol (aiea_service.evolution.evaluator) on Ray.
 
 - :meth:`RayEvaluator.evaluate` submits every PPO training of the batch (a generation) at once as
-  Ray tasks (:mod:`workers.ppo_task`), calls ``progress(result)`` as each one finishes (``ray.wait``),
-  so the run loop stores it immediately, and returns the results in request order.
+  Ray **group tasks** (:mod:`workers.ppo_task`; bodies of one task and settings, see
+  :meth:`RayEvaluator.group_size_for`), calls ``progress(result)`` for each body of a group as that
+  group finishes (``ray.wait``), so the run loop stores it immediately, and returns the results in
+  request order. A group whose worker dies is retried whole by Ray (``max_retries``); its results
+  come back once.
 - :meth:`RayEvaluator.rollout` goes through a pool of simulator actors (:mod:`workers.sim_pool`),
   started on first use and kept warm for the rest of the run.
 - It connects lazily (first ``evaluate``/``rollout``) following :mod:`workers.cluster`'s policy,
@@ -38,6 +41,8 @@ class RayEvaluator:
     :param sim_arch: the pool actors' Taichi arch.
     :param pool: a shared :class:`workers.sim_pool.SimPool` (several runs in one driver share one
         pool; this evaluator then never closes it).
+    :param group_size: bodies per group task (default :meth:`group_size_for`: under ``batched`` the
+        generation spread evenly over the cluster's PPO slots, under ``sb3`` one body per task).
 
     ``cancel`` (a threading.Event): when set, the trainings still running are cancelled
     (``ray.cancel(force=True)``) and ``evaluate`` raises RunCancelled.
@@ -46,9 +51,12 @@ class RayEvaluator:
     def __init__(self, *, num_cpus: float = 1, num_gpus: float = 0, resources: dict | None = None,
                  max_retries: int = 3, pool_size: int | None = None, pool_cpus: float = 0.25,
                  local_cpus: int | None = None, sim_arch: str = "cpu", min_chunk: int = 8,
-                 pool_scheduling_strategy=None, pool=None):
+                 pool_scheduling_strategy=None, pool=None, group_size: int | None = None):
         if num_cpus <= 0 and not num_gpus and not resources:
             raise ValueError("a PPO training needs some resource (num_cpus > 0)")
+        if group_size is not None and group_size < 1:
+            raise ValueError("group_size must be >= 1")
+        self.group_size = group_size
         self.num_cpus, self.num_gpus, self.resources = num_cpus, num_gpus, resources
         self.max_retries = int(max_retries)
         self.pool_size, self.pool_cpus, self.sim_arch, self.min_chunk = pool_size, pool_cpus, sim_arch, min_chunk
@@ -59,7 +67,7 @@ class RayEvaluator:
         self._own_pool = pool is None
         self.cancel = threading.Event()
         self.stats = {"ray_wait_s": 0.0, "submit_s": 0.0, "trainings": 0, "failed": 0, "system_failures": 0,
-                      "rollout_calls": 0, "rollouts": 0, "rollout_s": 0.0}
+                      "rollout_calls": 0, "rollouts": 0, "rollout_s": 0.0, "groups": 0}
 
     # -- connection ---------------------------------------------------------------------------
     def _default_pool_size(self) -> int:
@@ -112,42 +120,80 @@ class RayEvaluator:
     def evaluate(self, requests: list[RealRequest], progress=None) -> list[RealResult]:
         import ray
 
-        from .ppo_task import submit
+        from aiea_service.evolution.evaluator import group_requests
+
+        from .ppo_task import submit_group
 
         if not requests:
             return []
         self.connect()
         t0 = time.perf_counter()
-        refs = [submit(r, num_cpus=self.num_cpus, num_gpus=self.num_gpus, resources=self.resources,
-                       max_retries=self.max_retries) for r in requests]
+        groups = group_requests(requests, self.group_size_for)
+        refs = [submit_group(g, num_cpus=self.num_cpus, num_gpus=self.num_gpus, resources=self.resources,
+                             max_retries=self.max_retries) for g in groups]
         self.stats["submit_s"] += time.perf_counter() - t0
+        self.stats["groups"] += len(groups)
         index = {ref: i for i, ref in enumerate(refs)}
+        position = {r.eval_id: i for i, r in enumerate(requests)}
         out: list[RealResult | None] = [None] * len(requests)
         try:
             while index:
                 if self.cancel.is_set():
-                    raise RunCancelled(f"cancelled with {len(index)} trainings in flight")
+                    raise RunCancelled(f"cancelled with {sum(len(groups[i]) for i in index.values())} trainings "
+                                       f"in flight")
                 t0 = time.perf_counter()
                 ready, _ = ray.wait(list(index), num_returns=1, timeout=0.5)
-                results = [(ref, self._result(ref, requests[index[ref]])) for ref in ready]
+                results = [(ref, self._group_results(ref, groups[index[ref]])) for ref in ready]
                 self.stats["ray_wait_s"] += time.perf_counter() - t0
-                for ref, res in results:
-                    i = index.pop(ref)
-                    out[i] = res
-                    self.stats["trainings"] += 1
-                    self.stats["failed"] += res.status != "ok"
-                    if progress is not None:
-                        progress(res)
+                for ref, group_results in results:
+                    index.pop(ref)
+                    for res in group_results:  # every body of the group, stored as the group returns
+                        out[position[res.eval_id]] = res
+                        self.stats["trainings"] += 1
+                        self.stats["failed"] += res.status != "ok"
+                        if progress is not None:
+                            progress(res)
         except BaseException:
             for ref in index:  # cancelled, Ctrl-C, a failing progress callback: stop what still runs
                 ray.cancel(ref, force=True)
             raise
         return out
 
-    def _result(self, ref, request: RealRequest) -> RealResult:
-        """The task's RealResult; a task that could not finish at all becomes a ``failed`` one."""
+    def group_size_for(self, requests: list[RealRequest]) -> int:
+        """Bodies per group task for these requests (one task, one settings): ``group_size`` if
+        set; else under ``sb3`` 1 (each training its own task, in parallel as before); under
+        ``batched`` ceil(n / slots), slots being the PPO trainings the cluster holds at once
+        (:meth:`ppo_slots`): all n in one task on a machine with one slot (2 CPUs and the pool),
+        several groups spread over the nodes of a cluster."""
+        from aiea_service.evolution.evaluator import default_group_size
+
+        if self.group_size:
+            return int(self.group_size)
+        return default_group_size(requests, slots=self.ppo_slots())
+
+    def ppo_slots(self) -> int:
+        """Group tasks the cluster runs at once: its CPUs (less what this run's simulator pool
+        holds) over ``num_cpus``, and likewise for GPUs and custom resources; at least 1."""
+        import ray
+
+        total = ray.cluster_resources()
+        pool = self.pool
+        if pool is not None:
+            reserved = len(getattr(pool, "actors", ())) * float(getattr(pool, "num_cpus", 0.0) or 0.0)
+        else:
+            reserved = self._default_pool_size() * self._pool_cpus_that_fit()
+        need = {"CPU": self.num_cpus, "GPU": self.num_gpus, **(self.resources or {})}
+        have = {"CPU": total.get("CPU", 0.0) - reserved, **{k: total.get(k, 0.0) for k in need if k != "CPU"}}
+        slots = [int(have[k] // v + 1e-9) for k, v in need.items() if v]
+        return max(1, min(slots, default=1))
+
+    def _group_results(self, ref, requests: list[RealRequest]) -> list[RealResult]:
+        """The group task's RealResults; a task that could not finish at all fails each of its bodies."""
         import ray
         from ray import exceptions as rex
+
+        def failed(error: str) -> list[RealResult]:
+            return [RealResult(r.eval_id, "failed", error=error, task_id=_task_id(ref)) for r in requests]
 
         try:
             res = ray.get(ref)
@@ -155,15 +201,13 @@ class RayEvaluator:
             raise  # this driver lost its cluster: the run fails (and can be resumed), it does not burn budget
         except rex.RayTaskError as exc:  # an error outside the task's own try (e.g. unpickling)
             cause = exc.as_instanceof_cause() if hasattr(exc, "as_instanceof_cause") else exc
-            return RealResult(request.eval_id, "failed", error=f"{type(cause).__name__}: {cause}",
-                              task_id=_task_id(ref))
+            return failed(f"{type(cause).__name__}: {cause}")
         except rex.RayError as exc:  # worker/node death after max_retries, OOM kill, lost object
             self.stats["system_failures"] += 1
-            return RealResult(request.eval_id, "failed",
-                              error=f"{type(exc).__name__} (after {self.max_retries} retries): {exc}",
-                              task_id=_task_id(ref))
-        if res.eval_id != request.eval_id:  # cannot happen; guard the archive anyway
-            raise RuntimeError(f"training of eval {request.eval_id} returned eval {res.eval_id}")
+            return failed(f"{type(exc).__name__} (after {self.max_retries} retries): {exc}")
+        if [r.eval_id for r in res] != [r.eval_id for r in requests]:  # cannot happen; guard the archive anyway
+            raise RuntimeError(f"training group of evals {[r.eval_id for r in requests]} returned evals "
+                               f"{[r.eval_id for r in res]}")
         return res
 
     def rollout(self, task: str, bodies: list, actions: list, on_short: str = "stop",

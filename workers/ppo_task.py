@@ -1,4 +1,10 @@
-"""PPO training of one body as a Ray task.
+"""PPO trainings as Ray tasks: one body (:func:`submit`) or a group of bodies (:func:`submit_group`).
+
+- A **group task** trains several requests of one task and one settings through
+  :func:`aiea_service.control.engine.train_group` (``sb3``: one after the other; ``batched``: all
+  at once) and returns their RealResults together, in request order. It is a pure function of its
+  requests, so everything below holds for groups as for single trainings: a retry after a worker
+  death gives the same results, written once by the driver.
 
 - One CPU per training by default (``torch`` and Taichi pinned to that many threads inside the
   worker); other resources (``num_gpus``, custom ``resources``, ``memory``) through
@@ -58,6 +64,27 @@ def run_training(request: RealRequest, arch: str = "cpu", threads: int = 1) -> R
 train_ppo = ray.remote(num_cpus=1, max_retries=DEFAULT_MAX_RETRIES, retry_exceptions=False)(run_training)
 
 
+def run_group(requests: list[RealRequest], arch: str = "cpu", threads: int = 1) -> list[RealResult]:
+    """The body of a group task (callable without Ray): one RealResult per request, in order."""
+    from aiea_service.evolution.evaluator import train_requests
+
+    ctx = ray.get_runtime_context() if ray.is_initialized() else None
+    ids = dict(worker=f"{socket.gethostname()}:{os.getpid()}", node_id=ctx.get_node_id() if ctx else None,
+               task_id=ctx.get_task_id() if ctx else None)
+    t0 = time.perf_counter()
+    try:
+        from aiea_service.sim import kernels
+
+        kernels.init(arch, threads=threads)  # once per worker process; a no-op afterwards
+    except Exception as exc:  # no simulator here: every body of the group fails with the reason
+        return [RealResult(r.eval_id, "failed", error=error_text(exc), timings={"wall_s": time.perf_counter() - t0},
+                           **ids) for r in requests]
+    return train_requests(requests, **ids)
+
+
+train_ppo_group = ray.remote(num_cpus=1, max_retries=DEFAULT_MAX_RETRIES, retry_exceptions=False)(run_group)
+
+
 def submit(request: RealRequest, *, num_cpus: float = 1, num_gpus: float = 0, resources: dict | None = None,
            memory: int | None = None, max_retries: int = DEFAULT_MAX_RETRIES, arch: str | None = None):
     """Start one training; returns the ObjectRef of its RealResult."""
@@ -72,3 +99,20 @@ def submit(request: RealRequest, *, num_cpus: float = 1, num_gpus: float = 0, re
     arch = arch or ("cuda" if num_gpus else "cpu")
     threads = max(1, int(num_cpus))
     return train_ppo.options(**opts).remote(request, arch, threads)
+
+
+def submit_group(requests: list[RealRequest], *, num_cpus: float = 1, num_gpus: float = 0,
+                 resources: dict | None = None, memory: int | None = None,
+                 max_retries: int = DEFAULT_MAX_RETRIES, arch: str | None = None):
+    """Start one group task (the resources are the group's, not per body); returns the ObjectRef
+    of its list of RealResults."""
+    opts = dict(num_cpus=num_cpus, max_retries=max_retries, retry_exceptions=False, name="train_ppo_group")
+    if num_gpus:
+        opts["num_gpus"] = num_gpus
+        opts["max_calls"] = 1  # a fresh process per GPU training: Taichi's arch is fixed per process
+    if resources:
+        opts["resources"] = dict(resources)
+    if memory:
+        opts["memory"] = int(memory)
+    arch = arch or ("cuda" if num_gpus else "cpu")
+    return train_ppo_group.options(**opts).remote(list(requests), arch, max(1, int(num_cpus)))

@@ -57,6 +57,7 @@ class PPOSettings:
     torch_threads: int = 1
     fast_collect: bool = True  # numpy-policy rollout collection (FastPPO) + LeanVecNormalize; False: SB3's own
     fused_adam: bool = True  # torch's fused CPU Adam (same update rule, one kernel); False: torch's default Adam
+    engine: str = "sb3"  # who trains: "sb3" (train_body, one body at a time) | "batched" (control.engine)
 
     def updates_for(self, task_max_steps: int) -> int:
         return int(self.updates) if self.updates else int(task_max_steps)

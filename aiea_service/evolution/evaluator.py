@@ -2,7 +2,11 @@
 
 Batch-oriented so that a Ray implementation (workers/) can run the trainings of one
 generation in parallel and split rollouts across a pool of simulator actors; the local
-implementation here runs everything in this process, one training after the other.
+implementation here runs everything in this process, one group of trainings after the other.
+
+Trainings go in groups (:func:`group_requests`: requests of one task and one PPO settings, in
+request order) through :func:`aiea_service.control.engine.train_group`, which picks the engine
+(``settings.engine``): ``sb3`` trains a group's bodies one by one, ``batched`` all at once.
 """
 
 from __future__ import annotations
@@ -11,7 +15,6 @@ import os
 import socket
 import threading
 import time
-import traceback
 from dataclasses import dataclass, field
 from typing import Protocol
 
@@ -60,38 +63,92 @@ class Evaluator(Protocol):
 
 
 class LocalEvaluator:
-    """Everything in this process: PPO trainings one by one, rollouts in one batch."""
+    """Everything in this process: PPO trainings group by group, rollouts in one batch.
 
-    def __init__(self, arch: str = "cpu"):
+    :param group_size: bodies trained together (default :func:`default_group_size` with one
+        slot: the whole batch under ``batched``, one body at a time under ``sb3``).
+    """
+
+    def __init__(self, arch: str = "cpu", group_size: int | None = None):
+        if group_size is not None and group_size < 1:
+            raise ValueError("group_size must be >= 1")
         self.arch = arch
+        self.group_size = group_size
         self.worker = f"{socket.gethostname()}:{os.getpid()}"
         self.cancel = threading.Event()
 
     def evaluate(self, requests: list[RealRequest], progress=None) -> list[RealResult]:
-        from ..control.ppo import train_body
-
         out = []
-        for req in requests:
-            if self.cancel.is_set():  # between trainings: one in progress runs to its end here
+        for group in group_requests(requests, lambda reqs: self.group_size or default_group_size(reqs, slots=1)):
+            if self.cancel.is_set():  # between groups: one in progress runs to its end here
                 raise RunCancelled("cancelled")
-            t0 = time.perf_counter()
-            try:
-                res = train_body(req.task, req.body, req.settings, seed=req.seed)
-                out.append(RealResult(req.eval_id, "ok", res.fitness, res.actions, res.policy,
-                                      res.env_steps + res.eval_env_steps, res.timings, worker=self.worker))
-            except Exception as exc:  # a failed training is recorded, never scored 0
-                tail = "".join(traceback.format_exc().splitlines(True)[-3:])
-                out.append(RealResult(req.eval_id, "failed", error=f"{type(exc).__name__}: {exc}\n{tail}",
-                                      timings={"wall_s": time.perf_counter() - t0}, worker=self.worker))
-            if progress is not None:
-                progress(out[-1])
-        return out
+            for res in train_requests(group, worker=self.worker):
+                out.append(res)
+                if progress is not None:
+                    progress(res)
+        order = {r.eval_id: i for i, r in enumerate(requests)}
+        return sorted(out, key=lambda r: order[r.eval_id])
+
+    def close(self) -> None:
+        pass  # nothing held (the CLI closes whichever evaluator it made)
 
     def rollout(self, task: str, bodies: list, actions: list[np.ndarray], on_short: str = "stop",
                 seeds: list[int | None] | None = None):
         from ..tasks.rollout import rollout
 
         return rollout(task, bodies, actions, on_short=on_short, seeds=seeds, arch=self.arch)
+
+
+def group_requests(requests: list[RealRequest], size) -> list[list[RealRequest]]:
+    """Requests split into training groups: same task and same PPO settings, in request order,
+    at most ``size`` each (an int, or ``size(requests_of_one_kind) -> int``)."""
+    kinds: dict[tuple, list[RealRequest]] = {}
+    for r in requests:
+        kinds.setdefault((r.task, r.settings), []).append(r)
+    out = []
+    for reqs in kinds.values():
+        n = max(1, int(size(reqs) if callable(size) else size))
+        out += [reqs[i:i + n] for i in range(0, len(reqs), n)]
+    return out
+
+
+def default_group_size(requests: list[RealRequest], slots: int = 1) -> int:
+    """Bodies per training group when none is set: ``sb3`` one (groups gain it nothing; each
+    training its own task runs in parallel); ``batched`` the requests spread evenly over ``slots``
+    concurrent trainings (all of them on a machine with one PPO slot, fewer per group on a
+    cluster with more: ceil(n / slots))."""
+    if not requests or getattr(requests[0].settings, "engine", "sb3") != "batched":
+        return 1
+    return max(1, -(-len(requests) // max(1, int(slots))))
+
+
+def train_requests(requests: list[RealRequest], *, device: str = "cpu", worker: str = "",
+                   node_id: str | None = None, task_id: str | None = None) -> list[RealResult]:
+    """Train one group (one task, one settings) with its engine; a RealResult per request, in order."""
+    from ..control.engine import TrainingFailure, error_text, train_group
+
+    if not requests:
+        return []
+    ids = dict(worker=worker, node_id=node_id, task_id=task_id)
+    first = requests[0]
+    if any(r.task != first.task or r.settings != first.settings for r in requests):
+        raise ValueError("a training group holds requests of one task and one settings")
+    t0 = time.perf_counter()
+    try:
+        outcomes = train_group(first.task, [r.body for r in requests], [r.seed for r in requests], first.settings,
+                               device=device)
+    except Exception as exc:  # e.g. an unknown engine: every body of the group fails with it
+        err = error_text(exc)
+        return [RealResult(r.eval_id, "failed", error=err, timings={"wall_s": time.perf_counter() - t0}, **ids)
+                for r in requests]
+    out = []
+    for req, res in zip(requests, outcomes):
+        if isinstance(res, TrainingFailure):  # a failed training is recorded, never scored 0
+            out.append(RealResult(req.eval_id, "failed", error=res.error, timings=res.timings, **ids))
+        else:
+            out.append(RealResult(req.eval_id, "ok", res.fitness, res.actions, res.policy,
+                                  res.env_steps + res.eval_env_steps, res.timings, **ids))
+    return out
 
 
 def eval_seed(run_seed: int, eval_id: int) -> int:

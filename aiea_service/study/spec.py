@@ -49,6 +49,7 @@ class StudySpec(BaseModel):
     ppo_envs: int = Field(1, ge=1)
     ppo_steps: int = Field(128, ge=2)
     eval_every: int = Field(50, ge=1)
+    ppo_engine: Literal["batched", "sb3"] | None = Field(None, description="PPO learner; None: RunConfig's default")
     audit: tuple[int, ...] = Field((), description="generations whose every candidate is also trained (tau, ranks); "
                                    "surrogate algorithms only (GA has nothing to measure)")
     concurrent: int = Field(2, ge=1, description="members run at once")
@@ -90,7 +91,8 @@ class StudySpec(BaseModel):
         return RunConfig(task=task, algorithm=algorithm, seed=seed, pop_size=self.pop_size, max_evals=self.max_evals,
                          ppo_updates=self.ppo_updates, ppo_envs=self.ppo_envs, ppo_steps=self.ppo_steps,
                          eval_every=self.eval_every, audit=self.audit if algorithm in SURROGATE_ALGORITHMS else (),
-                         run_id=member_id(self.name, task, algorithm, seed))
+                         run_id=member_id(self.name, task, algorithm, seed),
+                         **({"ppo_engine": self.ppo_engine} if self.ppo_engine else {}))
 
     def members(self) -> list[RunConfig]:
         """Every run of the grid, task-major (so each task's comparison completes early)."""
@@ -99,7 +101,9 @@ class StudySpec(BaseModel):
 
 def config_differences(stored: dict, config: RunConfig) -> list[str]:
     """Fields where a member's stored config differs from what the study gives for it now."""
-    want = config.model_dump(mode="json")
+    from ..config import STORED_DEFAULTS
+
+    want, stored = config.model_dump(mode="json"), {**STORED_DEFAULTS, **stored}
     return sorted(k for k, v in want.items() if stored.get(k) != v)
 
 
