@@ -163,3 +163,16 @@ def test_render_gif_animates(case_files, tmp_path):
                  "--every", "10"]) == 0
     img = Image.open(out)
     assert img.n_frames == 6  # reset frame + one every 10 of 50 steps
+
+
+def test_run_engine_flags(tmp_path, capsys):
+    tiny = ["run", "--task", "Walker-v0", "--pop-size", "2", "--max-evals", "2", "--ppo-updates", "1",
+            "--ppo-steps", "16", "--eval-every", "1", "--local", "--archive", str(tmp_path), "--quiet", "--json"]
+    assert main([*tiny, "--run-id", "g0", "--ppo-group-size", "0"]) == 2
+    err = capsys.readouterr().err.strip()
+    assert err.count("\n") == 0 and err == "aiea: error: --ppo-group-size must be >= 1"
+    with pytest.raises(SystemExit) as exc:  # argparse's own choice check
+        main([*tiny, "--run-id", "g1", "--ppo-engine", "nope"])
+    assert exc.value.code == 2 and "invalid choice: 'nope'" in capsys.readouterr().err
+    assert main([*tiny, "--run-id", "g2", "--ppo-engine", "sb3", "--ppo-group-size", "2"]) == 0
+    assert json.loads((tmp_path / "g2" / "manifest.json").read_text())["config"]["ppo_engine"] == "sb3"
