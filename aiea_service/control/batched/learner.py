@@ -1,0 +1,90 @@
+"""The PPO update of a group: SB3's ``PPO.train()`` loss for every body at once.
+
+Per body and minibatch, as SB3 2.x computes it: advantages normalised within the minibatch
+(unbiased std, + 1e-8), ratio of new to old probabilities, clipped surrogate, value loss on
+the clipped value change (``clip_range_vf``), entropy bonus of the diagonal Gaussian, then
+the gradient norm of that body's parameters clipped to ``max_grad_norm`` (one norm per body,
+as ``clip_grad_norm_`` over one policy's parameters) and an Adam step. The loss of the group
+is the sum of the bodies' losses: the bodies share no parameter, so each body's gradient is
+exactly its own loss's. Adam is elementwise, so one Adam over the stacked tensors is G
+independent Adams (each body's moments and step count are its own slices).
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+_HALF_LOG_2PI = 0.5 * math.log(2 * math.pi)
+
+
+def make_optimizer(params: list, settings):
+    import torch
+
+    kwargs = dict(lr=settings.learning_rate, eps=1e-5)  # SB3 MlpPolicy's Adam eps
+    if settings.fused_adam and params[0].device.type == "cpu":
+        kwargs["fused"] = True
+    return torch.optim.Adam(params, **kwargs)
+
+
+def minibatch_loss(net, mask, obs, actions, old_values, old_log_prob, advantages, returns, settings):
+    """Per-body loss (G,) of one minibatch (tensors (G, B, ...))."""
+    import torch
+
+    mean, values = net.forward(obs)
+    log_std = net.log_std  # (G, 1, A)
+    std = torch.ones_like(mean) * log_std.exp()  # as DiagGaussianDistribution builds its Normal
+    var = std ** 2
+    log_scale = std.log()
+    terms = -((actions - mean) ** 2) / (2 * var) - log_scale - math.log(math.sqrt(2 * math.pi))
+    log_prob = (terms * mask).sum(dim=2)
+    entropy = ((0.5 + _HALF_LOG_2PI + log_scale) * mask).sum(dim=2)
+    if advantages.shape[1] > 1:
+        advantages = (advantages - advantages.mean(dim=1, keepdim=True)) / (advantages.std(dim=1, keepdim=True) + 1e-8)
+    ratio = torch.exp(log_prob - old_log_prob)
+    clip = settings.clip_range
+    policy_loss = -torch.min(advantages * ratio, advantages * torch.clamp(ratio, 1 - clip, 1 + clip)).mean(dim=1)
+    if settings.clip_range_vf is None:
+        values_pred = values
+    else:
+        vf = settings.clip_range_vf
+        values_pred = old_values + torch.clamp(values - old_values, -vf, vf)
+    value_loss = ((returns - values_pred) ** 2).mean(dim=1)
+    entropy_loss = -entropy.mean(dim=1)
+    return policy_loss + settings.ent_coef * entropy_loss + settings.vf_coef * value_loss
+
+
+def clip_grad_norms(params: list, max_norm: float) -> None:
+    """Scale each body's gradients so that body's total norm is at most ``max_norm``."""
+    import torch
+
+    grads = [p.grad for p in params]
+    g = grads[0].shape[0]
+    norms = torch.stack([torch.linalg.vector_norm(x.reshape(g, -1), 2.0, dim=1) for x in grads], dim=1)
+    total = torch.linalg.vector_norm(norms, 2.0, dim=1)  # (G,)
+    coef = torch.clamp(max_norm / (total + 1e-6), max=1.0)
+    for x in grads:
+        x.mul_(coef.reshape((g,) + (1,) * (x.dim() - 1)))
+
+
+def ppo_update(net, optimizer, mask, batch: dict, orders: list[np.ndarray], settings) -> None:
+    """n_epochs x n_minibatches gradient steps. ``batch``: name -> (G, N, ...) tensors;
+    ``orders``: one (G, N) permutation per epoch (each body's own minibatch order)."""
+    import torch
+
+    g, n = batch["advantages"].shape
+    size = n // settings.n_minibatches
+    rows = torch.arange(g, device=mask.device)[:, None]
+    params = net.parameters()
+    for order in orders:
+        idx_all = torch.as_tensor(order, device=mask.device)
+        for start in range(0, n, size):
+            idx = idx_all[:, start: start + size]
+            mb = {k: v[rows, idx] for k, v in batch.items()}
+            loss = minibatch_loss(net, mask, mb["obs"], mb["actions"], mb["values"], mb["log_probs"],
+                                  mb["advantages"], mb["returns"], settings)
+            optimizer.zero_grad(set_to_none=False)
+            loss.sum().backward()
+            clip_grad_norms(params, settings.max_grad_norm)
+            optimizer.step()
