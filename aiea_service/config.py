@@ -30,7 +30,7 @@ class RunConfig(BaseModel):
     variant: Literal["paper", "code"] = Field("paper", description="paper, or the authors' released code")
     audit: tuple[int, ...] = Field((), description="generations whose every candidate is also trained, off budget")
     ppo_engine: Literal["batched", "sb3"] = Field(
-        "sb3", description="PPO learner: batched (a generation's bodies trained together) or sb3 (one by one); "
+        "batched", description="PPO learner: batched (a generation's bodies trained together) or sb3 (one by one); "
                            "a stored config without it was made with sb3 (see stored_config)")
     run_id: str | None = None
 

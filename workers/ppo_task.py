@@ -65,7 +65,9 @@ train_ppo = ray.remote(num_cpus=1, max_retries=DEFAULT_MAX_RETRIES, retry_except
 
 
 def run_group(requests: list[RealRequest], arch: str = "cpu", threads: int = 1) -> list[RealResult]:
-    """The body of a group task (callable without Ray): one RealResult per request, in order."""
+    """The body of a group task (callable without Ray): one RealResult per request, in order.
+    With a GPU (``arch="cuda"``) the batched learner's networks go on it too (sb3 keeps its CPU
+    networks)."""
     from aiea_service.evolution.evaluator import train_requests
 
     ctx = ray.get_runtime_context() if ray.is_initialized() else None
@@ -79,7 +81,7 @@ def run_group(requests: list[RealRequest], arch: str = "cpu", threads: int = 1) 
     except Exception as exc:  # no simulator here: every body of the group fails with the reason
         return [RealResult(r.eval_id, "failed", error=error_text(exc), timings={"wall_s": time.perf_counter() - t0},
                            **ids) for r in requests]
-    return train_requests(requests, **ids)
+    return train_requests(requests, device="cuda" if arch == "cuda" else "cpu", **ids)
 
 
 train_ppo_group = ray.remote(num_cpus=1, max_retries=DEFAULT_MAX_RETRIES, retry_exceptions=False)(run_group)

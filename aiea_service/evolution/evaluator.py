@@ -14,7 +14,6 @@ from __future__ import annotations
 import os
 import socket
 import threading
-import time
 from dataclasses import dataclass, field
 from typing import Protocol
 
@@ -80,14 +79,20 @@ class LocalEvaluator:
     def evaluate(self, requests: list[RealRequest], progress=None) -> list[RealResult]:
         out = []
         for group in group_requests(requests, lambda reqs: self.group_size or default_group_size(reqs, slots=1)):
-            if self.cancel.is_set():  # between groups: one in progress runs to its end here
+            if self.cancel.is_set():  # between groups, and at a group's evaluation checkpoints (below)
                 raise RunCancelled("cancelled")
-            for res in train_requests(group, worker=self.worker):
+            for res in train_requests(group, worker=self.worker, progress=self._check_cancel):
                 out.append(res)
                 if progress is not None:
                     progress(res)
         order = {r.eval_id: i for i, r in enumerate(requests)}
         return sorted(out, key=lambda r: order[r.eval_id])
+
+    def _check_cancel(self, *_) -> None:
+        """The trainings' progress hook (every ``eval_every`` updates): a cancel stops the group
+        there; its bodies are not reported and a resume trains them again, with the same results."""
+        if self.cancel.is_set():
+            raise RunCancelled("cancelled during a training group")
 
     def close(self) -> None:
         pass  # nothing held (the CLI closes whichever evaluator it made)
@@ -123,9 +128,10 @@ def default_group_size(requests: list[RealRequest], slots: int = 1) -> int:
 
 
 def train_requests(requests: list[RealRequest], *, device: str = "cpu", worker: str = "",
-                   node_id: str | None = None, task_id: str | None = None) -> list[RealResult]:
-    """Train one group (one task, one settings) with its engine; a RealResult per request, in order."""
-    from ..control.engine import TrainingFailure, error_text, train_group
+                   node_id: str | None = None, task_id: str | None = None, progress=None) -> list[RealResult]:
+    """Train one group (one task, one settings) with its engine; a RealResult per request, in order.
+    ``progress`` is the trainings' hook (``train_group``); what it raises propagates."""
+    from ..control.engine import TrainingFailure, check_engine, error_text, train_group
 
     if not requests:
         return []
@@ -133,14 +139,13 @@ def train_requests(requests: list[RealRequest], *, device: str = "cpu", worker: 
     first = requests[0]
     if any(r.task != first.task or r.settings != first.settings for r in requests):
         raise ValueError("a training group holds requests of one task and one settings")
-    t0 = time.perf_counter()
     try:
-        outcomes = train_group(first.task, [r.body for r in requests], [r.seed for r in requests], first.settings,
-                               device=device)
-    except Exception as exc:  # e.g. an unknown engine: every body of the group fails with it
-        err = error_text(exc)
-        return [RealResult(r.eval_id, "failed", error=err, timings={"wall_s": time.perf_counter() - t0}, **ids)
-                for r in requests]
+        check_engine(getattr(first.settings, "engine", "sb3"))
+    except ValueError as exc:  # an unknown engine: every body of the group fails with it
+        return [RealResult(r.eval_id, "failed", error=error_text(exc), **ids) for r in requests]
+    # A body's error is its TrainingFailure; what ``progress`` raises (a cancel) propagates.
+    outcomes = train_group(first.task, [r.body for r in requests], [r.seed for r in requests], first.settings,
+                           device=device, progress=progress)
     out = []
     for req, res in zip(requests, outcomes):
         if isinstance(res, TrainingFailure):  # a failed training is recorded, never scored 0

@@ -100,3 +100,24 @@ def test_groups_one_task_and_settings_in_order_and_default_sizes():
     assert default_group_size(reqs[:5], slots=9) == 1
     sb3 = [RealRequest(i, "Walker-v0", body, i, PPOSettings(updates=2)) for i in range(5)]
     assert default_group_size(sb3, slots=1) == 1
+
+
+@pytest.mark.parametrize("engine", ENGINES)
+def test_local_cancel_stops_a_group_at_its_next_checkpoint(engine):
+    import threading
+    import time
+
+    from aiea_service.control.ppo import PPOSettings
+    from aiea_service.evolution.evaluator import RunCancelled
+    from aiea_service.sim.voxels import random_body
+
+    long = PPOSettings(updates=400, n_steps=16, eval_every=1, engine=engine)  # minutes for the whole group
+    rng = np.random.default_rng(1)
+    reqs = [RealRequest(i, "Walker-v0", random_body(rng), i, long) for i in range(2)]
+    ev = LocalEvaluator(group_size=2)
+    seen = []
+    threading.Timer(2.0, ev.cancel.set).start()
+    t0 = time.monotonic()
+    with pytest.raises(RunCancelled, match="during a training group"):
+        ev.evaluate(reqs, progress=seen.append)
+    assert time.monotonic() - t0 < 60 and seen == []  # stopped inside the group, nothing reported
