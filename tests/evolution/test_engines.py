@@ -44,8 +44,8 @@ class Recording(LocalEvaluator):
 
 @pytest.mark.parametrize("engine", ENGINES)
 def test_interrupted_and_resumed_equals_uninterrupted(tmp_path, engine):
-    cfg = RunConfig(task="Walker-v0", seed=2, pop_size=4, max_evals=6, ppo_updates=2, ppo_steps=16, eval_every=2,
-                    ppo_engine=engine, run_id="e")
+    cfg = RunConfig(task="Walker-v0", algorithm="ga", seed=2, pop_size=4, max_evals=5, ppo_updates=2, ppo_steps=16,
+                    eval_every=2, ppo_engine=engine, run_id="e")
     start_run(cfg, tmp_path / "ref", evaluator=Recording())
     with pytest.raises(Crash):
         start_run(cfg, tmp_path / "cut", evaluator=Recording(crash_after=2))  # 2 of generation 0's 4 stored
@@ -57,7 +57,7 @@ def test_interrupted_and_resumed_equals_uninterrupted(tmp_path, engine):
         manifest.write_text(json.dumps(m))
     again = Recording()
     summary = resume_run("e", tmp_path / "cut", evaluator=again)
-    assert summary.status == "completed" and summary.evals_used == 6
+    assert summary.status == "completed" and summary.evals_used == 5
     assert again.engines == {engine} and again.trained[:2] == [2, 3]  # the rest of generation 0, regrouped
     got, want = rows(tmp_path / "cut", "e"), rows(tmp_path / "ref", "e")
     diff = sorted({k for a, b in zip(got, want) for k in a if not _same(a[k], b[k])})
