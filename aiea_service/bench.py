@@ -143,3 +143,68 @@ def bench_ppo(task: str = "Walker-v0", envs: int = 1, updates: int = 20, fast: b
         "loadavg": list(os.getloadavg()),
         "cpu_count": os.cpu_count(),
     }
+
+
+def bench_ppo_batched(task: str = "Walker-v0", bodies: int = 12, updates: int = 20, seed: int = 0, body=None,
+                      warmup_updates: int = 1, envs: int = 1, device: str = "cpu") -> dict:
+    """Body-steps/s of population-batched PPO (``control.batched``) including learning.
+
+    ``bodies`` copies of ``demo_body()`` (unless ``body`` is given) with seeds ``seed``,
+    ``seed + 1``, ...: the same per-instance simulation cost as ``bench_ppo``'s single body,
+    so the two rates compare per body-step. ``warmup_updates`` updates run first, untimed;
+    then ``updates`` updates are timed, without evaluation episodes. Where the time goes
+    (wall seconds): simulator (``BatchSimulator.step``), policy (the stacked numpy forward
+    pass and its weight copy), other (TaskBatch, normalisation, buffers, Python) and
+    learner (the batched PPO update).
+    """
+    import torch
+
+    from .control.batched import GroupTrainer
+    from .control.batched import nets as batched_nets
+    from .control.ppo import PPOSettings
+    from .demo import demo_body
+
+    if bodies < 1 or updates < 1 or warmup_updates < 0 or envs < 1:
+        raise ValueError("bodies, envs and updates must be >= 1, warmup_updates >= 0")
+    settings = PPOSettings(n_envs=envs)
+    body = demo_body() if body is None else body
+    tr = GroupTrainer(task, [body] * bodies, [seed + i for i in range(bodies)], settings, device=device)
+    for _ in range(warmup_updates):
+        tr.update()
+    sim, copy = _Timer(), _Timer()
+    simulator = tr.env.tb.sim
+    simulator.step = sim.wrap(simulator.step)
+    saved = batched_nets.StackedActorCritic.numpy_policy
+    batched_nets.StackedActorCritic.numpy_policy = copy.wrap(saved)
+    clock0 = dict(tr.clock)
+    try:
+        w0, c0 = time.perf_counter(), time.process_time()
+        for _ in range(updates):
+            tr.update()
+        wall, cpu = time.perf_counter() - w0, time.process_time() - c0
+    finally:
+        batched_nets.StackedActorCritic.numpy_policy = saved
+    d = {k: tr.clock[k] - clock0[k] for k in tr.clock}
+    steps = updates * bodies * envs * settings.n_steps
+    policy = d["policy"] + copy.s
+    split = {"simulator": sim.s, "policy": policy, "other": d["collect"] - sim.s - policy, "learner": d["learner"]}
+    return {
+        "task": task,
+        "path": "batched",
+        "bodies": bodies,
+        "envs": envs,
+        "updates": updates,
+        "env_steps": steps,  # body-steps: every body's env steps, summed
+        "env_steps_per_s": steps / wall,
+        "env_steps_per_cpu_s": steps / cpu,
+        "wall_s": wall,
+        "cpu_s": cpu,
+        "collect_s": d["collect"],
+        "split_s": split,
+        "split_ms_per_env_step": {k: 1e3 * v / steps for k, v in split.items()},
+        "learner_ms_per_update": 1e3 * d["learner"] / updates,
+        "device": str(tr.device),
+        "torch_threads": torch.get_num_threads(),
+        "loadavg": list(os.getloadavg()),
+        "cpu_count": os.cpu_count(),
+    }

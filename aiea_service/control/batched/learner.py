@@ -34,12 +34,14 @@ def minibatch_loss(net, mask, obs, actions, old_values, old_log_prob, advantages
 
     mean, values = net.forward(obs)
     log_std = net.log_std  # (G, 1, A)
-    std = torch.ones_like(mean) * log_std.exp()  # as DiagGaussianDistribution builds its Normal
-    var = std ** 2
-    log_scale = std.log()
-    terms = -((actions - mean) ** 2) / (2 * var) - log_scale - math.log(math.sqrt(2 * math.pi))
-    log_prob = (terms * mask).sum(dim=2)
-    entropy = ((0.5 + _HALF_LOG_2PI + log_scale) * mask).sum(dim=2)
+    # Diagonal-Gaussian log-density with per-body terms computed once per body: padded dims
+    # have action 0 and mean exactly 0 (zero head weights), so their z is 0 without a mask;
+    # the log-std terms of padded dims are masked out (of log-probability and entropy).
+    z = (actions - mean) * torch.exp(-log_std)
+    own_log_std = (log_std * mask).sum(dim=2)  # (G, 1)
+    n_own = mask.sum(dim=2)
+    log_prob = -0.5 * (z * z).sum(dim=2) - own_log_std - n_own * _HALF_LOG_2PI
+    entropy = own_log_std + n_own * (0.5 + _HALF_LOG_2PI)  # (G, 1): the same for every sample
     if advantages.shape[1] > 1:
         advantages = (advantages - advantages.mean(dim=1, keepdim=True)) / (advantages.std(dim=1, keepdim=True) + 1e-8)
     ratio = torch.exp(log_prob - old_log_prob)
@@ -51,7 +53,7 @@ def minibatch_loss(net, mask, obs, actions, old_values, old_log_prob, advantages
         vf = settings.clip_range_vf
         values_pred = old_values + torch.clamp(values - old_values, -vf, vf)
     value_loss = ((returns - values_pred) ** 2).mean(dim=1)
-    entropy_loss = -entropy.mean(dim=1)
+    entropy_loss = -entropy[:, 0]
     return policy_loss + settings.ent_coef * entropy_loss + settings.vf_coef * value_loss
 
 
@@ -84,7 +86,7 @@ def ppo_update(net, optimizer, mask, batch: dict, orders: list[np.ndarray], sett
             mb = {k: v[rows, idx] for k, v in batch.items()}
             loss = minibatch_loss(net, mask, mb["obs"], mb["actions"], mb["values"], mb["log_probs"],
                                   mb["advantages"], mb["returns"], settings)
-            optimizer.zero_grad(set_to_none=False)
+            optimizer.zero_grad()
             loss.sum().backward()
             clip_grad_norms(params, settings.max_grad_norm)
             optimizer.step()
