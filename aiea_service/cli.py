@@ -362,6 +362,8 @@ def _evaluator_flags(s) -> None:
 def _bench_ppo(args) -> int:
     if args.envs < 1 or args.updates < 1:
         raise CliError("--envs and --updates must be positive")
+    if args.bodies is not None:
+        return _bench_ppo_batched(args)
     from .bench import bench_ppo
 
     out = bench_ppo(args.task, envs=args.envs, updates=args.updates, fast=not args.stock, seed=args.seed)
@@ -374,6 +376,26 @@ def _bench_ppo(args) -> int:
               f"cpu {out['cpu_s']:.2f} s, load {out['loadavg'][0]:.2f})")
         print(f"  ms per env step: simulator {ms['simulator']:.3f}, policy {ms['policy']:.3f}, "
               f"other {ms['other']:.3f}, training {ms['training']:.3f} ({out['train_ms_per_update']:.1f} ms/update)")
+    return 0
+
+
+def _bench_ppo_batched(args) -> int:
+    if args.bodies < 1:
+        raise CliError("--bodies must be positive")
+    if args.stock:
+        raise CliError("--stock is SB3's single-body path; it does not combine with --bodies")
+    from .bench import bench_ppo_batched
+
+    out = bench_ppo_batched(args.task, bodies=args.bodies, updates=args.updates, seed=args.seed, envs=args.envs)
+    if args.json:
+        _print_json(out)
+    else:
+        ms = out["split_ms_per_env_step"]
+        print(f"{out['task']} PPO (batched), {out['bodies']} bodies x {out['envs']} env(s), {out['updates']} updates: "
+              f"{out['env_steps_per_s']:.0f} body-steps/s including learning (wall {out['wall_s']:.2f} s, "
+              f"cpu {out['cpu_s']:.2f} s, load {out['loadavg'][0]:.2f})")
+        print(f"  ms per body-step: simulator {ms['simulator']:.3f}, policy {ms['policy']:.3f}, "
+              f"other {ms['other']:.3f}, learner {ms['learner']:.3f} ({out['learner_ms_per_update']:.1f} ms/update)")
     return 0
 
 
@@ -468,6 +490,8 @@ def build_parser() -> argparse.ArgumentParser:
     s.add_argument("--envs", type=int, default=1, help="ppo: envs per training")
     s.add_argument("--updates", type=int, default=20, help="ppo: timed PPO updates (after one untimed)")
     s.add_argument("--stock", action="store_true", help="ppo: SB3's stock path (fast_collect and fused_adam off)")
+    s.add_argument("--bodies", type=int, default=None, help="ppo: train this many bodies together (batched PPO); "
+                   "env_steps_per_s is then body-steps/s")
     s.add_argument("--seed", type=int, default=0)
     s.add_argument("--threads", type=int, default=None)
     s.add_argument("--arch", default="cpu", choices=["cpu", "cuda", "auto"])
