@@ -56,3 +56,46 @@ def test_policy_zip_opens_in_sb3_and_reproduces_the_fitness(alone):
     model, stats = load_policy(alone.policy)
     ret, acts, _ = evaluate(model, "Walker-v0", TARGET, stats, SETTINGS.clip_obs, seed=7)
     assert ret == alone.fitness and np.array_equal(acts, alone.actions)
+
+
+def _learner_run(g: int, slot: int) -> list:
+    """Two batched updates of random data; body ``slot`` gets the target's data and weights."""
+    from aiea_service.control.batched.learner import make_optimizer, ppo_update
+    from aiea_service.control.batched.nets import GroupDims, StackedActorCritic
+
+    s = PPOSettings(n_steps=40, n_minibatches=4, n_epochs=2)  # minibatches of 10: no vector-width multiple
+    n, d, a = s.n_steps, 34, 7
+    dims = GroupDims((d,) * g, (a,) * g, 80, 32, s.hidden)
+    net = StackedActorCritic(dims)
+    gens = [np.random.default_rng(1000 + k) for k in range(g)]
+    gens[slot] = np.random.default_rng(1)
+    with torch.no_grad():
+        for p in net.parameters():
+            for k in range(g):
+                p[k] = torch.as_tensor(gens[k].normal(0, 0.1, size=p.shape[1:]).astype(np.float32))
+        for name in ("pi0", "vf0"):
+            net.w[name][:, d:] = 0
+        net.w["act"][:, :, a:] = 0
+        net.b["act"][:, :, a:] = 0
+        net.w["val"][:, :, 1:] = 0
+        net.b["val"][:, :, 1:] = 0
+    batch = {}
+    for key, shape in (("obs", (n, 80)), ("actions", (n, 32)), ("values", (n,)), ("log_probs", (n,)),
+                       ("advantages", (n,)), ("returns", (n,))):
+        arr = np.stack([gens[k].normal(size=shape).astype(np.float32) for k in range(g)])
+        if key in ("obs", "actions"):
+            arr[:, :, (d if key == "obs" else a):] = 0
+        batch[key] = torch.as_tensor(arr - (10 if key == "log_probs" else 0))
+    orders = [np.stack([gens[k].permutation(n) for k in range(g)]) for _ in range(s.n_epochs)]
+    opt = make_optimizer(net.parameters(), s)
+    for _ in range(2):
+        ppo_update(net, opt, torch.as_tensor(dims.action_mask()[:, None, :]), batch, orders, s)
+    return [p[slot].detach().clone() for p in net.parameters()]
+
+
+def test_learner_is_bit_identical_for_any_group_size_and_slot():
+    """Past a SIMD width too (34 bodies: per-body scalars then take the vector loops)."""
+    alone = _learner_run(1, 0)
+    for g, slot in ((34, 33), (5, 2)):
+        got = _learner_run(g, slot)
+        assert all(torch.equal(x, y) for x, y in zip(alone, got)), (g, slot)
