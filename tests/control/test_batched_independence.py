@@ -42,14 +42,29 @@ def alone():
     return train_bodies("Walker-v0", [TARGET], [7], SETTINGS)[0]
 
 
-def test_group_of_twelve_slot_and_companions_do_not_change_a_body(alone):
-    others = _bodies(22, 14)
-    group = train_bodies("Walker-v0", [TARGET] + others[:11], [7] + list(range(100, 111)), SETTINGS)
+OTHERS = _bodies(22, 14)
+
+
+@pytest.fixture(scope="module")
+def group():
+    return train_bodies("Walker-v0", [TARGET] + OTHERS[:11], [7] + list(range(100, 111)), SETTINGS)
+
+
+def test_group_of_twelve_slot_and_companions_do_not_change_a_body(alone, group):
+    others = OTHERS
     _same(alone, group[0])
     moved = train_bodies("Walker-v0", others[11:14] + [TARGET], [200, 201, 202, 7], SETTINGS)
     _same(alone, moved[3])
     # the companions trained too, each as its own body (different results from the target)
     assert len({r.fitness for r in group}) > 1
+
+
+def test_a_star_replays_to_the_fitness_in_a_batch(group):
+    """What `aiea verify` checks: all a* replayed open loop in one batch give the fitnesses."""
+    from aiea_service.tasks.rollout import rollout
+
+    res = rollout("Walker-v0", [TARGET] + OTHERS[:11], [r.actions.astype(np.float64) for r in group])
+    assert list(res.returns) == [r.fitness for r in group]
 
 
 def test_policy_zip_opens_in_sb3_and_reproduces_the_fitness(alone):
@@ -99,3 +114,29 @@ def test_learner_is_bit_identical_for_any_group_size_and_slot():
     for g, slot in ((34, 33), (5, 2)):
         got = _learner_run(g, slot)
         assert all(torch.equal(x, y) for x, y in zip(alone, got)), (g, slot)
+
+
+def test_sb3_predict_gives_the_learners_deterministic_actions():
+    """PPO.load on the stored zip; predict(deterministic=True) == the stacked network's mean."""
+    import io
+    import zipfile
+
+    from stable_baselines3 import PPO
+
+    from aiea_service.control.batched import GroupTrainer
+    from aiea_service.control.ppo import _policy_bytes
+
+    tr = GroupTrainer("Walker-v0", [OTHERS[0], TARGET], [3, 7], SETTINGS)
+    tr.update()
+    g, d, a = 1, tr.dims.obs_dims[1], tr.dims.n_actions[1]
+    tr.net.store_into(g, tr.models[g].policy)
+    blob = _policy_bytes(tr.models[g], tr.obs_stats(g), SETTINGS)
+    with zipfile.ZipFile(io.BytesIO(blob)) as z:
+        model = PPO.load(io.BytesIO(z.read("model.zip")), device="cpu")
+    obs = tr.buf.obs[:, g, 0, :d]  # normalised observations of the rollout
+    predicted, _ = model.predict(obs, deterministic=True)
+    with torch.no_grad():
+        mean, _ = tr.net.forward(torch.as_tensor(tr.buf.obs[:, :, 0]).transpose(0, 1).contiguous())
+    mine = np.clip(mean[g, :, :a].numpy(), -0.4, 0.6)
+    assert predicted.shape == (SETTINGS.n_steps, a)
+    assert np.allclose(predicted, mine, rtol=0, atol=1e-6)
