@@ -19,10 +19,8 @@ OTHER = np.array([[4, 3, 3, 1, 3], [3, 3, 0, 3, 4], [1, 0, 0, 0, 3], [3, 0, 0, 0
 SETTINGS = PPOSettings(n_steps=64, n_minibatches=4, n_epochs=2)
 
 
-@pytest.fixture(scope="module")
-def sb3_update():
-    """(initial policy, rollout buffer, updated policy) of one SB3 update, orders from seed 99."""
-    model, _ = build_model("Walker-v0", BODY, SETTINGS, seed=3)
+def _sb3_update(settings):
+    model, _ = build_model("Walker-v0", BODY, settings, seed=3)
     for group in model.policy.optimizer.param_groups:
         group["eps"] = 1e-5  # SB3 MlpPolicy's Adam eps (build_model's fused Adam currently drops it)
     seen = {}
@@ -35,8 +33,14 @@ def sb3_update():
         train()
 
     model.train = capture
-    model.learn(total_timesteps=SETTINGS.n_steps)
+    model.learn(total_timesteps=settings.n_steps * settings.n_envs)
     return seen["before"], seen["buffer"], model.policy
+
+
+@pytest.fixture(scope="module")
+def sb3_update():
+    """(initial policy, rollout buffer, updated policy) of one SB3 update, orders from seed 99."""
+    return _sb3_update(SETTINGS)
 
 
 def _batch(buf, dims, g):
@@ -76,9 +80,11 @@ def test_one_update_matches_sb3(sb3_update):
     assert moved > 1e-4  # the update really moved the weights
 
 
-def test_first_rollout_is_fastppos(sb3_update):
-    _, buf, _ = sb3_update
-    tr = GroupTrainer("Walker-v0", [OTHER, BODY], [5, 3], SETTINGS)
+@pytest.mark.parametrize("n_envs", [1, 2])
+def test_first_rollout_is_fastppos(sb3_update, n_envs):
+    settings = SETTINGS if n_envs == 1 else PPOSettings(n_steps=32, n_minibatches=4, n_epochs=1, n_envs=n_envs)
+    buf = sb3_update[1] if n_envs == 1 else _sb3_update(settings)[1]
+    tr = GroupTrainer("Walker-v0", [OTHER, BODY], [5, 3], settings)
     tr.update()
     g, d, a = 1, buf.observations.shape[-1], buf.actions.shape[-1]
     assert np.array_equal(tr.buf.obs[0, g, :, :d], buf.observations[0])  # the first (reset) observation
