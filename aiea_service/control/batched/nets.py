@@ -14,9 +14,10 @@ from dataclasses import dataclass
 
 import numpy as np
 
-# Per-body blocks are kept a multiple of this many float32 values: torch's elementwise CPU
-# kernels run a vector loop and a scalar tail, so an element's rounding may depend on where it
-# falls; with whole-vector blocks every element of every body takes the same path for any G.
+# Per-body weight blocks are kept a multiple of this many float32 values: torch's elementwise
+# CPU kernels run a vector loop and a scalar tail, so an element's rounding could depend on
+# where it falls; with whole-vector blocks every weight of every body (Adam, clipping) takes
+# the same path for any G. (tests/control/test_batched_independence.py checks the rest.)
 ALIGN = 32
 VALUE_PAD = ALIGN  # the value head's single output, padded to a whole block
 
