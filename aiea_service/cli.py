@@ -191,6 +191,8 @@ def _config_from_args(args):
                   max_evals=args.max_evals, ppo_updates=args.ppo_updates, ppo_envs=args.ppo_envs,
                   ppo_steps=args.ppo_steps, eval_every=args.eval_every, variant=args.variant, run_id=args.run_id,
                   audit=_int_list(args.audit))
+    if args.ppo_engine is not None:  # else RunConfig's default engine
+        fields["ppo_engine"] = args.ppo_engine
     try:
         return RunConfig(**fields)
     except ValidationError as exc:
@@ -228,8 +230,14 @@ def _evaluator(args):
     problem = archive_problem(args.archive)
     if problem:
         raise CliError(problem)
+    if args.ppo_group_size is not None and args.ppo_group_size < 1:
+        raise CliError("--ppo-group-size must be >= 1")
     if args.local:
-        return None
+        if args.ppo_group_size is None:
+            return None
+        from .evolution.evaluator import LocalEvaluator
+
+        return LocalEvaluator(group_size=args.ppo_group_size)
     if (args.ray_cpus is not None and args.ray_cpus < 1) or (args.pool_size is not None and args.pool_size < 1) \
             or args.ppo_cpus <= 0 or args.ppo_gpus < 0:
         raise CliError("--ray-cpus and --pool-size must be >= 1, --ppo-cpus > 0, --ppo-gpus >= 0")
@@ -238,7 +246,7 @@ def _evaluator(args):
     except ImportError as exc:
         raise CliError(f"the Ray evaluator needs ray[default] ({exc}); install it or pass --local") from None
     return RayEvaluator(num_cpus=args.ppo_cpus, num_gpus=args.ppo_gpus, pool_size=args.pool_size,
-                        local_cpus=args.ray_cpus)
+                        local_cpus=args.ray_cpus, group_size=args.ppo_group_size)
 
 
 def _close(evaluator) -> None:
@@ -354,6 +362,9 @@ def _run_flags(s) -> None:
     s.add_argument("--eval-every", type=int, default=50)
     s.add_argument("--variant", default="paper", help="paper | code (the authors' released code)")
     s.add_argument("--run-id", default=None)
+    s.add_argument("--ppo-engine", choices=["batched", "sb3"], default=None,
+                   help="PPO learner: batched (a generation's bodies trained together) or sb3 (one by one); "
+                        "default: RunConfig's (stored in the manifest; resume keeps the run's)")
     s.add_argument("--audit", default=None, help="e.g. 2,5: also train every candidate of these generations, "
                                                  "off budget, to measure the surrogate")
 
@@ -365,11 +376,16 @@ def _evaluator_flags(s) -> None:
     s.add_argument("--ppo-cpus", type=float, default=1, help="Ray CPUs per PPO training")
     s.add_argument("--ppo-gpus", type=float, default=0, help="Ray GPUs per PPO training")
     s.add_argument("--pool-size", type=int, default=None, help="simulator actors for surrogate rollouts")
+    s.add_argument("--ppo-group-size", type=int, default=None,
+                   help="bodies per PPO training group (one Ray task or one local batch); default: batched "
+                        "engine: a generation spread evenly over the PPO slots, sb3: 1")
 
 
 def _bench_ppo(args) -> int:
     if args.envs < 1 or args.updates < 1:
         raise CliError("--envs and --updates must be positive")
+    if args.bodies is not None:
+        return _bench_ppo_batched(args)
     from .bench import bench_ppo
 
     out = bench_ppo(args.task, envs=args.envs, updates=args.updates, fast=not args.stock, seed=args.seed)
@@ -382,6 +398,26 @@ def _bench_ppo(args) -> int:
               f"cpu {out['cpu_s']:.2f} s, load {out['loadavg'][0]:.2f})")
         print(f"  ms per env step: simulator {ms['simulator']:.3f}, policy {ms['policy']:.3f}, "
               f"other {ms['other']:.3f}, training {ms['training']:.3f} ({out['train_ms_per_update']:.1f} ms/update)")
+    return 0
+
+
+def _bench_ppo_batched(args) -> int:
+    if args.bodies < 1:
+        raise CliError("--bodies must be positive")
+    if args.stock:
+        raise CliError("--stock is SB3's single-body path; it does not combine with --bodies")
+    from .bench import bench_ppo_batched
+
+    out = bench_ppo_batched(args.task, bodies=args.bodies, updates=args.updates, seed=args.seed, envs=args.envs)
+    if args.json:
+        _print_json(out)
+    else:
+        ms = out["split_ms_per_env_step"]
+        print(f"{out['task']} PPO (batched), {out['bodies']} bodies x {out['envs']} env(s), {out['updates']} updates: "
+              f"{out['env_steps_per_s']:.0f} body-steps/s including learning (wall {out['wall_s']:.2f} s, "
+              f"cpu {out['cpu_s']:.2f} s, load {out['loadavg'][0]:.2f})")
+        print(f"  ms per body-step: simulator {ms['simulator']:.3f}, policy {ms['policy']:.3f}, "
+              f"other {ms['other']:.3f}, learner {ms['learner']:.3f} ({out['learner_ms_per_update']:.1f} ms/update)")
     return 0
 
 
@@ -476,6 +512,8 @@ def build_parser() -> argparse.ArgumentParser:
     s.add_argument("--envs", type=int, default=1, help="ppo: envs per training")
     s.add_argument("--updates", type=int, default=20, help="ppo: timed PPO updates (after one untimed)")
     s.add_argument("--stock", action="store_true", help="ppo: SB3's stock path (fast_collect and fused_adam off)")
+    s.add_argument("--bodies", type=int, default=None, help="ppo: train this many bodies together (batched PPO); "
+                   "env_steps_per_s is then body-steps/s")
     s.add_argument("--seed", type=int, default=0)
     s.add_argument("--threads", type=int, default=None)
     s.add_argument("--arch", default="cpu", choices=["cpu", "cuda", "auto"])
