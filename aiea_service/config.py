@@ -8,9 +8,25 @@ from __future__ import annotations
 
 from typing import Literal
 
-from pydantic import BaseModel, ConfigDict, Field, field_validator, model_validator
+from pydantic import BaseModel, ConfigDict, Field, ValidationInfo, field_validator, model_validator
 
 ALGORITHMS = ("aiea", "aiea-noe", "aieac", "ga", "gac", "bo", "rfea")
+RESERVED_RUN_IDS = ("reports",)  # folders of the archive root that are not runs
+
+# Upper bounds of one run, in one place (CLI flags, REST bodies and study specs all build a RunConfig).
+# The paper's largest settings: population 20, budgets of 100-200 trainings, PPO updates = episode
+# length (at most 1000 steps); each bound leaves a wide margin above them while keeping one request
+# from asking for days of CPU or more memory than a worker has. Checked before pydantic's own `le`
+# (which the OpenAPI schema shows) so the 422 says why.
+LIMITS: dict[str, tuple[int, str]] = {
+    "seed": (2**32 - 1, "seeds are unsigned 32-bit (numpy's SeedSequence range)"),
+    "pop_size": (1000, "50x the paper's population of 20"),
+    "max_evals": (100_000, "500x the paper's largest budget of 200 trainings"),
+    "ppo_updates": (100_000, "100x the longest episode (1000 steps), the paper's largest setting"),
+    "ppo_steps": (8192, "64x EvoGym's 128 steps per update; one update's rollout buffer stays under ~1 GiB"),
+    "eval_every": (100_000, "at most ppo_updates' own bound"),
+}
+AUDIT_MAX = 1000  # audited generations (each trains a whole population off budget)
 
 
 class RunConfig(BaseModel):
@@ -20,16 +36,35 @@ class RunConfig(BaseModel):
 
     task: str = Field(description="EvoGym task id, e.g. Walker-v0")
     algorithm: Literal["aiea", "aiea-noe", "aieac", "ga", "gac", "bo", "rfea"] = "aiea"
-    seed: int = Field(0, ge=0, description="run seed; every evaluation derives its own")
-    pop_size: int = Field(20, ge=2, le=1000)
-    max_evals: int | None = Field(None, ge=1, description="budget of real (PPO) evaluations; default by difficulty")
-    ppo_updates: int | None = Field(None, ge=1, description="PPO updates per training; default = episode length")
+    seed: int = Field(0, ge=0, le=LIMITS["seed"][0], description="run seed; every evaluation derives its own")
+    pop_size: int = Field(20, ge=2, le=LIMITS["pop_size"][0])
+    max_evals: int | None = Field(None, ge=1, le=LIMITS["max_evals"][0],
+                                  description="budget of real (PPO) evaluations; default by difficulty")
+    ppo_updates: int | None = Field(None, ge=1, le=LIMITS["ppo_updates"][0],
+                                    description="PPO updates per training; default = episode length")
     ppo_envs: int = Field(1, ge=1, le=64, description="parallel copies of the body per training")
-    ppo_steps: int = Field(128, ge=2, description="steps per env per PPO update")
-    eval_every: int = Field(50, ge=1, description="PPO updates between deterministic evaluation episodes")
+    ppo_steps: int = Field(128, ge=2, le=LIMITS["ppo_steps"][0], description="steps per env per PPO update")
+    eval_every: int = Field(50, ge=1, le=LIMITS["eval_every"][0],
+                            description="PPO updates between deterministic evaluation episodes")
     variant: Literal["paper", "code"] = Field("paper", description="paper, or the authors' released code")
-    audit: tuple[int, ...] = Field((), description="generations whose every candidate is also trained, off budget")
+    audit: tuple[int, ...] = Field((), max_length=AUDIT_MAX,
+                                   description="generations whose every candidate is also trained, off budget")
     run_id: str | None = None
+
+    @field_validator(*LIMITS, mode="before")
+    @classmethod
+    def _within_limits(cls, v, info: ValidationInfo):
+        limit, why = LIMITS[info.field_name]
+        if isinstance(v, int | float) and not isinstance(v, bool) and v > limit:
+            raise ValueError(f"{info.field_name} is at most {limit} ({why})")
+        return v
+
+    @field_validator("run_id")
+    @classmethod
+    def _not_reserved(cls, v: str | None) -> str | None:
+        if v is not None and v.lower() in RESERVED_RUN_IDS:
+            raise ValueError(f"run id {v!r} is reserved (the archive's {v.lower()}/ folder)")
+        return v
 
     @field_validator("task")
     @classmethod
@@ -45,8 +80,9 @@ class RunConfig(BaseModel):
     @field_validator("audit")
     @classmethod
     def _audit_generations(cls, v: tuple[int, ...]) -> tuple[int, ...]:
-        if any(g < 1 for g in v):
-            raise ValueError("audit generations start at 1 (generation 0 is the random initial population)")
+        if any(g < 1 or g > LIMITS["max_evals"][0] for g in v):
+            raise ValueError("audit generations start at 1 (generation 0 is the random initial population) "
+                             f"and are at most {LIMITS['max_evals'][0]}")
         return tuple(sorted(set(v)))
 
     @model_validator(mode="after")

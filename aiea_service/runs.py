@@ -121,10 +121,15 @@ def new_run_id(config: RunConfig) -> str:
            f"{secrets.token_hex(2)}"
 
 
-def create_run(config: RunConfig, root: str | Path | None = None) -> RunWriter:
-    """A new run folder (status ``pending``) whose lease the caller now holds; drive it with :func:`drive_run`."""
+def create_run(config: RunConfig, root: str | Path | None = None, heartbeat_thread: bool = True) -> RunWriter:
+    """A new run folder (status ``pending``) whose lease the caller now holds; drive it with :func:`drive_run`.
+
+    ``heartbeat_thread=False``: the caller renews the lease (a queue of waiting runs renews all its
+    leases from one thread).
+    """
     run_id = config.run_id or new_run_id(config)
-    return RunWriter.create(run_id, config.model_dump(), root=root, seeds={"run": config.seed})
+    return RunWriter.create(run_id, config.model_dump(), root=root, seeds={"run": config.seed},
+                            heartbeat_thread=heartbeat_thread)
 
 
 def start_run(config: RunConfig, root: str | Path | None = None, evaluator=None, on_progress=None,

@@ -29,6 +29,7 @@ import os
 from dataclasses import dataclass
 
 LOCAL = "local"
+LOOPBACK = "127.0.0.1"
 JOB_ENV = "RAY_JOB_CONFIG_JSON_ENV_VAR"  # set by Ray's job supervisor for a job's entrypoint process
 
 
@@ -97,7 +98,9 @@ def connect(num_cpus: int | None = None, num_gpus: int | None = None, headroom: 
         cpus = int(num_cpus) if num_cpus else (os.cpu_count() or 1)
         for attempt in (1, 2):  # a busy machine can miss Ray's node start-up deadline: try once more
             try:
+                # _node_ip_address: the private instance's GCS, raylet and agents listen on loopback only
                 ray.init(address=LOCAL, num_cpus=cpus + max(0, int(headroom)), num_gpus=num_gpus,
+                         _node_ip_address=LOOPBACK,
                          include_dashboard=bool(include_dashboard), logging_level=logging.WARNING,
                          log_to_driver=bool(log_to_driver), configure_logging=True)
                 break

@@ -6,7 +6,10 @@ Used by the coordinator (``aiea serve``: every run launched over REST) and by ``
 pool, so ten concurrent runs do not start ten pools.
 
 - :meth:`launch` creates the run folder (status ``pending``, lease held) before it returns, so
-  the run is listed at once; the run starts when one of ``max_concurrent`` slots is free.
+  the run is listed at once; the run starts when one of ``max_concurrent`` slots is free. At
+  most ``max_pending`` runs wait (:class:`TooManyRunsError` beyond: the coordinator's 429), and a
+  waiting run has no thread of its own: one keeper thread renews the leases of all waiting runs,
+  and a run's thread (and its lease's heartbeat thread) starts when it gets its slot.
 - :meth:`resume` takes over a run whose writer is gone (stale lease) and drives it to its end.
 - :meth:`cancel` sets the run's cancel event: in-flight trainings are cancelled, what is stored
   stands, the status becomes ``cancelled`` (a later resume redoes the interrupted generation).
@@ -19,6 +22,13 @@ pool, so ten concurrent runs do not start ten pools.
 Build it in a thread that lives as long as the runs (the main thread): it starts a private local
 Ray there (see ``__init__``).
 
+**Losing Ray** (the default manager, :mod:`workers.ray_keeper`): a keeper thread watches the
+cluster. When it is gone the runs being driven are stopped as *interrupted* (nothing recorded:
+they stay ``running`` on disk, resumable, never ``failed``), Ray is restarted (private instance)
+or rejoined (``RAY_ADDRESS``, retried until it answers; never replaced by a private instance),
+and the interrupted runs are resumed. Each step is logged. Launches meanwhile get
+:class:`RayUnavailableError` (the coordinator's 503); reads never need Ray.
+
 Listeners (:meth:`subscribe`) get ``(run_id, event)`` for every progress event, from the run's
 thread; they must be quick (the coordinator only wakes its event streams).
 """
@@ -27,6 +37,7 @@ from __future__ import annotations
 
 import logging
 import threading
+from collections import deque
 from collections.abc import Callable
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -38,6 +49,15 @@ from aiea_service.runs import create_run, drive_run
 logger = logging.getLogger(__name__)
 
 Listener = Callable[[str, dict], None]
+MAX_PENDING = 32  # runs waiting for a slot; each holds a folder and a lease
+
+
+class TooManyRunsError(RuntimeError):
+    """``max_pending`` runs are already waiting for a slot."""
+
+
+class RayUnavailableError(RuntimeError):
+    """The Ray cluster is not reachable (yet, or any more); the keeper is retrying."""
 
 
 @dataclass
@@ -47,6 +67,8 @@ class RunHandle:
     cancel: threading.Event = field(default_factory=threading.Event)
     thread: threading.Thread | None = None
     state: str = "queued"  # queued | running | done
+    writer: object = None  # the run's RunWriter while queued
+    interrupted: bool = False  # stopped because Ray was lost: resumed once it is back
     summary: object = None  # RunSummary when done
     error: str | None = None
     evaluator: object = None
@@ -60,15 +82,20 @@ class RunManager:
         :class:`RayEvaluator` sharing this manager's connection and simulator pool).
     :param max_concurrent: runs driven at once (the rest wait, ``pending``).
     :param ray_options: RayEvaluator keyword arguments (num_cpus, num_gpus, pool_size, local_cpus, ...).
+    :param max_pending: runs that may wait for a slot (more: :class:`TooManyRunsError`).
     """
 
     def __init__(self, root: str | Path, *, evaluator_factory: Callable | None = None, max_concurrent: int = 4,
-                 ray_options: dict | None = None):
+                 ray_options: dict | None = None, max_pending: int = MAX_PENDING):
         self.root = Path(root)
         self.ray_options = dict(ray_options or {})
         self.evaluator_factory = evaluator_factory or _ray_evaluator
         self.max_concurrent = max(1, int(max_concurrent))
-        self._slots = threading.Semaphore(self.max_concurrent)
+        self.max_pending = max(0, int(max_pending))
+        self._queue: deque[RunHandle] = deque()
+        self._running = 0
+        self._queue_keeper: threading.Thread | None = None
+        self._queue_wake = threading.Event()
         self._lock = threading.RLock()
         self._handles: dict[str, RunHandle] = {}
         self._listeners: list[Listener] = []
@@ -76,21 +103,36 @@ class RunManager:
         self._pool = None
         self._closed = False
         self._detaching = threading.Event()
+        self._keeper = None
         if evaluator_factory is None:
+            from .ray_keeper import RayKeeper
+
             # Connect now, from the constructing (long-lived) thread: a private local Ray's node
             # processes get PR_SET_PDEATHSIG, so they die with the *thread* that started them;
-            # started from a run's thread, the cluster would vanish when that run ends.
-            self.connection()
+            # started from a run's thread, the cluster would vanish when that run ends. A cluster
+            # named by RAY_ADDRESS that does not answer yet is retried by the keeper's thread.
+            self._keeper = RayKeeper(self)
+            self._keeper.start()
 
     # -- shared Ray resources (used by the default evaluator factory) ---------------------------
     def connection(self):
+        """The Ray connection (RayUnavailableError while the keeper has none)."""
         with self._lock:
             if self._connection is None:
+                if self._keeper is not None:
+                    raise RayUnavailableError(self._keeper.unavailable_reason())
                 from . import cluster
 
                 opts = self.ray_options
                 self._connection = cluster.connect(num_cpus=opts.get("local_cpus"), headroom=1)
             return self._connection
+
+    def ray_ready(self) -> bool:
+        """Whether runs can start now (always, without a Ray keeper)."""
+        return self._keeper is None or self._keeper.ready()
+
+    def ray_status(self) -> str:
+        return "n/a" if self._keeper is None else self._keeper.status
 
     def shared_pool(self):
         with self._lock:
@@ -121,23 +163,47 @@ class RunManager:
 
     # -- runs ----------------------------------------------------------------------------------
     def launch(self, config: RunConfig) -> str:
-        """Create the run (``pending``) and queue it; returns its id."""
-        writer = create_run(config, self.root)
+        """Create the run (``pending``) and queue it; returns its id (TooManyRunsError when the queue is full)."""
+        self._check_room()
+        writer = create_run(config, self.root, heartbeat_thread=False)
         self._start(writer, config)
         return writer.run_id
 
-    def resume(self, run_id: str) -> str:
-        """Take over ``run_id`` (LeaseHeldError while another writer is live) and queue it."""
+    def resume(self, run_id: str, *, beyond_cap: bool = False) -> str:
+        """Take over ``run_id`` (LeaseHeldError while another writer is live) and queue it.
+
+        ``beyond_cap``: queue it even past ``max_pending`` (orphans at start, runs interrupted by a Ray loss:
+        this manager's own work, not a client's request).
+        """
         with self._lock:
             h = self._handles.get(run_id)
             if h is not None and h.state != "done":
                 return run_id
-        writer = RunWriter.open(run_id, root=self.root)
+        if not beyond_cap:
+            self._check_room()
+        writer = RunWriter.open(run_id, root=self.root, heartbeat_thread=False)
         if writer.manifest.status == "completed":
             writer.close()
             return run_id
-        self._start(writer, RunConfig(**writer.manifest.config))
+        try:
+            config = RunConfig(**writer.manifest.config)
+        except BaseException:
+            writer.close()
+            raise
+        self._start(writer, config)
         return run_id
+
+    def pending(self) -> int:
+        with self._lock:
+            return len(self._queue)
+
+    def _check_room(self) -> None:
+        with self._lock:
+            if self._closed:
+                raise RuntimeError("the run manager is shut down")
+            if len(self._queue) >= self.max_pending and self._running >= self.max_concurrent:
+                raise TooManyRunsError(f"{len(self._queue)} runs are already waiting for a slot "
+                                       f"({self._running} running); try again when one has started")
 
     def resume_orphans(self) -> list[str]:
         """Resume every unfinished run of the archive whose writer is gone; returns their ids."""
@@ -145,7 +211,7 @@ class RunManager:
         for info in list_runs(self.root):
             if info.status in ("pending", "running") and not info.writer_live:
                 try:
-                    out.append(self.resume(info.run_id))
+                    out.append(self.resume(info.run_id, beyond_cap=True))
                 except LeaseHeldError:
                     continue  # someone else took it over just now
                 except Exception as exc:  # one broken run must not stop the others
@@ -153,53 +219,110 @@ class RunManager:
         return out
 
     def _start(self, writer: RunWriter, config: RunConfig) -> None:
-        h = RunHandle(writer.run_id, config)
+        h = RunHandle(writer.run_id, config, writer=writer)
         with self._lock:
             if self._closed:
                 writer.close()
                 raise RuntimeError("the run manager is shut down")
             self._handles[h.run_id] = h
-        h.thread = threading.Thread(target=self._drive, args=(h, writer), name=f"run-{h.run_id}", daemon=True)
-        h.thread.start()
+            self._queue.append(h)
+            if self._queue_keeper is None:
+                self._queue_keeper = threading.Thread(target=self._keep_queue, name="run-queue-leases", daemon=True)
+                self._queue_keeper.start()
+        self.dispatch()
+
+    def dispatch(self) -> None:
+        """Start queued runs while slots are free (and Ray is there)."""
+        with self._lock:
+            while self._queue and self._running < self.max_concurrent and not self._closed and self.ray_ready():
+                h = self._queue.popleft()
+                self._running += 1
+                h.state = "running"
+                writer, h.writer = h.writer, None
+                writer.lease._start_thread()  # its own heartbeat from now on (a training can outlast a lease)
+                h.thread = threading.Thread(target=self._drive, args=(h, writer), name=f"run-{h.run_id}",
+                                            daemon=True)
+                h.thread.start()
+
+    def _keep_queue(self) -> None:
+        """One thread renews the leases of every queued run (they have no threads of their own)."""
+        from aiea_service.archive.lease import DEFAULT_DURATION_S
+
+        while not self._closed:
+            self._queue_wake.wait(DEFAULT_DURATION_S / 4)
+            self._queue_wake.clear()
+            with self._lock:
+                queued = [(h, h.writer) for h in self._queue if h.writer is not None]
+            for h, writer in queued:
+                try:
+                    writer.heartbeat()
+                except Exception as exc:  # lost to another writer: that one drives it now
+                    logger.warning("queued run %s lost its lease: %s", h.run_id, exc)
+                    self._drop_queued(h, record=None)
+
+    def _drop_queued(self, h: RunHandle, record: str | None) -> bool:
+        """Take a queued run off the queue; ``record``: the status to write (None: leave it as it is)."""
+        with self._lock:
+            if h not in self._queue:
+                return False
+            self._queue.remove(h)
+            writer, h.writer = h.writer, None
+            h.state = "done"
+        try:
+            if record == "cancelled":
+                writer.set_status("cancelled", summary={"reason": "cancelled before it started"})
+        except Exception as exc:
+            logger.warning("cannot record the cancellation of %s: %s", h.run_id, exc)
+        finally:
+            writer.close()
+        if record is not None:
+            self._emit(h.run_id, {"event": "status", "status": record})
+        return True
 
     def _drive(self, h: RunHandle, writer: RunWriter) -> None:
-        with self._slots:
-            if h.cancel.is_set():  # cancelled (or the manager detached) while queued
+        try:
+            self._drive_slot(h, writer)
+        finally:
+            with self._lock:
+                self._running -= 1
+            if h.interrupted and self._keeper is not None:
+                self._keeper.interrupted(h.run_id)
+            self.dispatch()
+
+    def _stopping(self, h: RunHandle) -> bool:
+        """True when the run stops because its driver goes away (shutdown, or Ray lost), not a cancel."""
+        return self._detaching.is_set() or h.interrupted
+
+    def _drive_slot(self, h: RunHandle, writer: RunWriter) -> None:
+        self._emit(h.run_id, {"event": "status", "status": "running"})
+        try:
+            try:
+                h.evaluator = self.evaluator_factory(self)
+                h.evaluator.cancel = h.cancel
+            except RayUnavailableError:  # Ray went away just now: interrupted, resumed when it is back
+                h.interrupted = True
+                writer.close()
+                raise
+            except BaseException as exc:  # no evaluator: the run fails (resumable), its lease is released
                 try:
-                    if not self._detaching.is_set():
-                        writer.set_status("cancelled", summary={"reason": "cancelled before it started"})
+                    writer.set_status("failed", error=f"no evaluator: {type(exc).__name__}: {exc}")
                 finally:
                     writer.close()
-                h.state = "done"
-                if not self._detaching.is_set():
-                    self._emit(h.run_id, {"event": "status", "status": "cancelled"})
-                return
-            h.state = "running"
-            self._emit(h.run_id, {"event": "status", "status": "running"})
-            try:
-                try:
-                    h.evaluator = self.evaluator_factory(self)
-                    h.evaluator.cancel = h.cancel
-                except BaseException as exc:  # no evaluator: the run fails (resumable), its lease is released
-                    try:
-                        writer.set_status("failed", error=f"no evaluator: {type(exc).__name__}: {exc}")
-                    finally:
-                        writer.close()
-                    raise
-                h.summary = drive_run(writer, h.evaluator, lambda e: self._emit(h.run_id, e),
-                                      should_stop=h.cancel.is_set, detached=self._detaching.is_set)
-                status = h.summary.status
-            except BaseException as exc:  # drive_run already marked the run failed in its manifest
-                h.error, status = f"{type(exc).__name__}: {exc}", "failed"
-                if self._detaching.is_set():
-                    status = "running"  # stopped by the detach itself: nothing was recorded
-                else:
-                    logger.error("run %s failed: %s", h.run_id, h.error)
-            finally:
-                if h.evaluator is not None and hasattr(h.evaluator, "close"):
-                    h.evaluator.close()
-                h.state = "done"
-            self._emit(h.run_id, {"event": "status", "status": status})
+                raise
+            h.summary = drive_run(writer, h.evaluator, lambda e: self._emit(h.run_id, e),
+                                  should_stop=h.cancel.is_set, detached=lambda: self._stopping(h))
+            status = h.summary.status
+        except BaseException as exc:  # drive_run already marked the run failed in its manifest
+            h.error, status = f"{type(exc).__name__}: {exc}", "failed"
+            if self._stopping(h):
+                status = "running"  # stopped by the detach itself: nothing was recorded
+            else:
+                logger.error("run %s failed: %s", h.run_id, h.error)
+        finally:
+            if h.evaluator is not None and hasattr(h.evaluator, "close"):
+                h.evaluator.close()
+            h.state = "done"
+        self._emit(h.run_id, {"event": "status", "status": status})
 
     def cancel(self, run_id: str) -> bool:
         """Ask a run of this manager to stop; False if this manager is not driving it."""
@@ -208,7 +331,17 @@ class RunManager:
         if h is None or h.state == "done":
             return False
         h.cancel.set()
+        self._drop_queued(h, record="cancelled")  # a queued run is cancelled here and now
         return True
+
+    def interrupt_all(self) -> list[str]:
+        """Stop every run being driven without recording anything (Ray was lost); returns their ids."""
+        with self._lock:
+            hs = [h for h in self._handles.values() if h.state == "running"]
+        for h in hs:
+            h.interrupted = True
+            h.cancel.set()
+        return [h.run_id for h in hs]
 
     def handle(self, run_id: str) -> RunHandle | None:
         with self._lock:
@@ -242,8 +375,14 @@ class RunManager:
         with self._lock:
             self._closed = True
             handles = list(self._handles.values())
+            queued = list(self._queue)
+        self._queue_wake.set()
         if detach:
             self._detaching.set()
+        for h in queued:  # no thread to stop: leave it pending on disk (detach) or record the cancel
+            self._drop_queued(h, record=None if detach or not cancel else "cancelled")
+        if self._keeper is not None:
+            self._keeper.stop()
         if cancel or detach:
             for h in handles:
                 h.cancel.set()
@@ -255,7 +394,9 @@ class RunManager:
             except Exception:
                 pass
             self._pool = None
-        if self._connection is not None:
+        if self._keeper is not None:
+            self._keeper.close_connection()
+        elif self._connection is not None:
             self._connection.close()
             self._connection = None
 

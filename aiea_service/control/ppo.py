@@ -153,7 +153,8 @@ def train_body(task: str, body: np.ndarray, settings: PPOSettings = PPOSettings(
     timings = {"train_wall_s": 0.0, "train_cpu_s": 0.0, "eval_wall_s": 0.0, "eval_cpu_s": 0.0}
     eval_steps, done_updates = 0, 0
     per_update = settings.n_envs * settings.n_steps
-    checkpoints = sorted(set(list(range(settings.eval_every, updates + 1, settings.eval_every)) + [updates]))
+    # lazily: every eval_every-th update and the last one (a list of 10^7 targets alone is ~800 MB)
+    checkpoints = (min(t, updates) for t in range(settings.eval_every, updates + settings.eval_every, settings.eval_every))
     for target in checkpoints:
         t0, c1 = time.perf_counter(), time.process_time()
         model.learn(total_timesteps=(target - done_updates) * per_update, reset_num_timesteps=False)

@@ -1,0 +1,199 @@
+"""The coordinator's Ray connection, kept alive: join (or start), watch, and rejoin (or restart) after a loss.
+
+One :class:`RayKeeper` per default :class:`workers.manager.RunManager`, with one thread of its own:
+
+- **Start.** A private local Ray (no ``RAY_ADDRESS``) is started at once on the constructing thread
+  (its node processes die with the thread that started them, so that must be a long-lived one). A
+  cluster named by ``RAY_ADDRESS`` is joined from the keeper's thread; while it does not answer the
+  keeper says so in the log (and in ``/api/health``'s ``ray``), the coordinator serves reads, launches
+  get 503, and joining is retried with backoff. It never starts a private instance instead.
+- **Watch.** Every :data:`CHECK_S` the keeper opens a TCP connection to the cluster's GCS; after
+  :data:`LOST_AFTER` failures in a row Ray is lost.
+- **Loss.** The runs being driven are interrupted (stopped without recording anything: they stay
+  ``running`` on disk, resumable, never ``failed``), Ray is shut down in this process and restarted
+  (private) or rejoined (``RAY_ADDRESS``), then the interrupted runs are resumed. Each step is logged.
+
+Ray's core worker exits the whole process when its GCS has been unreachable for
+``gcs_rpc_server_reconnect_timeout_s`` (60 s by default); the keeper raises that for this process (the
+environment variable must be set before ``ray.init``) so that it, not Ray, decides what happens.
+"""
+
+from __future__ import annotations
+
+import logging
+import os
+import socket
+import threading
+import time
+
+logger = logging.getLogger(__name__)
+
+CHECK_S = 2.0
+LOST_AFTER = 3
+RETRY_S = (1.0, 2.0, 5.0, 10.0, 30.0)  # backoff between attempts to (re)connect
+RECONNECT_ENV = "RAY_gcs_rpc_server_reconnect_timeout_s"
+
+
+def gcs_reachable(address: str, timeout: float = 1.0) -> bool:
+    """Whether something accepts TCP connections at ``host:port`` (cheap: no Ray call, never blocks long)."""
+    host, _, port = address.rpartition(":")
+    try:
+        with socket.create_connection((host.strip("[]") or "127.0.0.1", int(port)), timeout=timeout):
+            return True
+    except (OSError, ValueError):
+        return False
+
+
+class RayKeeper:
+    def __init__(self, manager, check_s: float = CHECK_S, lost_after: int = LOST_AFTER):
+        self.manager = manager
+        self.check_s = check_s
+        self.lost_after = lost_after
+        self.status = "connecting"  # connecting | connected | unreachable | lost | closed
+        self.reason = ""
+        self.gcs_address: str | None = None
+        self._stop = threading.Event()
+        self._thread: threading.Thread | None = None
+        self._interrupted: set[str] = set()
+        self._lock = threading.Lock()
+
+    # -- state seen by the manager and the API -------------------------------------------------
+    def ready(self) -> bool:
+        return self.status == "connected"
+
+    def unavailable_reason(self) -> str:
+        return f"Ray is not available ({self.status}{': ' + self.reason if self.reason else ''}); retrying"
+
+    def interrupted(self, run_id: str) -> None:
+        """A run thread stopped because Ray was lost: resume it once Ray is back."""
+        with self._lock:
+            self._interrupted.add(run_id)
+
+    # -- life cycle ----------------------------------------------------------------------------
+    def start(self) -> None:
+        from .cluster import LOCAL, resolve_address
+
+        os.environ.setdefault(RECONNECT_ENV, str(7 * 24 * 3600))
+        address = resolve_address()
+        if address == LOCAL:
+            self._connect()  # on this (long-lived, constructing) thread; raises if Ray cannot start at all
+        else:
+            self.reason = f"joining the Ray cluster at RAY_ADDRESS={address}"
+        self._thread = threading.Thread(target=self._run, name="ray-keeper", daemon=True)
+        self._thread.start()
+
+    def stop(self) -> None:
+        self._stop.set()
+        self.status = "closed"
+
+    def close_connection(self) -> None:
+        self.stop()
+        if self._thread is not None and self._thread is not threading.current_thread():
+            self._thread.join(timeout=10)
+        m = self.manager
+        with m._lock:
+            conn, m._connection = m._connection, None
+        if conn is not None:
+            conn.close()
+
+    # -- the keeper's thread ---------------------------------------------------------------------
+    def _connect(self) -> None:
+        """Connect by the cluster policy and publish the connection to the manager."""
+        import ray
+
+        from . import cluster
+
+        address = cluster.resolve_address()
+        if address not in (cluster.LOCAL, "auto") and not gcs_reachable(address):
+            raise ConnectionError(f"the Ray cluster at RAY_ADDRESS={address} does not answer")
+        conn = cluster.connect(num_cpus=self.manager.ray_options.get("local_cpus"), headroom=1)
+        try:
+            self.gcs_address = ray.get_runtime_context().gcs_address
+        except Exception:  # noqa: BLE001 - without it the keeper cannot watch, but runs still work
+            self.gcs_address = None
+        with self.manager._lock:
+            self.manager._connection = conn
+        self.status, self.reason = "connected", ""
+        logger.info("Ray: connected (%s, GCS %s)", "private local instance" if conn.private else conn.address,
+                    self.gcs_address)
+
+    def _connect_until_done(self) -> bool:
+        attempt = 0
+        while not self._stop.is_set():
+            try:
+                self._connect()
+                return True
+            except Exception as exc:  # noqa: BLE001 - any failure to start or join is retried
+                wait = RETRY_S[min(attempt, len(RETRY_S) - 1)]
+                self.status, self.reason = "unreachable", f"{type(exc).__name__}: {exc}"
+                logger.warning("Ray: cannot connect (%s); serving reads, retrying in %.0f s", self.reason, wait)
+                self._shutdown_quietly()
+                attempt += 1
+                self._stop.wait(wait)
+        return False
+
+    def _run(self) -> None:
+        if not self.ready() and not self._connect_until_done():
+            return
+        self._after_connect()
+        failures = 0
+        while not self._stop.wait(self.check_s):
+            if self.gcs_address is None or gcs_reachable(self.gcs_address):
+                failures = 0
+                continue
+            failures += 1
+            if failures < self.lost_after:
+                continue
+            failures = 0
+            self._recover()
+
+    def _recover(self) -> None:
+        m = self.manager
+        self.status, self.reason = "lost", f"GCS {self.gcs_address} unreachable"
+        ids = m.interrupt_all()
+        logger.warning("Ray: lost (%s); interrupting %d run(s) (they stay resumable): %s", self.reason, len(ids),
+                       ", ".join(ids) or "none")
+        m.wait(ids, timeout=60)
+        with m._lock:
+            m._pool = None  # its actors died with the cluster
+            conn, m._connection = m._connection, None
+        logger.warning("Ray: shutting down this process's connection")
+        self._shutdown_quietly(conn)
+        logger.warning("Ray: reconnecting")
+        if self._connect_until_done():
+            self._after_connect()
+
+    def _after_connect(self) -> None:
+        """Resume what Ray's absence held up: interrupted runs, then the queue (and orphans, at first start)."""
+        m = self.manager
+        with self._lock:
+            ids, self._interrupted = sorted(self._interrupted), set()
+        for run_id in ids:
+            try:
+                m.resume(run_id, beyond_cap=True)
+                logger.info("Ray: resumed interrupted run %s", run_id)
+            except Exception as exc:  # noqa: BLE001 - one run must not stop the others
+                logger.warning("Ray: cannot resume interrupted run %s: %s", run_id, exc)
+        m.dispatch()
+
+    @staticmethod
+    def _shutdown_quietly(conn=None) -> None:
+        try:
+            import ray
+
+            if conn is not None:
+                conn.close()
+            elif ray.is_initialized():
+                ray.shutdown()
+        except Exception as exc:  # noqa: BLE001
+            logger.warning("Ray: shutdown after the loss failed: %s", exc)
+
+
+def wait_ready(keeper: RayKeeper, timeout: float) -> bool:
+    """Block until the keeper is connected (tests, scripts)."""
+    end = time.monotonic() + timeout
+    while time.monotonic() < end:
+        if keeper.ready():
+            return True
+        time.sleep(0.05)
+    return keeper.ready()
