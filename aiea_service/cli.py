@@ -336,16 +336,18 @@ def cmd_runs(args) -> int:
 
 
 def _run_flags(s) -> None:
-    s.add_argument("--algorithm", default="aiea", help="aiea | aiea-noe | aieac | ga | gac | bo | rfea")
-    s.add_argument("--seed", type=int, default=0)
-    s.add_argument("--pop-size", type=int, default=20)
+    # Upper bounds live in RunConfig (aiea_service.config.LIMITS): a flag past one gets its reason.
+    s.add_argument("--algorithm", default="aiea", help="aiea | aiea-noe | aieac | ga | gac | bo | rfea (default aiea)")
+    s.add_argument("--seed", type=int, default=0, help="run seed; every evaluation derives its own (default 0)")
+    s.add_argument("--pop-size", type=int, default=20, help="population per generation (default 20, the paper's)")
     s.add_argument("--max-evals", type=int, default=None, help="real evaluations (default: the task's paper budget)")
     s.add_argument("--ppo-updates", type=int, default=None, help="PPO updates per training (default: episode length)")
-    s.add_argument("--ppo-envs", type=int, default=1)
-    s.add_argument("--ppo-steps", type=int, default=128)
-    s.add_argument("--eval-every", type=int, default=50)
-    s.add_argument("--variant", default="paper", help="paper | code (the authors' released code)")
-    s.add_argument("--run-id", default=None)
+    s.add_argument("--ppo-envs", type=int, default=1, help="parallel copies of the body per training (default 1)")
+    s.add_argument("--ppo-steps", type=int, default=128, help="steps per env per PPO update (default 128, EvoGym's)")
+    s.add_argument("--eval-every", type=int, default=50,
+                   help="PPO updates between deterministic evaluation episodes (default 50)")
+    s.add_argument("--variant", default="paper", help="paper | code (the authors' released code; default paper)")
+    s.add_argument("--run-id", default=None, help="the run's folder name (default: task-algorithm-seed-time-random)")
     s.add_argument("--audit", default=None, help="e.g. 2,5: also train every candidate of these generations, "
                                                  "off budget, to measure the surrogate")
 
@@ -354,9 +356,10 @@ def _evaluator_flags(s) -> None:
     s.add_argument("--local", action="store_true", help="train and simulate in this process (no Ray)")
     s.add_argument("--ray-cpus", type=int, default=None, help="CPUs of the private local Ray instance "
                    "(default: all cores; ignored with RAY_ADDRESS or under a Ray job)")
-    s.add_argument("--ppo-cpus", type=float, default=1, help="Ray CPUs per PPO training")
-    s.add_argument("--ppo-gpus", type=float, default=0, help="Ray GPUs per PPO training")
-    s.add_argument("--pool-size", type=int, default=None, help="simulator actors for surrogate rollouts")
+    s.add_argument("--ppo-cpus", type=float, default=1, help="Ray CPUs per PPO training (default 1)")
+    s.add_argument("--ppo-gpus", type=float, default=0, help="Ray GPUs per PPO training (default 0)")
+    s.add_argument("--pool-size", type=int, default=None,
+                   help="simulator actors for surrogate rollouts (default: min(8, CPUs - 1))")
 
 
 def _bench_ppo(args) -> int:
@@ -413,12 +416,12 @@ def build_parser() -> argparse.ArgumentParser:
     s.set_defaults(fn=cmd_render)
 
     s = sub.add_parser("run", help="one evolutionary run into the archive (progress on stderr)")
-    s.add_argument("--task", required=True)
+    s.add_argument("--task", required=True, help="EvoGym task id, e.g. Walker-v0 (`aiea tasks` lists them)")
     _run_flags(s)
     _evaluator_flags(s)
-    s.add_argument("--archive", default="aiea-runs")
-    s.add_argument("--quiet", action="store_true")
-    s.add_argument("--json", action="store_true")
+    s.add_argument("--archive", default="aiea-runs", help="run archive folder (default ./aiea-runs)")
+    s.add_argument("--quiet", action="store_true", help="no progress lines on stderr")
+    s.add_argument("--json", action="store_true", help="print the final summary as JSON")
     s.set_defaults(fn=cmd_run)
 
     s = sub.add_parser("resume", help="resume an interrupted run from its archive folder")
@@ -480,11 +483,18 @@ def build_parser() -> argparse.ArgumentParser:
 
     s = sub.add_parser("serve", help="the coordinator: REST API, live event streams and the dashboard")
     s.add_argument("--host", default="127.0.0.1", help="bind address (default loopback only)")
-    s.add_argument("--port", type=int, default=8000)
-    s.add_argument("--archive", default="aiea-runs")
-    s.add_argument("--max-concurrent", type=int, default=2, help="runs driven at once (the rest wait, pending)")
+    s.add_argument("--port", type=int, default=8000, help="TCP port (default 8000; 0: any free one)")
+    s.add_argument("--archive", default="aiea-runs", help="run archive folder (default ./aiea-runs)")
+    s.add_argument("--max-concurrent", type=int, default=2, help="runs driven at once (default 2; the rest wait, "
+                                                                  "pending)")
     s.add_argument("--ray-cpus", type=int, default=None, help="CPUs of the private local Ray instance")
     s.add_argument("--demo", action="store_true", help="launch a short demo run to watch at start")
+    try:
+        from api.serve import add_safety_arguments
+    except ImportError:  # the coordinator's extras are missing: cmd_serve says so
+        pass
+    else:
+        add_safety_arguments(s)
     s.set_defaults(fn=cmd_serve)
     return p
 
@@ -493,11 +503,17 @@ def cmd_serve(args) -> int:
     if not (0 <= args.port <= 65535) or args.max_concurrent < 1:
         raise CliError("--port must be 0-65535 and --max-concurrent >= 1")
     try:
-        from api.serve import serve
+        from api.serve import ServeError, serve
     except ImportError as exc:
         raise CliError(f"the coordinator needs fastapi and uvicorn ({exc})") from None
-    serve(args.host, args.port, args.archive, max_concurrent=args.max_concurrent, ray_cpus=args.ray_cpus,
-          demo=args.demo)
+    if args.max_pending is not None and args.max_pending < 0:
+        raise CliError("--max-pending must be >= 0")
+    try:
+        serve(args.host, args.port, args.archive, max_concurrent=args.max_concurrent, ray_cpus=args.ray_cpus,
+              demo=args.demo, allowed_host=args.allowed_host, access_log=args.access_log,
+              max_pending=args.max_pending)
+    except ServeError as exc:
+        raise CliError(str(exc)) from None
     return 0
 
 

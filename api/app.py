@@ -13,6 +13,7 @@
 
 import asyncio
 import logging
+import math
 import threading
 from collections import OrderedDict
 from collections.abc import Callable
@@ -26,6 +27,7 @@ from fastapi import Path as PathParam
 from fastapi.exceptions import RequestValidationError
 from fastapi.responses import FileResponse, JSONResponse, StreamingResponse
 from fastapi.staticfiles import StaticFiles
+from starlette.background import BackgroundTask
 
 from aiea_service.archive import (
     ArchiveError,
@@ -58,13 +60,18 @@ from .models import (
     RunSummary,
     TaskInfo,
 )
-from .security import BodyLimit, require_token, resolve_token
+from .security import BodyLimit, HostCheck, SecurityHeaders, allowed_hosts, require_token, resolve_token
 
 logger = logging.getLogger(__name__)
 
 STATIC = Path(__file__).parent / "static"
 MAX_BODY_BYTES = 64 * 1024  # a RunConfig or a body is well under 1 KiB
-FRAME_CACHE_SIZE = 32
+FRAME_CACHE_SIZE = 64  # responses
+FRAME_CACHE_BYTES = 64 * 1024 * 1024  # and bytes (a 1000-step design at every=1 is a few MB)
+FRAME_JOBS = 4  # frame computations in flight on Ray; more distinct requests get 429 + Retry-After
+FRAME_RETRY_S = 2
+FRAME_TIMEOUT_S = 300.0
+PENDING_RETRY_S = 30
 RUN_ID_PATTERN = r"^[A-Za-z0-9][A-Za-z0-9._-]{0,127}$"  # archive.names.check_name (which also refuses "..")
 REPORT_SUFFIXES = {".md": "text/markdown; charset=utf-8", ".html": "text/html; charset=utf-8", ".png": "image/png",
                    ".json": "application/json", ".svg": "image/svg+xml", ".csv": "text/csv; charset=utf-8",
@@ -89,21 +96,28 @@ def _errors(*codes: int) -> dict[int | str, dict[str, Any]]:
 
 # --------------------------------------------------------------------------- coordinator-owned run manager
 
-def _own_manager(root: Path, max_concurrent: int, ray_options: dict | None):
-    from workers.manager import RunManager
+def _own_manager(root: Path, max_concurrent: int, ray_options: dict | None, max_pending: int | None):
+    from workers.manager import MAX_PENDING, RunManager
 
     # The default (Ray) manager connects in its constructor, i.e. from this long-lived startup
     # thread: a private local Ray's processes die with the thread that started them.
-    return RunManager(root, max_concurrent=max_concurrent, ray_options=ray_options)
+    return RunManager(root, max_concurrent=max_concurrent, ray_options=ray_options,
+                      max_pending=MAX_PENDING if max_pending is None else max_pending)
 
 
 class _FrameCache:
-    """Least-recently-used cache of serialised frame responses (frames of a stored design never change)."""
+    """Least-recently-used cache of serialised frame responses, bounded in entries and bytes; keyed by
+    the design (run, its creation time, eval id) and ``every`` (frames of a stored design never change)."""
 
-    def __init__(self, size: int = FRAME_CACHE_SIZE):
+    def __init__(self, size: int = FRAME_CACHE_SIZE, max_bytes: int = FRAME_CACHE_BYTES):
         self.size = size
+        self.max_bytes = max_bytes
+        self.bytes = 0
         self._items: OrderedDict[tuple, bytes] = OrderedDict()
         self._lock = threading.Lock()
+
+    def __len__(self) -> int:
+        return len(self._items)
 
     def get(self, key: tuple) -> bytes | None:
         with self._lock:
@@ -113,19 +127,36 @@ class _FrameCache:
         return None
 
     def put(self, key: tuple, value: bytes) -> None:
+        if len(value) > self.max_bytes:
+            return
         with self._lock:
+            old = self._items.pop(key, None)
+            self.bytes += len(value) - (len(old) if old is not None else 0)
             self._items[key] = value
-            self._items.move_to_end(key)
-            while len(self._items) > self.size:
-                self._items.popitem(last=False)
+            while len(self._items) > self.size or self.bytes > self.max_bytes:
+                _, dropped = self._items.popitem(last=False)
+                self.bytes -= len(dropped)
 
 
-def _ray_frames(manager, task: str, body: list, actions: list, every: int) -> dict:
-    """``{"world": [...], "frames": [...]}`` of :func:`workers.frames.rollout_frames`."""
-    manager.connection()  # the manager's Ray connection (already open for the coordinator's own manager)
-    from workers.frames import compute_frames
+async def _ray_frames(manager, task: str, body: list, actions: list, every: int) -> dict:
+    """``{"world": [...], "frames": [...]}`` of :func:`workers.frames.rollout_frames`, awaited on the event
+    loop (no worker thread is held while Ray computes)."""
+    await anyio.to_thread.run_sync(manager.connection)  # open already for the coordinator's own manager
+    from workers.frames import submit_frames
 
-    return compute_frames(task, body, actions, every)
+    ref = submit_frames(task, body, actions, every)
+    return await asyncio.wait_for(asyncio.wrap_future(ref.future()), FRAME_TIMEOUT_S)
+
+
+def _finite_json(value: Any) -> Any:
+    """``value`` with non-finite floats as strings (a 422 echoes the input, and JSON has no NaN)."""
+    if isinstance(value, float) and not math.isfinite(value):
+        return str(value)
+    if isinstance(value, dict):
+        return {k: _finite_json(v) for k, v in value.items()}
+    if isinstance(value, list | tuple):
+        return [_finite_json(v) for v in value]
+    return value
 
 
 # --------------------------------------------------------------------------- the app
@@ -133,7 +164,9 @@ def _ray_frames(manager, task: str, body: list, actions: list, every: int) -> di
 def create_app(archive_root: str | Path, manager=None, token: str | None = None, *, max_concurrent: int = 2,
                ray_options: dict | None = None, on_startup: Callable[[FastAPI], None] | None = None,
                max_body_size: int = MAX_BODY_BYTES, poll_s: float = events.POLL_S,
-               keepalive_s: float = events.KEEPALIVE_S) -> FastAPI:
+               keepalive_s: float = events.KEEPALIVE_S, max_pending: int | None = None,
+               allowed_host: list[str] | tuple[str, ...] = (), max_streams: int = events.MAX_STREAMS,
+               max_streams_per_client: int = events.MAX_STREAMS_PER_CLIENT, frame_jobs: int = FRAME_JOBS) -> FastAPI:
     """The coordinator app.
 
     :param archive_root: the run archive (``aiea run --archive``'s folder).
@@ -141,6 +174,7 @@ def create_app(archive_root: str | Path, manager=None, token: str | None = None,
         evaluator, ``max_concurrent`` runs at once, ``ray_options``) and lets it go on shutdown.
     :param token: the bearer token of POSTs (default ``$AIEA_API_TOKEN``, else generated: ``app.state.token``).
     :param on_startup: called with the app once the manager is up and orphans are resumed (``serve(demo=True)``).
+    :param allowed_host: Host names accepted besides loopback and IP literals (plus ``$AIEA_ALLOWED_HOSTS``).
     """
     root = Path(archive_root)
 
@@ -150,7 +184,7 @@ def create_app(archive_root: str | Path, manager=None, token: str | None = None,
         state.notifier.bind(asyncio.get_running_loop())
         owned = state.manager is None
         if owned:
-            state.manager = _own_manager(root, max_concurrent, ray_options)
+            state.manager = _own_manager(root, max_concurrent, ray_options, max_pending)
         state.manager.subscribe(state.notifier.listener)
         resumed = await anyio.to_thread.run_sync(state.manager.resume_orphans)
         if resumed:
@@ -165,19 +199,60 @@ def create_app(archive_root: str | Path, manager=None, token: str | None = None,
                 state.manager.close(detach=True, timeout=SHUTDOWN_GRACE_S)  # on the thread that connected Ray
                 state.manager = None
 
+    # /docs and /redoc of FastAPI load Swagger UI / ReDoc from a CDN: the page at /docs is our own
+    # (api/static/docs.html, no third-party script on the origin that holds the token).
     app = FastAPI(title="aiea-service coordinator", version=code_version(), lifespan=lifespan,
+                  docs_url=None, redoc_url=None,
                   description="Evolve voxel soft robots with AIEA: launch runs, follow them live, read the archive.")
     app.add_middleware(BodyLimit, max_bytes=max_body_size)
+    app.add_middleware(SecurityHeaders)
+    app.add_middleware(HostCheck, allowed=allowed_hosts(allowed_host))  # outermost: before anything else runs
     app.state.root = root
     app.state.token = resolve_token(token)
     app.state.manager = manager
     app.state.notifier = events.Notifier()
+    app.state.feeds = events.FeedHub(app.state.notifier, poll_s)
+    app.state.streams = events.StreamLimits(max_streams, max_streams_per_client)
     app.state.frames = _FrameCache()
+    app.state.frame_jobs = {}  # key -> asyncio.Task computing it (one job per design and every)
+    frame_limit = max(1, int(frame_jobs))
+
+    def damaged(request: Request, exc: BaseException) -> JSONResponse:
+        """A run's folder could not be read: JSON 500 naming the bad file (no machine path); the server
+        log has the full error. Other runs are not affected."""
+        run_id = request.path_params.get("run_id")
+        logger.error("damaged data on %s: %s", request.url.path, exc)
+        where = None
+        if run_id is not None:
+            try:
+                where = queries.damage_of(RunReader(run_id, root), exc)
+            except ArchiveError:
+                pass
+        detail = (f"run {run_id!r} is damaged: {where}" if where else
+                  f"the archive could not be read: {queries.scrub(str(exc), root)}")
+        return JSONResponse({"detail": detail}, status_code=500)
 
     @app.exception_handler(ArchiveError)
     async def _archive_error(request: Request, exc: ArchiveError) -> JSONResponse:
-        logger.error("archive error on %s: %s", request.url.path, exc)
-        return JSONResponse({"detail": f"the archive could not be read: {exc}"}, status_code=500)
+        return await anyio.to_thread.run_sync(damaged, request, exc)
+
+    import pyarrow as pa
+
+    @app.exception_handler(pa.ArrowException)
+    async def _arrow_error(request: Request, exc: pa.ArrowException) -> JSONResponse:
+        return await anyio.to_thread.run_sync(damaged, request, exc)
+
+    @app.exception_handler(RequestValidationError)
+    async def _invalid(request: Request, exc: RequestValidationError) -> JSONResponse:
+        """FastAPI's 422 with every value JSON can encode (a body may hold NaN or Infinity, which the
+        error's ``input`` echoes)."""
+        from fastapi.encoders import jsonable_encoder
+
+        errors = _finite_json(jsonable_encoder(exc.errors(), custom_encoder={float: lambda x: x}))
+        for e in errors:  # a ValueError's context object is not JSON: keep its message only
+            if isinstance(e.get("ctx"), dict):
+                e["ctx"] = {k: str(v) for k, v in e["ctx"].items()}
+        return JSONResponse({"detail": errors}, status_code=422)
 
     def the_manager(request: Request):
         m = request.app.state.manager
@@ -205,7 +280,7 @@ def create_app(archive_root: str | Path, manager=None, token: str | None = None,
     def health(request: Request) -> dict:
         m = request.app.state.manager
         return {"status": "ok", "version": code_version(), "active_runs": len(m.active()) if m else 0,
-                "archive": str(root)}
+                "archive": root.name, "ray": m.ray_status() if m is not None and hasattr(m, "ray_status") else "n/a"}
 
     @api.get("/tasks", operation_id="list_tasks", tags=["meta"], response_model=list[TaskInfo])
     def list_tasks() -> list[dict]:
@@ -238,7 +313,7 @@ def create_app(archive_root: str | Path, manager=None, token: str | None = None,
 
     # -- runs --------------------------------------------------------------------------------
     @api.post("/runs", operation_id="create_run", tags=["runs"], status_code=201, response_model=RunSummary,
-              dependencies=write, responses=_errors(400, 401, 409, 413, 503))
+              dependencies=write, responses=_errors(400, 401, 409, 413, 429, 503))
     def create_run(request: Request, config: Annotated[RunConfig, Body(examples=[RUN_EXAMPLE])],
                    response: Response) -> dict:
         """Launch a run (status ``pending`` until one of the coordinator's run slots is free)."""
@@ -249,10 +324,14 @@ def create_app(archive_root: str | Path, manager=None, token: str | None = None,
             except InvalidNameError as exc:
                 raise RequestValidationError([{"type": "value_error", "loc": ("body", "run_id"), "msg": str(exc),
                                                "input": config.run_id}]) from None
+        from workers.manager import TooManyRunsError
+
         try:
             run_id = manager.launch(config)
         except (RunExistsError, LeaseHeldError):
             raise HTTPException(409, f"run id {config.run_id!r} is taken; pick another or leave run_id out") from None
+        except TooManyRunsError as exc:
+            raise HTTPException(429, str(exc), headers={"Retry-After": str(PENDING_RETRY_S)}) from None
         except RuntimeError as exc:  # the manager is shut down
             raise HTTPException(503, str(exc)) from None
         response.headers["Location"] = f"/api/runs/{run_id}"
@@ -260,7 +339,8 @@ def create_app(archive_root: str | Path, manager=None, token: str | None = None,
 
     @api.get("/runs", operation_id="list_runs", tags=["runs"], response_model=RunList)
     def list_runs(request: Request, task: str | None = Query(None, max_length=200),
-                  algorithm: Literal[ALGORITHMS] | None = None, status: Literal[RUN_STATUSES] | None = None,
+                  algorithm: Literal[ALGORITHMS] | None = None,
+                  status: Literal[(*RUN_STATUSES, queries.DAMAGED)] | None = None,
                   limit: int = Query(100, ge=1, le=1000), offset: int = Query(0, ge=0)) -> dict:
         """Runs of the archive, however they were launched, newest first."""
         return queries.list_summaries(root, managed(request), task=task, algorithm=algorithm, status=status,
@@ -269,7 +349,8 @@ def create_app(archive_root: str | Path, manager=None, token: str | None = None,
     @api.get("/runs/{run_id}", operation_id="get_run", tags=["runs"], response_model=RunDetail,
              responses=_errors(404))
     def get_run(request: Request, reader: Reader) -> dict:
-        return queries.summarise(reader, managed(request), detail=True)
+        """The run; a run whose folder cannot be read is ``damaged`` with the reason in ``error``."""
+        return queries.summarise_or_damaged(reader, managed(request), detail=True)
 
     @api.post("/runs/{run_id}/cancel", operation_id="cancel_run", tags=["runs"], status_code=202,
               response_model=RunAction, dependencies=write, responses=_errors(401, 404, 409))
@@ -289,9 +370,11 @@ def create_app(archive_root: str | Path, manager=None, token: str | None = None,
                                  "resume it first")
 
     @api.post("/runs/{run_id}/resume", operation_id="resume_run", tags=["runs"], status_code=202,
-              response_model=RunAction, dependencies=write, responses=_errors(401, 404, 409, 503))
+              response_model=RunAction, dependencies=write, responses=_errors(401, 404, 409, 429, 503))
     def resume_run(request: Request, reader: Reader) -> dict:
         """Continue a cancelled, failed or orphaned run from its folder (``resuming``); a no-op if already driven."""
+        from workers.manager import TooManyRunsError
+
         manager = the_manager(request)
         run_id = reader.run_id
         m = reader.manifest()
@@ -306,6 +389,8 @@ def create_app(archive_root: str | Path, manager=None, token: str | None = None,
             manager.resume(run_id)
         except LeaseHeldError:
             raise HTTPException(409, f"run {run_id!r} was just taken over by another writer") from None
+        except TooManyRunsError as exc:
+            raise HTTPException(429, str(exc), headers={"Retry-After": str(PENDING_RETRY_S)}) from None
         except RuntimeError as exc:
             raise HTTPException(503, str(exc)) from None
         return {"run_id": run_id, "status": "resuming"}
@@ -335,32 +420,48 @@ def create_app(archive_root: str | Path, manager=None, token: str | None = None,
         return queries.generation_stats(reader)
 
     @api.get("/runs/{run_id}/designs/{eval_id}/frames", operation_id="get_frames", tags=["runs"],
-             response_model=Frames, responses=_errors(404, 503))
+             response_model=Frames, responses=_errors(404, 429, 503))
     async def get_frames(request: Request, reader: Reader, eval_id: int = PathParam(ge=0, le=2**62),
                          every: int = Query(4, ge=1, le=50)) -> Response:
-        """The stored design replaying its a* (simulated by a Ray task, cached)."""
+        """The stored design replaying its a* (simulated by a Ray task, cached).
+
+        At most a few distinct designs are computed at once (429 with ``Retry-After`` beyond); requests
+        for a design already being computed wait for that one job; no worker thread is held meanwhile.
+        """
         manager = the_manager(request)
         manifest = await anyio.to_thread.run_sync(reader.manifest)
         key = (reader.run_id, manifest.created_at, eval_id, every)
         cache: _FrameCache = request.app.state.frames
         if (hit := cache.get(key)) is not None:
             return Response(hit, media_type="application/json")
-        row = await anyio.to_thread.run_sync(queries.design, reader, eval_id)
-        if row is None:
-            raise HTTPException(404, f"run {reader.run_id!r} has no real evaluation {eval_id}")
-        if row["status"] != "ok" or row["actions"] is None:
-            raise HTTPException(404, f"evaluation {eval_id} of run {reader.run_id!r} failed: it has no a* to replay")
-        task = manifest.config["task"]
+        jobs: dict[tuple, asyncio.Future] = request.app.state.frame_jobs
+        job = jobs.get(key)
+        if job is None:
+            if len(jobs) >= frame_limit:
+                raise HTTPException(429, f"{len(jobs)} animations are being computed; try again in a moment",
+                                    headers={"Retry-After": str(FRAME_RETRY_S)})
+            row = await anyio.to_thread.run_sync(queries.design, reader, eval_id)
+            if row is None:
+                raise HTTPException(404, f"run {reader.run_id!r} has no real evaluation {eval_id}")
+            if row["status"] != "ok" or row["actions"] is None:
+                raise HTTPException(404, f"evaluation {eval_id} of run {reader.run_id!r} failed: "
+                                         "it has no a* to replay")
+            job = jobs.get(key)  # another request may have started it meanwhile
+            if job is None:
+                if len(jobs) >= frame_limit:
+                    raise HTTPException(429, f"{len(jobs)} animations are being computed; try again in a moment",
+                                        headers={"Retry-After": str(FRAME_RETRY_S)})
+                job = asyncio.ensure_future(_frame_job(manager, reader.run_id, eval_id, manifest.config["task"],
+                                                       row, every, key, cache))
+                jobs[key] = job
+                job.add_done_callback(lambda _: jobs.pop(key, None))
         try:
-            geometry = await anyio.to_thread.run_sync(_ray_frames, manager, task, row["body"], row["actions"], every)
+            body = await asyncio.shield(job)  # a client that goes away does not cancel the shared job
+        except HTTPException:
+            raise
         except Exception as exc:
-            logger.exception("frames of %s/%s", reader.run_id, eval_id)
-            raise HTTPException(503, f"the frames could not be computed on Ray: {type(exc).__name__}: {exc}") from None
-        frames = geometry["frames"]
-        body = queries.dumps({"run_id": reader.run_id, "eval_id": eval_id, "task": task, "every": every,
-                              "steps": frames[-1]["step"] if frames else 0, "world": geometry["world"],
-                              "frames": frames}).encode()
-        cache.put(key, body)
+            raise HTTPException(503, f"the frames could not be computed on Ray: {type(exc).__name__}",
+                                headers={"Retry-After": str(FRAME_RETRY_S)}) from None
         return Response(body, media_type="application/json")
 
     @api.get("/runs/{run_id}/archive.parquet", operation_id="download_archive", tags=["runs"],
@@ -379,31 +480,50 @@ def create_app(archive_root: str | Path, manager=None, token: str | None = None,
         "type": "string"}}}}}
 
     @api.get("/runs/{run_id}/events", operation_id="run_events", tags=["events"], response_class=StreamingResponse,
-             responses={**sse_doc, **_errors(404)})
+             responses={**sse_doc, **_errors(404, 429)})
     async def run_events(request: Request, run_id: RunId,
-                         last_event_id: int | None = Query(None, ge=0, le=2**62,
-                                                           description="resume after this event id"),
-                         last_event_id_header: int | None = Header(None, alias="Last-Event-ID", ge=0, le=2**62),
+                         last_event_id: str | None = Query(None, max_length=64, description="resume after this "
+                                                           "event id (a bad one: from the start)"),
+                         last_event_id_header: str | None = Header(None, alias="Last-Event-ID", max_length=64),
                          token: str | None = Query(None, description="accepted (EventSource cannot send headers), "
                                                                      "not required: streams are reads")) -> Response:
         """The run's ``evaluation`` and ``generation`` events (integer ids, resumable) and ``status`` changes.
 
         The ``Last-Event-ID`` header (what a browser sends when it reconnects by itself) wins over
-        ``?last_event_id=`` (the URL it first opened).
+        ``?last_event_id=`` (the URL it first opened). A damaged run gets one ``error`` event.
         """
         reader = await anyio.to_thread.run_sync(run_reader, run_id)
-        after = last_event_id_header if last_event_id_header is not None else (last_event_id or 0)
-        stream = events.run_stream(reader, after, request.app.state.notifier, poll=poll_s, keepalive=keepalive_s)
-        return StreamingResponse(stream, media_type="text/event-stream", headers=SSE_HEADERS)
+        raw = last_event_id_header if last_event_id_header is not None else last_event_id
+        stream = events.run_stream(reader, events.event_id(raw), request.app.state.notifier, poll=poll_s,
+                                   keepalive=keepalive_s, hub=request.app.state.feeds)
+        return _limited_stream(request, stream)
+
+    def _limited_stream(request: Request, stream) -> Response:
+        release = request.app.state.streams.acquire(request.client.host if request.client else "?")
+        if isinstance(release, str):
+            raise HTTPException(429, f"too many event streams: {release}; close some, or poll",
+                                headers={"Retry-After": "10"})
+
+        async def guarded():
+            try:
+                async for chunk in stream:
+                    yield chunk
+            finally:
+                release()
+                await stream.aclose()
+
+        return StreamingResponse(guarded(), media_type="text/event-stream", headers=SSE_HEADERS,
+                                 background=BackgroundTask(release))
 
     @api.get("/events", operation_id="all_events", tags=["events"], response_class=StreamingResponse,
-             responses=sse_doc)
+             responses={**sse_doc, **_errors(429)})
     async def all_events(request: Request, token: str | None = Query(None, description="accepted, not required")
                          ) -> Response:
         """``run`` events (a RunSummary) whenever a run changes; on connect, every unfinished run."""
-        stream = events.runs_stream(root, lambda: managed(request), request.app.state.notifier, poll=poll_s,
-                                    keepalive=keepalive_s)
-        return StreamingResponse(stream, media_type="text/event-stream", headers=SSE_HEADERS)
+        app_ = request.app
+        stream = events.runs_stream(root, lambda: set(app_.state.manager.active()) if app_.state.manager else set(),
+                                    app_.state.notifier, poll=poll_s, keepalive=keepalive_s, hub=app_.state.feeds)
+        return _limited_stream(request, stream)
 
     # -- reports -------------------------------------------------------------------------------
     @api.get("/reports", operation_id="list_reports", tags=["meta"], response_model=list[Report])
@@ -420,9 +540,9 @@ def create_app(archive_root: str | Path, manager=None, token: str | None = None,
             check_name(file, "file name")
         except InvalidNameError:
             raise HTTPException(404, "no such report file") from None
-        path = root / "reports" / name / file
-        media = REPORT_SUFFIXES.get(path.suffix.lower())
-        if media is None or not path.is_file():
+        media = REPORT_SUFFIXES.get(Path(file).suffix.lower())
+        path = queries.report_path(root, name, file)  # regular files inside reports/ only: no symlinks
+        if media is None or path is None:
             raise HTTPException(404, "no such report file")
         return FileResponse(path, media_type=media, headers=REPORT_HEADERS)
 
@@ -434,5 +554,30 @@ def create_app(archive_root: str | Path, manager=None, token: str | None = None,
             raise HTTPException(404, "the dashboard is not installed (api/static/index.html is missing)")
         return FileResponse(page, media_type="text/html; charset=utf-8")
 
+    @app.get("/docs", include_in_schema=False)
+    def api_docs() -> FileResponse:
+        """The API reference, rendered from /openapi.json by our own script (no CDN)."""
+        return FileResponse(STATIC / "docs.html", media_type="text/html; charset=utf-8")
+
     app.mount("/static", StaticFiles(directory=STATIC, check_dir=False), name="static")
     return app
+
+
+async def _frame_job(manager, run_id: str, eval_id: int, task: str, row: dict, every: int, key: tuple,
+                     cache: _FrameCache) -> bytes:
+    """Compute one design's frames on Ray and cache the serialised response."""
+    from workers.manager import RayUnavailableError
+
+    try:
+        geometry = await _ray_frames(manager, task, row["body"], row["actions"], every)
+    except RayUnavailableError as exc:
+        raise HTTPException(503, str(exc), headers={"Retry-After": str(FRAME_RETRY_S * 5)}) from None
+    except Exception:
+        logger.exception("frames of %s/%s", run_id, eval_id)
+        raise
+    frames = geometry["frames"]
+    body = queries.dumps({"run_id": run_id, "eval_id": eval_id, "task": task, "every": every,
+                          "steps": frames[-1]["step"] if frames else 0, "world": geometry["world"],
+                          "frames": frames}).encode()
+    cache.put(key, body)
+    return body

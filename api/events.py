@@ -16,6 +16,15 @@ by all the generation entries that belong before it, and the next poll only ever
 **No worker threads held.** Streams are async generators: each poll does its short blocking read in
 a worker thread (``anyio.to_thread``) and then sleeps on the event loop. The run manager's listener
 (called from run threads) wakes the streams of a run early through ``loop.call_soon_threadsafe``.
+
+**One scan, however many streams** (:class:`FeedHub`). All streams of one run share one poller
+(:class:`Feed`) that reads the run's folder once per poll; all runs-list streams share one
+poller that scans the archive once per poll. A poller runs while it has streams and stops
+with the last one, so 100 open streams cost what one does.
+
+**Bounded.** :class:`StreamLimits` caps open streams overall and per client address (429 with
+``Retry-After`` beyond). A damaged run's stream sends one ``error`` event (``{"detail": ...}``
+naming the bad file) and ends, with a long ``retry:`` so a browser does not reconnect in a loop.
 """
 
 from __future__ import annotations
@@ -42,6 +51,10 @@ from .models import RunSummary
 POLL_S = 0.5
 KEEPALIVE_S = 15.0
 KEEPALIVE = ": keep-alive\n\n"
+MAX_STREAMS = 256
+MAX_STREAMS_PER_CLIENT = 32
+ERROR_RETRY_MS = 3_600_000  # after an `error` event: a browser waits an hour before it reconnects
+MAX_EVENT_ID = 2**62
 
 
 @dataclass(frozen=True)
@@ -55,6 +68,141 @@ def sse(event: str, data: Any, id: int | None = None) -> str:
     """One event in the text/event-stream wire format."""
     head = f"id: {id}\nevent: {event}\n" if id is not None else f"event: {event}\n"
     return f"{head}data: {queries.dumps(data)}\n\n"
+
+
+def event_id(value: str | None) -> int:
+    """A ``Last-Event-ID`` as sent: a bad one (negative, not an integer, huge) means "from the start"."""
+    v = (value or "").strip()
+    if not v.isdigit() or len(v) > 19:
+        return 0
+    n = int(v)
+    return n if n <= MAX_EVENT_ID else 0
+
+
+def error_event(detail: str) -> str:
+    return f"retry: {ERROR_RETRY_MS}\nevent: error\ndata: {queries.dumps({'detail': detail})}\n\n"
+
+
+class StreamLimits:
+    """Open event streams, overall and per client address."""
+
+    def __init__(self, total: int = MAX_STREAMS, per_client: int = MAX_STREAMS_PER_CLIENT):
+        self.total, self.per_client = total, per_client
+        self.open: dict[str, int] = {}
+
+    def count(self) -> int:
+        return sum(self.open.values())
+
+    def acquire(self, client: str) -> Callable[[], None] | str:
+        """A release function, or why the stream is refused."""
+        if self.count() >= self.total:
+            return f"{self.total} event streams are open (the server's limit)"
+        if self.open.get(client, 0) >= self.per_client:
+            return f"{self.per_client} event streams are open from {client} (the per-client limit)"
+        self.open[client] = self.open.get(client, 0) + 1
+        done = False
+
+        def release() -> None:
+            nonlocal done
+            if not done:
+                done = True
+                self.open[client] -= 1
+                if not self.open[client]:
+                    del self.open[client]
+        return release
+
+
+class Feed:
+    """One poller shared by the streams of one key (a run id, or :data:`Notifier.ALL` for the runs list).
+
+    ``fetch`` runs in a worker thread once per poll (or when the notifier wakes the key); ``update``
+    (on the event loop) folds its result into the feed's state. ``version`` counts polls; a stream
+    waits for a version newer than the one it has seen.
+    """
+
+    def __init__(self, hub: FeedHub, key: str | None, fetch: Callable[[], Any]):
+        self.hub, self.key, self.fetch = hub, key, fetch
+        self.value: Any = None
+        self.error: BaseException | None = None
+        self.version = 0
+        self.users = 0
+        self._new = asyncio.Event()
+        self.task: asyncio.Task | None = None
+
+    def update(self, value: Any) -> None:
+        self.value = value
+
+    async def _loop(self) -> None:
+        with self.hub.notifier.waiter(self.key) as wake:
+            while self.users > 0:
+                try:
+                    self.update(await anyio.to_thread.run_sync(self.fetch))
+                    self.error = None
+                except Exception as exc:  # damaged or vanished: every stream of the feed reports it
+                    self.error = exc
+                self.version += 1
+                new, self._new = self._new, asyncio.Event()
+                new.set()
+                if self.users <= 0:
+                    break
+                await self.hub.notifier.sleep(wake, self.hub.poll)
+        if self.hub.feeds.get(self.key) is self:
+            del self.hub.feeds[self.key]
+
+    async def wait(self, seen: int, timeout: float) -> bool:
+        """Wait (at most ``timeout``) for a poll newer than ``seen``; True if there is one."""
+        if self.version > seen:
+            return True
+        new = self._new
+        with contextlib.suppress(TimeoutError):
+            await asyncio.wait_for(new.wait(), timeout)
+        return self.version > seen
+
+
+class RunsFeed(Feed):
+    """The runs list: every run's latest summary, and the poll at which each last changed."""
+
+    def __init__(self, hub: FeedHub, root: Path, managed: Callable[[], set[str]]):
+        super().__init__(hub, Notifier.ALL, lambda: _summaries(root, managed(), self.known))
+        self.known: dict[str, tuple] = {}
+        self.summaries: dict[str, dict] = {}
+        self.changed_at: dict[str, int] = {}
+
+    def update(self, value: tuple[dict[str, tuple], list[dict]]) -> None:
+        sigs, changed = value
+        for s in changed:
+            data = RunSummary(**s).model_dump(mode="json")
+            if data != self.summaries.get(s["run_id"]):
+                self.summaries[s["run_id"]] = data
+                self.changed_at[s["run_id"]] = self.version + 1
+        self.known = {**self.known, **sigs}
+        for gone in set(self.known) - set(sigs):
+            self.known.pop(gone)
+            self.summaries.pop(gone, None)
+            self.changed_at.pop(gone, None)
+
+
+class FeedHub:
+    """The feeds of one app (or one test)."""
+
+    def __init__(self, notifier: Notifier, poll: float = POLL_S):
+        self.notifier, self.poll = notifier, poll
+        self.feeds: dict[str | None, Feed] = {}
+
+    @contextlib.asynccontextmanager
+    async def use(self, key: str | None, make: Callable[[], Feed]):
+        feed = self.feeds.get(key)
+        if feed is None:
+            feed = self.feeds[key] = make()
+        feed.users += 1
+        if feed.task is None:
+            feed.task = asyncio.ensure_future(feed._loop())
+        try:
+            yield feed
+        finally:
+            feed.users -= 1
+            if feed.users <= 0:
+                feed._new.set()
 
 
 # --------------------------------------------------------------------------- one run
@@ -135,16 +283,27 @@ class Notifier:
 
 
 async def run_stream(reader: RunReader, after: int, notifier: Notifier, *, poll: float = POLL_S,
-                     keepalive: float = KEEPALIVE_S) -> AsyncIterator[str]:
+                     keepalive: float = KEEPALIVE_S, hub: FeedHub | None = None) -> AsyncIterator[str]:
     """Events after the ``after``-th, then live ones; ends once the run is terminal and all was sent.
 
     The ``status`` event (no id) follows the events of the same poll, so a client that closes the
-    stream on a terminal status has seen everything before it.
+    stream on a terminal status has seen everything before it. A damaged run gets one ``error``
+    event and the stream ends.
     """
-    sent, last_status, quiet_since = after, None, time.monotonic()
-    with notifier.waiter(reader.run_id) as wake:
+    hub = hub or FeedHub(notifier, poll)
+    sent, last_status, quiet_since, seen = after, None, time.monotonic(), 0
+    async with hub.use(reader.run_id, lambda: Feed(hub, reader.run_id, lambda: canonical_events(reader))) as feed:
         while True:
-            manifest, events = await anyio.to_thread.run_sync(canonical_events, reader)
+            if not await feed.wait(seen, max(0.05, keepalive - (time.monotonic() - quiet_since))):
+                chunk, quiet_since = _chunk([], quiet_since, keepalive)
+                if chunk:
+                    yield chunk
+                continue
+            seen = feed.version
+            if feed.error is not None:
+                yield error_event(f"run {reader.run_id!r} is damaged: {queries.damage_of(reader, feed.error)}")
+                return
+            manifest, events = feed.value
             out = [sse(e.event, e.data, e.id) for e in events[sent:]]
             sent = max(sent, len(events))
             status = status_of(manifest, events)
@@ -156,7 +315,6 @@ async def run_stream(reader: RunReader, after: int, notifier: Notifier, *, poll:
                 yield chunk
             if manifest.status in TERMINAL:
                 return
-            await notifier.sleep(wake, poll)
 
 
 def _chunk(out: list[str], quiet_since: float, keepalive: float) -> tuple[str | None, float]:
@@ -190,10 +348,9 @@ def _signature(run_dir: Path, managed: bool) -> tuple:
     return _stat(run_dir / MANIFEST), _stat(run_dir / "evaluations"), lease, live, managed
 
 
-def _summaries(root: Path, managed: set[str], known: dict[str, tuple],
-               unfinished_only: bool = False) -> tuple[dict[str, tuple], list[dict]]:
-    """New signatures of every run, and the summaries of the runs whose signature changed
-    (``unfinished_only``: of those not in a terminal status, which is all a new client needs)."""
+def _summaries(root: Path, managed: set[str], known: dict[str, tuple]) -> tuple[dict[str, tuple], list[dict]]:
+    """New signatures of every run, and the summaries of the runs whose signature changed (a damaged
+    run's summary says ``damaged`` and why)."""
     sigs, changed = {}, []
     for d in queries.run_dirs(root):
         sig = _signature(d, d.name in managed)
@@ -201,40 +358,34 @@ def _summaries(root: Path, managed: set[str], known: dict[str, tuple],
         if known.get(d.name) != sig:
             try:
                 reader = RunReader(d.name, root)
-                manifest = reader.manifest()
-                if unfinished_only and manifest.status in TERMINAL:
-                    continue
-                changed.append(queries.summarise(reader, managed, manifest))
-            except (ArchiveError, OSError, ValueError):
-                continue  # half-created or damaged: retried on the next change
+            except ArchiveError:
+                continue  # removed meanwhile
+            changed.append(queries.summarise_or_damaged(reader, managed))
     return sigs, changed
 
 
 async def runs_stream(root: Path, managed: Callable[[], set[str]], notifier: Notifier, *, poll: float = POLL_S,
-                      keepalive: float = KEEPALIVE_S) -> AsyncIterator[str]:
+                      keepalive: float = KEEPALIVE_S, hub: FeedHub | None = None) -> AsyncIterator[str]:
     """``run`` events (a RunSummary) whenever a run's summary changes; on connect, every unfinished run.
 
     Never ends (the runs list has no terminal state); the server closes it on shutdown.
     """
-    known: dict[str, tuple] = {}
-    last: dict[str, dict] = {}
-    first = True
-    quiet_since = time.monotonic()
-    with notifier.waiter(Notifier.ALL) as wake:
+    hub = hub or FeedHub(notifier, poll)
+    quiet_since, seen, first = time.monotonic(), 0, True
+    async with hub.use(Notifier.ALL, lambda: RunsFeed(hub, root, managed)) as feed:
         while True:
-            sigs, changed = await anyio.to_thread.run_sync(_summaries, root, managed(), known, first)
-            out = []
-            for s in changed:
-                data = RunSummary(**s).model_dump(mode="json")
-                if data != last.get(s["run_id"]):
-                    last[s["run_id"]] = data
-                    out.append(sse("run", data))
-            known.update(sigs)
-            for gone in set(known) - set(sigs):
-                known.pop(gone)
-                last.pop(gone, None)
-            first = False
+            if not await feed.wait(seen, max(0.05, keepalive - (time.monotonic() - quiet_since))):
+                chunk, quiet_since = _chunk([], quiet_since, keepalive)
+                if chunk:
+                    yield chunk
+                continue
+            if first:  # every unfinished run (a damaged one included: the list shows why)
+                out = [sse("run", d) for d in feed.summaries.values() if d["status"] not in TERMINAL]
+                first = False
+            else:
+                out = [sse("run", feed.summaries[r]) for r, v in feed.changed_at.items()
+                       if v > seen and r in feed.summaries]
+            seen = feed.version
             chunk, quiet_since = _chunk(out, quiet_since, keepalive)
             if chunk:
                 yield chunk
-            await notifier.sleep(wake, poll)

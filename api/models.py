@@ -29,7 +29,8 @@ class Health(BaseModel):
     status: Literal["ok"]
     version: str
     active_runs: int = Field(description="runs this coordinator is driving or has queued")
-    archive: str
+    archive: str = Field(description="the archive folder's name (not its path)")
+    ray: str = Field("n/a", description="the Ray connection: connected | connecting | unreachable | lost | n/a")
 
 
 class TaskInfo(BaseModel):
@@ -71,7 +72,8 @@ class RunSummary(BaseModel):
     task: str | None
     algorithm: str | None
     seed: int | None
-    status: str = Field(description="pending | running | completed | failed | cancelled (as in the manifest)")
+    status: str = Field(description="pending | running | completed | failed | cancelled (as in the manifest), "
+                                    "or damaged (the run's folder cannot be read; `error` says which file)")
     evals_used: int = Field(description="real (PPO) evaluations stored, failed ones included")
     budget: int | None
     best_reward: float | None
@@ -154,6 +156,7 @@ class GenerationStats(BaseModel):
     n_selected: int
     tau: float | None = Field(description="Kendall tau of score vs real reward over the selected candidates "
                                           "with both; null if fewer than 3 pairs")
+    tau_note: str | None = Field(None, description="why tau is null (null when it is not)")
     at: datetime | None
 
 

@@ -13,6 +13,7 @@ from __future__ import annotations
 import io
 import json
 import math
+import re
 import stat
 from collections.abc import Iterable
 from datetime import UTC, datetime
@@ -37,6 +38,32 @@ EVALUATION_FIELDS = ("eval_id", "candidate_id", "generation", "kind", "origin", 
                      "ppo_timesteps", "wall_s", "worker", "error", "created_at")
 SORT_KEYS = ("eval_id", "candidate_id", "generation", "real_reward", "surrogate_reward", "score")
 _REAL_COLUMNS = ["kind", "eval_id", "candidate_id", "generation", "status", "real_reward", "body"]
+
+
+DAMAGED = "damaged"  # the listing status of a run whose folder cannot be read (manifest or a batch file)
+_ABS_PATH = re.compile(r"(?<![\w.:])/(?:[^\s'\"/:,()]+/)+([^\s'\"/:,()]+)")
+_TRACE_LINE = re.compile(r"^\s*(File \"|Traceback \(most recent call last\)|\^+\s*$|~+)")
+CLIENT_ERROR_CHARS = 500
+
+
+def scrub(message: str, root: Path | None = None) -> str:
+    """A message without machine paths: the archive root goes, any other absolute path keeps its file name."""
+    if root is not None:
+        for r in {str(root.resolve()), str(root)}:
+            message = message.replace(r.rstrip("/") + "/", "")
+    return _ABS_PATH.sub(lambda m: m.group(1), message)
+
+
+def client_error(error: str | None, root: Path | None = None) -> str | None:
+    """What API clients see of a stored error: no traceback or source lines, no paths, bounded length
+    (the full text stays in the manifest / row and the server log)."""
+    if not error:
+        return error
+    lines = [ln for ln in str(error).splitlines() if ln.strip() and not _TRACE_LINE.match(ln)]
+    # a traceback's last line is the exception itself; source lines are indented under their File line
+    keep = [ln for ln in lines if not ln.startswith((" ", "\t"))] or lines
+    text = scrub(keep[-1] if len(keep) > 1 and "Traceback" in str(error) else " ".join(keep), root)
+    return text if len(text) <= CLIENT_ERROR_CHARS else text[:CLIENT_ERROR_CHARS - 1] + "…"
 
 
 def finite(x: float | None) -> float | None:
@@ -133,12 +160,65 @@ def summarise(reader: RunReader, managed: set[str], manifest: Manifest | None = 
         "status": m.status, "evals_used": used, "budget": config_budget(cfg),
         "best_reward": best, "best_eval_id": best_id, "generations": len(m.generations),
         "created_at": m.created_at, "updated_at": m.updated_at, "managed": m.run_id in managed,
-        "writer_live": lease_live(reader.paths.run_dir), "error": m.error, "config": cfg,
+        "writer_live": lease_live(reader.paths.run_dir), "error": client_error(m.error, reader.paths.root),
+        "config": cfg,
     }
     if detail:
-        out.update(history=list(m.history), summary=m.summary, attempts=m.attempts, started_at=m.started_at,
+        history = [{**h, "error": client_error(h["error"], reader.paths.root)} if h.get("error") else h
+                   for h in m.history]
+        out.update(history=history, summary=m.summary, attempts=m.attempts, started_at=m.started_at,
                    finished_at=m.finished_at)
     return out
+
+
+def damage_of(reader: RunReader, exc: BaseException | None = None) -> str:
+    """Which file of the run is damaged and how, without machine paths: ``<file>: <reason>``.
+
+    A manifest error already names its file; for a Parquet error the committed batch files are
+    checked one by one (footer and schema) to name the bad one.
+    """
+    if isinstance(exc, ArchiveError) and "manifest.json" in str(exc):
+        return scrub(str(exc), reader.paths.root)
+    try:
+        files = [p for _, p in batch_files(reader)]
+    except (ArchiveError, OSError) as e:
+        return scrub(f"evaluations/: {e}", reader.paths.root)
+    for p in files:
+        try:
+            pq.read_metadata(p)
+            pq.read_schema(p)
+        except (pa.ArrowException, OSError) as e:
+            return f"evaluations/{p.name}: {scrub(str(e), reader.paths.root)}"
+    return scrub(f"{type(exc).__name__}: {exc}" if exc is not None else "unreadable", reader.paths.root)
+
+
+def _folder_time(run_dir: Path) -> datetime:
+    try:
+        return datetime.fromtimestamp(run_dir.stat().st_mtime, UTC)
+    except OSError:
+        return datetime.fromtimestamp(0, UTC)
+
+
+def damaged_summary(run_dir: Path, reason: str, managed: set[str] = frozenset(),
+                    detail: bool = False) -> dict[str, Any]:
+    """The listing entry of a run whose folder cannot be read: status ``damaged`` and the reason."""
+    at = _folder_time(run_dir).isoformat()
+    out = {"run_id": run_dir.name, "task": None, "algorithm": None, "seed": None, "status": DAMAGED,
+           "evals_used": 0, "budget": None, "best_reward": None, "best_eval_id": None, "generations": 0,
+           "created_at": at, "updated_at": at, "managed": run_dir.name in managed,
+           "writer_live": lease_live(run_dir), "error": f"run {run_dir.name!r} is damaged: {reason}", "config": {}}
+    if detail:
+        out.update(history=[], summary=None, attempts=0, started_at=None, finished_at=None)
+    return out
+
+
+def summarise_or_damaged(reader: RunReader, managed: set[str], manifest: Manifest | None = None,
+                         detail: bool = False) -> dict[str, Any]:
+    """:func:`summarise`, or the run's ``damaged`` entry when its folder cannot be read."""
+    try:
+        return summarise(reader, managed, manifest, detail)
+    except (ArchiveError, pa.ArrowException, OSError, ValueError, TypeError, KeyError) as exc:
+        return damaged_summary(reader.paths.run_dir, damage_of(reader, exc), managed, detail)
 
 
 def run_dirs(root: Path) -> list[Path]:
@@ -158,31 +238,60 @@ def run_dirs(root: Path) -> list[Path]:
 
 
 def scan_manifests(root: Path) -> list[Manifest]:
-    """Every readable run manifest under the archive root (unreadable runs are left out of listings)."""
-    out = []
+    """Every readable run manifest under the archive root (unreadable runs are left out)."""
+    return [m for m in scan(root) if isinstance(m, Manifest)]
+
+
+def scan(root: Path) -> list[Manifest | tuple[Path, str]]:
+    """Every run folder: its manifest, or ``(folder, reason)`` when the manifest is damaged."""
+    out: list[Manifest | tuple[Path, str]] = []
     for d in run_dirs(root):
         try:
             out.append(read_manifest(d / MANIFEST))
-        except (ArchiveError, ValueError, OSError):
-            continue
+        except FileNotFoundError:
+            continue  # removed since the listing
+        except (ArchiveError, ValueError, OSError) as exc:
+            out.append((d, scrub(str(exc), root)))
     return out
 
 
 def list_summaries(root: Path, managed: set[str], *, task: str | None = None, algorithm: str | None = None,
                    status: str | None = None, limit: int = 100, offset: int = 0) -> dict[str, Any]:
-    """Filtered runs, newest first; only the page's runs have their rows read."""
-    found = [m for m in scan_manifests(root)
-             if (task is None or m.config.get("task") == task)
-             and (algorithm is None or m.config.get("algorithm") == algorithm)
-             and (status is None or m.status == status)]
-    found.sort(key=lambda m: (m.created_at, m.run_id), reverse=True)
+    """Filtered runs, newest first; only the page's runs have their rows read. A run whose manifest
+    cannot be read is listed as ``damaged`` (with the reason) and never breaks the listing."""
+    found: list[tuple[str, str, Any]] = []  # (created_at, run_id, manifest or damaged entry)
+    for m in scan(root):
+        if isinstance(m, Manifest):
+            if (task is None or m.config.get("task") == task) and \
+                    (algorithm is None or m.config.get("algorithm") == algorithm) and \
+                    (status is None or m.status == status or status == DAMAGED):
+                found.append((m.created_at, m.run_id, m))
+        elif task is None and algorithm is None and status in (None, DAMAGED):
+            entry = damaged_summary(m[0], m[1], managed)
+            found.append((entry["created_at"], entry["run_id"], entry))
+    found.sort(key=lambda f: (_sort_time(f[0]), f[1]), reverse=True)
     runs = []
-    for m in found[offset: offset + limit]:
+    for _, run_id, m in found[offset: offset + limit] if status != DAMAGED else found:
+        if isinstance(m, dict):
+            runs.append(m)
+            continue
         try:
-            runs.append(summarise(RunReader(m.run_id, root), managed, m))
-        except (ArchiveError, OSError, pa.ArrowException):
-            continue  # vanished or damaged since the scan
+            reader = RunReader(run_id, root)
+        except ArchiveError:
+            continue  # vanished since the scan
+        runs.append(summarise_or_damaged(reader, managed, m))
+    if status == DAMAGED:  # a batch file's damage shows only once the run's rows are read
+        runs = [r for r in runs if r["status"] == DAMAGED]
+        return {"total": len(runs), "runs": runs[offset: offset + limit]}
     return {"total": len(found), "runs": runs}
+
+
+def _sort_time(at: str) -> str:
+    """Manifest times are ISO 8601 UTC strings; normalise so damaged entries sort among them."""
+    try:
+        return datetime.fromisoformat(at).astimezone(UTC).isoformat(timespec="microseconds")
+    except (TypeError, ValueError):
+        return ""
 
 
 # --------------------------------------------------------------------------- evaluations, generations, best
@@ -206,6 +315,7 @@ def evaluation_page(reader: RunReader, *, kind: str | None, generation: int | No
     for r in page:
         for k in ("real_reward", "surrogate_reward", "error_estimate", "score", "wall_s"):
             r[k] = finite(r[k])
+        r["error"] = client_error(r["error"], reader.paths.root)
     return {"total": t.num_rows, "offset": offset, "limit": limit, "items": page}
 
 
@@ -238,10 +348,17 @@ def generation_stats(reader: RunReader) -> list[dict[str, Any]]:
                   if r["status"] == "ok" and finite(r["real_reward"]) is not None}
         pairs = [(score[c], reward[c]) for c in sorted(chosen) if c in score and c in reward]
         tau = finite(kendall_tau(*zip(*pairs))) if len(pairs) >= 3 else None
+        note = None
+        if tau is None:
+            note = ("no surrogate scores: every candidate of this generation was trained (generation 0, or an "
+                    "algorithm without a surrogate)" if not score else
+                    f"only {len(pairs)} selected candidate(s) have both a surrogate score and a real reward "
+                    "(tau needs 3; audit the generation to score every candidate)" if len(pairs) < 3 else
+                    "tau is undefined (all scores or rewards tie)")
         out.append({"generation": g, "evals_used": entry.get("evals_used"), "budget": entry.get("budget"),
                     "best_reward": finite(entry.get("best_reward")), "mean_real": sum(ok) / len(ok) if ok else None,
                     "max_real": max(ok) if ok else None, "n_candidates": len(cands), "n_real": len(real),
-                    "n_selected": len(chosen), "tau": tau, "at": entry.get("at")})
+                    "n_selected": len(chosen), "tau": tau, "tau_note": note, "at": entry.get("at")})
     return out
 
 
@@ -277,7 +394,7 @@ REPORT_PAGES = ("report.html", "report.md")  # what a report's url points at, th
 def reports(root: Path) -> list[dict[str, Any]]:
     """Study reports: ``<archive>/reports/<name>/report.html`` (else ``report.md``), newest first."""
     base = root / "reports"
-    if not base.is_dir():
+    if base.is_symlink() or not base.is_dir():
         return []
     out = []
     for d in base.iterdir():
@@ -285,9 +402,11 @@ def reports(root: Path) -> list[dict[str, Any]]:
             check_name(d.name, "report name")
         except ValueError:
             continue
+        if d.is_symlink():
+            continue
         for page in REPORT_PAGES:
             try:
-                st = (d / page).stat()
+                st = (d / page).lstat()  # lstat: a link is not a report page (see report_path)
             except OSError:
                 continue
             if stat.S_ISREG(st.st_mode):
@@ -295,6 +414,21 @@ def reports(root: Path) -> list[dict[str, Any]]:
                             "updated_at": datetime.fromtimestamp(st.st_mtime, UTC)})
                 break
     return sorted(out, key=lambda r: r["updated_at"], reverse=True)
+
+
+def report_path(root: Path, name: str, file: str) -> Path | None:
+    """``<archive>/reports/<name>/<file>`` if it is a regular file (no symlink on the way) that resolves
+    inside the archive's reports folder; else None."""
+    base = root / "reports"
+    path = base / name / file
+    try:
+        if any(p.is_symlink() for p in (base, base / name, path)):
+            return None
+        st = path.lstat()
+        inside = path.resolve(strict=True).is_relative_to(base.resolve(strict=True))
+    except (OSError, RuntimeError):
+        return None
+    return path if stat.S_ISREG(st.st_mode) and inside else None
 
 
 def dumps(data: Any) -> str:

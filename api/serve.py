@@ -1,14 +1,17 @@
 """``aiea serve``: the coordinator and its dashboard on uvicorn.
 
 Binds 127.0.0.1 by default (the API can launch CPU-hours of work: exposing it is a decision to
-make explicitly with ``host``). The socket is bound before uvicorn starts, so the printed URL
-carries the real port even with ``port=0``; the URL includes ``?token=``, which the dashboard
-keeps in localStorage and sends as the Bearer header of its POSTs.
+make explicitly with ``host``: it warns that reads are then open to the network and traffic is
+plain HTTP). The socket is bound before uvicorn starts, so the printed URL carries the real port
+even with ``port=0``; a busy port is one ``aiea: error:`` line. The URL carries the token in its
+fragment (``/#?token=``), which a browser never sends (no Referer, no proxy log); the dashboard
+keeps it in localStorage and sends it as the Bearer header of its POSTs.
 """
 
 from __future__ import annotations
 
 import argparse
+import errno
 import logging
 import socket
 import sys
@@ -25,38 +28,106 @@ from .app import create_app
 DEMO_CONFIG = dict(task="Walker-v0", algorithm="aiea", pop_size=4, max_evals=8, ppo_updates=10)
 
 
+WILDCARDS = ("", "0.0.0.0", "::")
+
+
+class ServeError(Exception):
+    """A start-up problem worth one line (``aiea: error: ...``), not a traceback."""
+
+
 def dashboard_url(host: str, port: int, token: str, run_id: str | None = None) -> str:
-    """The page to open: ``http://HOST:PORT/?token=...`` (plus ``#/runs/<id>`` for one run)."""
+    """The page to open: ``http://HOST:PORT/#?token=...`` (``#/runs/<id>?token=...`` for one run): the
+    token sits in the fragment, which browsers never send to a server."""
     shown = {"": "127.0.0.1", "0.0.0.0": "127.0.0.1", "::": "::1"}.get(host, host)
     if ":" in shown:
         shown = f"[{shown}]"
-    url = f"http://{shown}:{port}/?token={token}"
-    return url + (f"#/runs/{run_id}" if run_id else "")
+    return f"http://{shown}:{port}/#" + (f"/runs/{run_id}" if run_id else "") + f"?token={token}"
 
 
 def bind(host: str, port: int) -> socket.socket:
-    family, kind, proto, _, addr = socket.getaddrinfo(host or None, port, type=socket.SOCK_STREAM,
-                                                      flags=socket.AI_PASSIVE)[0]
+    """A listening-ready socket on ``host:port``; ServeError (one line) if the port is taken or the host unknown."""
+    try:
+        family, kind, proto, _, addr = socket.getaddrinfo(host or None, port, type=socket.SOCK_STREAM,
+                                                          flags=socket.AI_PASSIVE)[0]
+    except socket.gaierror as exc:
+        raise ServeError(f"cannot bind --host {host!r}: {exc.strerror}") from None
     sock = socket.socket(family, kind, proto)
     sock.setsockopt(socket.SOL_SOCKET, socket.SO_REUSEADDR, 1)
-    sock.bind(addr)
+    try:
+        sock.bind(addr)
+    except OSError as exc:
+        sock.close()
+        if exc.errno == errno.EADDRINUSE:
+            raise ServeError(f"port {port} on {host or '*'} is already in use (another `aiea serve`?); "
+                             "pick another with --port N (--port 0: any free one)") from None
+        raise ServeError(f"cannot bind {host}:{port}: {exc.strerror}") from None
     return sock
+
+
+def configure_logging(level: int = logging.INFO) -> None:
+    """Show this project's INFO lines (resumed runs, Ray steps) on stderr, once; others' at WARNING."""
+    handler = logging.StreamHandler(sys.stderr)
+    handler.setFormatter(logging.Formatter("%(asctime)s %(levelname)s %(name)s: %(message)s", "%H:%M:%S"))
+    handler.set_name("aiea-serve")
+    for name in ("api", "workers", "aiea_service"):
+        log = logging.getLogger(name)
+        log.setLevel(level)
+        if not any(h.get_name() == "aiea-serve" for h in log.handlers):
+            log.addHandler(handler)
+        log.propagate = False  # one line each, whatever the root logger does
+
+
+def startup_notes(host: str, port: int, root: Path, token: str, token_generated: bool) -> list[str]:
+    """What ``aiea serve`` prints at start (the address, the token, warnings)."""
+    lines = [f"aiea serve: archive {root.resolve()}", f"aiea serve: listening on http://"
+             f"{'[' + host + ']' if ':' in host else host or '0.0.0.0'}:{port}",
+             f"aiea serve: dashboard {dashboard_url(host, port, token)}"]
+    if host in WILDCARDS or not _is_loopback(host):
+        lines.append(f"aiea serve: WARNING: bound to {host or 'all interfaces'}: every GET (runs, evaluations, "
+                     "designs, reports) is open to anyone who can reach this port, and traffic is plain HTTP "
+                     "(the token too); put a TLS proxy in front, and add --allowed-host NAME for each name clients "
+                     "use")
+    if token_generated:
+        lines.append(f"aiea serve: token generated for this start; for curl:  export AIEA_API_TOKEN={token}")
+        lines.append("aiea serve: (a Ray warning about 'token authentication' concerns Ray's own cluster auth, "
+                     "not this token)")
+    return lines
+
+
+def _is_loopback(host: str) -> bool:
+    import ipaddress
+
+    if host == "localhost":
+        return True
+    try:
+        return ipaddress.ip_address(host).is_loopback
+    except ValueError:
+        return False
 
 
 def make_server(host: str = "127.0.0.1", port: int = 8000, archive: str | Path | None = None,
                 token: str | None = None, max_concurrent: int = 2, ray_cpus: int | None = None, demo: bool = False,
-                *, manager=None, out: TextIO | None = None, log_level: str = "info"
-                ) -> tuple[uvicorn.Server, socket.socket]:
+                *, manager=None, out: TextIO | None = None, log_level: str = "info", allowed_host=(),
+                access_log: bool = False, max_pending: int | None = None) -> tuple[uvicorn.Server, socket.socket]:
     """The uvicorn server of :func:`serve` and its bound socket (``server.run(sockets=[sock])`` serves)."""
+    import os
+
+    from .security import TOKEN_ENV
+
     root = Path(archive) if archive is not None else default_root()
     root.mkdir(parents=True, exist_ok=True)
     sock = bind(host, port)
     real_port = sock.getsockname()[1]
     out = out or sys.stdout
+    generated = not (token or os.environ.get(TOKEN_ENV, "").strip())
+    bound = sock.getsockname()[0]
+    # the address clients use is allowed as a Host too, when it is a specific name
+    names = (*allowed_host, *((host,) if host not in WILDCARDS else ()))
 
     def started(app) -> None:
         token_ = app.state.token
-        print(f"aiea serve: archive {root.resolve()}, dashboard {dashboard_url(host, real_port, token_)}", file=out, flush=True)
+        for line in startup_notes(host if host not in WILDCARDS else bound, real_port, root, token_, generated):
+            print(line, file=out, flush=True)
         if demo:
             run_id = app.state.manager.launch(RunConfig(**DEMO_CONFIG))
             print(f"aiea serve: demo run {run_id}: {dashboard_url(host, real_port, token_, run_id)}", file=out,
@@ -64,17 +135,22 @@ def make_server(host: str = "127.0.0.1", port: int = 8000, archive: str | Path |
 
     ray_options = {"local_cpus": ray_cpus} if ray_cpus else None
     app = create_app(root, manager=manager, token=token, max_concurrent=max_concurrent, ray_options=ray_options,
-                     on_startup=started)
-    # access_log off: event-stream URLs may carry ?token=. Open event streams would hold a graceful
-    # shutdown for ever: they get a few seconds, then are cut (clients reconnect with Last-Event-ID).
-    config = uvicorn.Config(app, log_level=log_level, access_log=False, lifespan="on", timeout_graceful_shutdown=3)
+                     on_startup=started, allowed_host=names, max_pending=max_pending)
+    # access_log off by default (--access-log turns it on): event-stream URLs may carry ?token=. Open event
+    # streams would hold a graceful shutdown for ever: they get a few seconds, then are cut (clients
+    # reconnect with Last-Event-ID).
+    config = uvicorn.Config(app, log_level=log_level, access_log=access_log, lifespan="on",
+                            timeout_graceful_shutdown=3)
     return uvicorn.Server(config), sock
 
 
 def serve(host: str = "127.0.0.1", port: int = 8000, archive: str | Path | None = None, token: str | None = None,
-          max_concurrent: int = 2, ray_cpus: int | None = None, demo: bool = False) -> None:
+          max_concurrent: int = 2, ray_cpus: int | None = None, demo: bool = False, *, allowed_host=(),
+          access_log: bool = False, max_pending: int | None = None) -> None:
     """Run the coordinator until interrupted (Ctrl-C): REST + SSE under /api, the dashboard at /."""
-    server, sock = make_server(host, port, archive, token, max_concurrent, ray_cpus, demo)
+    configure_logging()
+    server, sock = make_server(host, port, archive, token, max_concurrent, ray_cpus, demo, allowed_host=allowed_host,
+                               access_log=access_log, max_pending=max_pending)
     try:
         server.run(sockets=[sock])
     except KeyboardInterrupt:  # uvicorn re-raises the Ctrl-C it already handled (graceful shutdown done)
@@ -92,6 +168,18 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--max-concurrent", type=int, default=2, help="runs driven at once (the rest wait, pending)")
     parser.add_argument("--ray-cpus", type=int, default=None, help="CPUs of the private local Ray (default: all)")
     parser.add_argument("--demo", action="store_true", help="launch a short demo run (Walker-v0, 8 evaluations)")
+    add_safety_arguments(parser)
+
+
+def add_safety_arguments(parser: argparse.ArgumentParser) -> None:
+    """The flags ``aiea serve`` and ``python -m api.serve`` share beyond the basics."""
+    parser.add_argument("--allowed-host", action="append", default=[], metavar="NAME",
+                        help="a Host name clients use besides loopback and IP addresses (repeatable; also "
+                             "$AIEA_ALLOWED_HOSTS, comma-separated; '*.example.org' for subdomains)")
+    parser.add_argument("--max-pending", type=int, default=None,
+                        help="runs that may wait for a slot (default 32; more: 429)")
+    parser.add_argument("--access-log", action="store_true",
+                        help="log every request (off by default: event-stream URLs may carry ?token=)")
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -99,8 +187,12 @@ def main(argv: list[str] | None = None) -> int:
     add_arguments(parser)
     args = parser.parse_args(argv)
     logging.basicConfig(level=logging.WARNING, format="%(levelname)s: %(name)s: %(message)s")
-    logging.getLogger("api").setLevel(logging.INFO)
-    serve(args.host, args.port, args.archive, args.token, args.max_concurrent, args.ray_cpus, args.demo)
+    try:
+        serve(args.host, args.port, args.archive, args.token, args.max_concurrent, args.ray_cpus, args.demo,
+              allowed_host=args.allowed_host, access_log=args.access_log, max_pending=args.max_pending)
+    except ServeError as exc:
+        print(f"aiea: error: {exc}", file=sys.stderr)
+        return 2
     return 0
 
 

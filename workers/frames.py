@@ -28,6 +28,11 @@ def rollout_frames(task: str, body: list, actions: list, every: int, arch: str =
 frames_task = ray.remote(num_cpus=0, max_retries=2)(rollout_frames)
 
 
+def submit_frames(task: str, body: list, actions: list, every: int) -> ray.ObjectRef:
+    """Start :func:`rollout_frames` on the connected cluster; await ``ref.future()`` (the coordinator)."""
+    return frames_task.remote(task, body, actions, every)
+
+
 def compute_frames(task: str, body: list, actions: list, every: int, timeout: float = 300.0) -> dict:
     """Run :func:`rollout_frames` on the connected Ray cluster and wait for it (call from a thread)."""
     return ray.get(frames_task.remote(task, body, actions, every), timeout=timeout)

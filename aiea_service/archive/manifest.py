@@ -130,6 +130,7 @@ class Manifest:
             raise ArchiveError(f"{source} has archive schema version {version!r}; this code reads version "
                                f"{SCHEMA_VERSION} (use the aiea-service version that wrote it)")
         names = {f.name for f in dataclasses.fields(cls)}
+        _check_types(data, source)
         try:
             m = cls(**{k: v for k, v in data.items() if k in names})
         except TypeError as e:
@@ -168,15 +169,58 @@ class Manifest:
         return m
 
 
+# The manifest's schema: JSON type(s) of every field (a manifest is data from disk: a wrong type must be
+# a clear "damaged" error for that one run, never an exception deep inside a listing).
+_STR, _INT, _OBJ, _LIST, _NULL = (str,), (int,), (dict,), (list,), (type(None),)
+MANIFEST_SCHEMA: dict[str, tuple[tuple[type, ...], bool]] = {  # field -> (types, required)
+    "run_id": (_STR, True), "config": (_OBJ, True), "seeds": (_OBJ, True), "code_version": (_STR, True),
+    "status": (_STR, False), "created_at": (_STR, False), "updated_at": (_STR, False),
+    "started_at": (_STR + _NULL, False), "finished_at": (_STR + _NULL, False), "attempts": (_INT, False),
+    "error": (_STR + _NULL, False), "summary": (_OBJ + _NULL, False), "history": (_LIST, False),
+    "generations": (_LIST, False),
+}
+
+
+def _check_types(data: Mapping[str, Any], source: str) -> None:
+    for name, (types, required) in MANIFEST_SCHEMA.items():
+        if name not in data:
+            if required:
+                raise ArchiveCorruptError(f"{source} is damaged: field {name!r} is missing")
+            continue
+        v = data[name]
+        if not isinstance(v, types) or (isinstance(v, bool) and bool not in types):
+            want = " or ".join("null" if t is type(None) else {str: "a string", int: "an integer", dict: "an object",
+                                                                list: "a list"}[t] for t in types)
+            raise ArchiveCorruptError(f"{source} is damaged: {name!r} should be {want}, not {type(v).__name__}")
+    seeds = data["seeds"]
+    if not all(isinstance(k, str) and isinstance(x, int) and not isinstance(x, bool) for k, x in seeds.items()):
+        raise ArchiveCorruptError(f"{source} is damaged: 'seeds' should map names to integers")
+    for name in ("history", "generations"):
+        if not all(isinstance(e, dict) for e in data.get(name, [])):
+            raise ArchiveCorruptError(f"{source} is damaged: every entry of {name!r} should be an object")
+    if "created_at" in data:
+        try:
+            datetime.fromisoformat(data["created_at"])
+        except ValueError:
+            raise ArchiveCorruptError(f"{source} is damaged: 'created_at' is not an ISO 8601 time") from None
+
+
+def manifest_name(path: Path) -> str:
+    """``<run>/manifest.json``: how errors name a manifest (no machine path: they may reach API clients)."""
+    path = Path(path)
+    return f"{path.parent.name}/{path.name}"
+
+
 def read_manifest(path: Path) -> Manifest:
-    """Load and check a manifest file."""
+    """Load and check a manifest file (ArchiveCorruptError, naming ``<run>/manifest.json``, if it is damaged)."""
+    name = manifest_name(path)
     try:
         data = json.loads(Path(path).read_text())
     except FileNotFoundError:
         raise
     except (OSError, ValueError) as e:
-        raise ArchiveCorruptError(f"cannot read {path}: {e}") from None
-    return Manifest.from_json(data, str(path))
+        raise ArchiveCorruptError(f"{name} cannot be read: {type(e).__name__}: {e}") from None
+    return Manifest.from_json(data, name)
 
 
 def write_manifest(path: Path, manifest: Manifest, tmp_dir: Path | None = None) -> None:

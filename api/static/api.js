@@ -226,8 +226,23 @@ export function liveStream(url, handlers, { poll, pollMs = 3000, retryMs = 10000
       setState("live");
       stopPolling();
     };
-    es.onerror = () => {
+    es.onerror = (ev) => {
       if (closed) return;
+      if (ev instanceof MessageEvent && ev.data) {
+        // the server's own `error` event (a damaged run): final, do not reconnect
+        closed = true;
+        es.close();
+        stopPolling();
+        setState("closed");
+        let detail = ev.data;
+        try {
+          detail = JSON.parse(ev.data).detail;
+        } catch {
+          /* plain text */
+        }
+        if (handlers.damaged) handlers.damaged({ detail }, ev);
+        return;
+      }
       if (es.readyState === EventSource.CLOSED) {
         setState("polling");
         if (!retry) retry = setTimeout(connect, retryMs);

@@ -82,6 +82,12 @@ class Factory:
         return FakeEvaluator(self.delay, **self.kwargs)
 
 
+@pytest.fixture(autouse=True)
+def _testclient_host(monkeypatch):
+    """TestClient sends ``Host: testserver``: allow that name like a deployment's --allowed-host."""
+    monkeypatch.setenv("AIEA_ALLOWED_HOSTS", "testserver")
+
+
 @pytest.fixture
 def archive(tmp_path):
     root = tmp_path / "archive"

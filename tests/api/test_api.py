@@ -7,6 +7,7 @@ import io
 import threading
 import time
 
+import anyio
 import httpx
 import numpy as np
 import pyarrow.parquet as pq
@@ -31,7 +32,7 @@ def completed_run(client, manager, **overrides) -> str:
 
 def test_health_and_tasks(client, archive):
     h = client.get("/api/health").json()
-    assert h["status"] == "ok" and h["active_runs"] == 0 and h["archive"] == str(archive) and h["version"]
+    assert h["status"] == "ok" and h["active_runs"] == 0 and h["archive"] == archive.name and h["version"]
     tasks = client.get("/api/tasks").json()
     assert len(tasks) == len(TASKS) == 32
     walker = next(t for t in tasks if t["id"] == "Walker-v0")
@@ -136,10 +137,9 @@ def test_bad_query_params_are_422(client, manager):
            (f"/api/runs/{run_id}/evaluations", {"generation": -1}),
            (f"/api/runs/{run_id}/designs/0/frames", {"every": 0}), (f"/api/runs/{run_id}/designs/0/frames",
                                                                    {"every": 51}),
-           (f"/api/runs/{run_id}/designs/-1/frames", {}), (f"/api/runs/{run_id}/events", {"last_event_id": -1})]
+           (f"/api/runs/{run_id}/designs/-1/frames", {})]  # bad last_event_id: from the start
     for path, params in bad:
         assert client.get(path, params=params).status_code == 422, (path, params)
-    assert client.get(f"/api/runs/{run_id}/events", headers={"Last-Event-ID": "x"}).status_code == 422
 
 
 # --------------------------------------------------------------------------- runs
@@ -231,8 +231,10 @@ def test_frames_send_the_static_world_once(client, manager, factory, monkeypatch
     from workers.frames import rollout_frames
 
     factory.kwargs["steps"] = 40
-    monkeypatch.setattr(app_module, "_ray_frames", lambda manager, task, body, actions, every:
-                        rollout_frames(task, body, actions, every))  # the Ray task's body, without Ray
+    async def frames_here(manager, task, body, actions, every):  # the Ray task's body, without Ray
+        return await anyio.to_thread.run_sync(rollout_frames, task, body, actions, every)
+
+    monkeypatch.setattr(app_module, "_ray_frames", frames_here)
     run_id = completed_run(client, manager, task="Carrier-v0", max_evals=2)
     best = client.get(f"/api/runs/{run_id}/best").json()
     r = client.get(f"/api/runs/{run_id}/designs/{best['eval_id']}/frames", params={"every": 8})
@@ -399,7 +401,7 @@ def test_serve_on_a_real_socket(archive, manager, capsys):
     thread.start()
     try:
         wait_for(lambda: server.started, timeout=20)
-        assert f"http://127.0.0.1:{port}/?token={TOKEN}" in out.getvalue()
+        assert f"http://127.0.0.1:{port}/#?token={TOKEN}" in out.getvalue()
         base = f"http://127.0.0.1:{port}"
         with httpx.Client(base_url=base, timeout=10) as http:
             assert http.get("/api/health").json()["status"] == "ok"
@@ -417,8 +419,8 @@ def test_serve_on_a_real_socket(archive, manager, capsys):
         server.should_exit = True
         thread.join(20)
         sock.close()
-    assert dashboard_url("0.0.0.0", 8000, "t", "r1") == "http://127.0.0.1:8000/?token=t#/runs/r1"
-    assert dashboard_url("::", 8000, "t") == "http://[::1]:8000/?token=t"
+    assert dashboard_url("0.0.0.0", 8000, "t", "r1") == "http://127.0.0.1:8000/#/runs/r1?token=t"
+    assert dashboard_url("::", 8000, "t") == "http://[::1]:8000/#?token=t"
 
 
 def test_token_from_the_environment(monkeypatch, archive):

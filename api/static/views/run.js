@@ -343,7 +343,11 @@ export function runView(root, runId) {
       yLabel: "τ",
       xInteger: true,
       yDomain: [-1, 1],
-      empty: "no generation with τ yet",
+      // say why there is none: the server's tau_note of the latest generation (e.g. fewer than 3 selected per generation)
+      empty: (() => {
+        const last = [...gens].reverse().find((g) => g.tau_note);
+        return last ? `no τ: ${last.tau_note}` : "no generation with τ yet";
+      })(),
       series: [
         {
           name: "Kendall τ",
@@ -369,7 +373,7 @@ export function runView(root, runId) {
             h("td", { class: "num" }, fmt(g.n_selected)),
             h("td", { class: "num" }, fmt(g.n_real)),
             h("td", { class: "num" }, fmt(g.mean_real)),
-            h("td", { class: "num" }, g.tau == null ? "—" : fmt(g.tau)),
+            h("td", { class: "num", title: g.tau_note || "" }, g.tau == null ? "—" : fmt(g.tau)),
           ),
         ),
       ),
