@@ -271,7 +271,14 @@ def create_app(archive_root: str | Path, manager=None, token: str | None = None,
         except (InvalidNameError, RunNotFoundError):
             raise HTTPException(404, f"no run {run_id!r} in the archive") from None
 
-    Reader = Annotated[RunReader, Depends(run_reader)]
+    def checked_reader(run_id: RunId) -> RunReader:
+        """The run's reader once its manifest reads (a damaged one: the JSON 500 naming the file)."""
+        reader = run_reader(run_id)
+        reader.manifest()
+        return reader
+
+    Reader = Annotated[RunReader, Depends(checked_reader)]
+    AnyReader = Annotated[RunReader, Depends(run_reader)]  # the run's own page shows it as damaged
     api = APIRouter(prefix="/api")
     write = [Depends(require_token)]
 
@@ -348,7 +355,7 @@ def create_app(archive_root: str | Path, manager=None, token: str | None = None,
 
     @api.get("/runs/{run_id}", operation_id="get_run", tags=["runs"], response_model=RunDetail,
              responses=_errors(404))
-    def get_run(request: Request, reader: Reader) -> dict:
+    def get_run(request: Request, reader: AnyReader) -> dict:
         """The run; a run whose folder cannot be read is ``damaged`` with the reason in ``error``."""
         return queries.summarise_or_damaged(reader, managed(request), detail=True)
 
