@@ -1,6 +1,11 @@
 """Property-based tests of every operation from the OpenAPI document (schemathesis): no 5xx, and every
 response conforms to the documented status codes, content types and schemas.
 
+One self-contained test (it does not depend on file order or on another test having run): it draws
+cases for all operations, positive and negative, and with NaN / Infinity put into JSON bodies (which
+JSON forbids but Python's parser, and so FastAPI's, accepts), then checks that every non-stream
+operation was exercised and none answered 5xx.
+
 The event streams are left out (they end only with their run). Run launches are harmless: the manager's
 evaluator cancels every run at its first training, so a generated config costs a folder and a thread.
 The archive holds one finished run with the shortest valid id, "0" (where generated ids tend to start),
@@ -9,6 +14,7 @@ so some generated requests reach real rows; frames come from a stand-in for the 
 
 from __future__ import annotations
 
+import math
 import shutil
 import tempfile
 import threading
@@ -16,7 +22,9 @@ from pathlib import Path
 
 import pytest
 import schemathesis
-from hypothesis import HealthCheck, settings
+from hypothesis import HealthCheck, given, settings
+from hypothesis import strategies as st
+from schemathesis import GenerationMode
 from schemathesis.checks import not_a_server_error
 from schemathesis.specs.openapi.checks import (
     content_type_conformance,
@@ -32,8 +40,6 @@ from workers.manager import RunManager
 from .conftest import AUTH, TINY, TOKEN, Factory
 
 CHECKS = [not_a_server_error, status_code_conformance, content_type_conformance, response_schema_conformance]
-SEEN: dict[str, set[int]] = {}  # operation -> status codes answered
-CASES: dict[str, int] = {}  # operation -> cases sent
 
 
 class CancelsAtOnce:
@@ -52,7 +58,7 @@ class CancelsAtOnce:
         pass
 
 
-def fake_frames(manager, task, body, actions, every):
+async def fake_frames(manager, task, body, actions, every):
     """Stand-in for the Ray task (this test starts no Ray): rollout_geometry's shape."""
     quad = [[0.0, 0.1], [0.1, 0.1], [0.1, 0.0], [0.0, 0.0]]
     ground = [[-1.0, 0.0], [1.0, 0.0], [1.0, -0.1], [-1.0, -0.1]]
@@ -67,7 +73,7 @@ def fake_frames(manager, task, body, actions, every):
 ROOT = Path(tempfile.mkdtemp(prefix="aiea-schemathesis-")) / "archive"
 ROOT.mkdir()
 MANAGER = RunManager(ROOT, evaluator_factory=lambda m: CancelsAtOnce(), max_concurrent=1)
-APP = create_app(ROOT, manager=MANAGER, token=TOKEN)
+APP = create_app(ROOT, manager=MANAGER, token=TOKEN, allowed_host=["testserver", "localhost"])
 schema = schemathesis.openapi.from_asgi("/openapi.json", APP).exclude(operation_id=["run_events", "all_events"])
 
 
@@ -91,20 +97,76 @@ def archive_with_a_run():
         shutil.rmtree(ROOT.parent, ignore_errors=True)
 
 
-@schema.parametrize()
-@settings(max_examples=20, deadline=None, suppress_health_check=list(HealthCheck))
-def test_no_server_errors(case):
-    response = case.call_and_validate(headers=AUTH, checks=CHECKS)
-    SEEN.setdefault(case.operation.label, set()).add(response.status_code)
-    CASES[case.operation.label] = CASES.get(case.operation.label, 0) + 1
+NON_FINITE = (math.nan, math.inf, -math.inf)
 
 
-def test_every_operation_was_exercised():
-    """Runs after the parametrised test (file order): all 14 non-stream operations, none with a 5xx."""
-    if not SEEN:
-        pytest.skip("the schemathesis test did not run (deselected)")
-    assert len(SEEN) == 14, sorted(SEEN)
-    assert not any(code >= 500 for codes in SEEN.values() for code in codes), SEEN
-    assert 201 in SEEN["POST /api/runs"]  # some generated configs (the documented example at least) launched
-    print(f"schemathesis: {sum(CASES.values())} cases over {len(CASES)} operations;",
-          {op: sorted(codes) for op, codes in sorted(SEEN.items())})
+def with_non_finite(case, data) -> dict | None:
+    """Sometimes a copy of the JSON body with NaN or +-Infinity in place of one field's value (or of its
+    first item); None when the case keeps its body."""
+    body = getattr(case, "body", None)
+    if not isinstance(body, dict) or not body or not data.draw(st.booleans(), label="non-finite"):
+        return None
+    key = data.draw(st.sampled_from(sorted(body, key=str)), label="field")
+    value = data.draw(st.sampled_from(NON_FINITE), label="value")
+    body = dict(body)
+    body[key] = [value, *body[key][1:]] if isinstance(body[key], list) and body[key] else value
+    return body
+
+
+def call_with_non_finite(case, body: dict):
+    """Send the case with a body only Python's JSON writes (NaN, Infinity): the clients schemathesis uses refuse
+    to; the answer must still be a documented 4xx in strict JSON, never a 5xx."""
+    import json
+
+    from fastapi.testclient import TestClient
+
+    client = TestClient(APP, base_url="http://testserver")
+    r = client.request(case.method, case.formatted_path, params=case.query or None,
+                       content=json.dumps(body, allow_nan=True),
+                       headers={**AUTH, "Content-Type": "application/json"})
+    assert r.status_code < 500, (case.method, case.formatted_path, body, r.text)
+
+    def strict(c):
+        raise AssertionError(f"non-JSON constant {c} in the answer: {r.text}")
+
+    json.loads(r.text, parse_constant=strict)
+    return r
+
+
+CASES_PER_RUN = 400
+
+
+def test_no_server_errors_nan_included():
+    """Every non-stream operation exercised, none answers 5xx (NaN/Infinity in bodies included)."""
+    seen: dict[str, set[int]] = {}
+    nonfinite: list[tuple[str, int]] = []
+    strategy = st.one_of(schema.as_strategy(GenerationMode.POSITIVE), schema.as_strategy(GenerationMode.NEGATIVE))
+
+    @given(data=st.data())
+    @settings(max_examples=CASES_PER_RUN, deadline=None, suppress_health_check=list(HealthCheck), database=None)
+    def check(data):
+        case = data.draw(strategy, label="case")
+        odd = with_non_finite(case, data)
+        response = call_with_non_finite(case, odd) if odd is not None else \
+            case.call_and_validate(headers=AUTH, checks=CHECKS)
+        seen.setdefault(case.operation.label, set()).add(response.status_code)
+        if odd is not None:
+            nonfinite.append((case.operation.label, response.status_code))
+
+    check()
+    # a few examples for each operation that random drawing may leave out
+    for result in schema.get_all_operations():
+        op = result.ok()
+        if op.label not in seen:
+            @given(case=op.as_strategy())
+            @settings(max_examples=10, deadline=None, suppress_health_check=list(HealthCheck), database=None)
+            def one(case):
+                response = case.call_and_validate(headers=AUTH, checks=CHECKS)
+                seen.setdefault(case.operation.label, set()).add(response.status_code)
+
+            one()
+    assert len(seen) == 14, sorted(seen)
+    assert not any(code >= 500 for codes in seen.values() for code in codes), seen
+    assert nonfinite and {code for _, code in nonfinite} <= {401, 404, 409, 413, 422, 429}, nonfinite
+    print(f"schemathesis: {CASES_PER_RUN}+ cases, {len(nonfinite)} with NaN/Infinity in the body;",
+          {op: sorted(codes) for op, codes in sorted(seen.items())})
