@@ -68,7 +68,8 @@ STATIC = Path(__file__).parent / "static"
 MAX_BODY_BYTES = 64 * 1024  # a RunConfig or a body is well under 1 KiB
 FRAME_CACHE_SIZE = 64  # responses
 FRAME_CACHE_BYTES = 64 * 1024 * 1024  # and bytes (a 1000-step design at every=1 is a few MB)
-FRAME_JOBS = 4  # frame computations in flight on Ray; more distinct requests get 429 + Retry-After
+FRAME_JOBS = 4  # frame computations running on Ray at once; the others wait (no thread held)
+FRAME_QUEUE = 64  # distinct designs computing or waiting; more get 429 + Retry-After
 FRAME_RETRY_S = 2
 FRAME_TIMEOUT_S = 300.0
 PENDING_RETRY_S = 30
@@ -166,7 +167,8 @@ def create_app(archive_root: str | Path, manager=None, token: str | None = None,
                max_body_size: int = MAX_BODY_BYTES, poll_s: float = events.POLL_S,
                keepalive_s: float = events.KEEPALIVE_S, max_pending: int | None = None,
                allowed_host: list[str] | tuple[str, ...] = (), max_streams: int = events.MAX_STREAMS,
-               max_streams_per_client: int = events.MAX_STREAMS_PER_CLIENT, frame_jobs: int = FRAME_JOBS) -> FastAPI:
+               max_streams_per_client: int = events.MAX_STREAMS_PER_CLIENT, frame_jobs: int = FRAME_JOBS,
+               frame_queue: int = FRAME_QUEUE) -> FastAPI:
     """The coordinator app.
 
     :param archive_root: the run archive (``aiea run --archive``'s folder).
@@ -215,7 +217,8 @@ def create_app(archive_root: str | Path, manager=None, token: str | None = None,
     app.state.streams = events.StreamLimits(max_streams, max_streams_per_client)
     app.state.frames = _FrameCache()
     app.state.frame_jobs = {}  # key -> asyncio.Task computing it (one job per design and every)
-    frame_limit = max(1, int(frame_jobs))
+    frame_limit = max(1, int(frame_queue))
+    frame_slots = asyncio.Semaphore(max(1, int(frame_jobs)))
 
     def damaged(request: Request, exc: BaseException) -> JSONResponse:
         """A run's folder could not be read: JSON 500 naming the bad file (no machine path); the server
@@ -432,8 +435,9 @@ def create_app(archive_root: str | Path, manager=None, token: str | None = None,
                          every: int = Query(4, ge=1, le=50)) -> Response:
         """The stored design replaying its a* (simulated by a Ray task, cached).
 
-        At most a few distinct designs are computed at once (429 with ``Retry-After`` beyond); requests
-        for a design already being computed wait for that one job; no worker thread is held meanwhile.
+        A few designs are computed at once and up to ``frame_queue`` wait their turn (429 with
+        ``Retry-After`` beyond); requests for a design already computing or waiting share that one job;
+        no worker thread is held meanwhile.
         """
         manager = the_manager(request)
         manifest = await anyio.to_thread.run_sync(reader.manifest)
@@ -445,8 +449,8 @@ def create_app(archive_root: str | Path, manager=None, token: str | None = None,
         job = jobs.get(key)
         if job is None:
             if len(jobs) >= frame_limit:
-                raise HTTPException(429, f"{len(jobs)} animations are being computed; try again in a moment",
-                                    headers={"Retry-After": str(FRAME_RETRY_S)})
+                raise HTTPException(429, f"{len(jobs)} animations are being computed or waiting; try again in a "
+                                         "moment", headers={"Retry-After": str(FRAME_RETRY_S)})
             row = await anyio.to_thread.run_sync(queries.design, reader, eval_id)
             if row is None:
                 raise HTTPException(404, f"run {reader.run_id!r} has no real evaluation {eval_id}")
@@ -459,7 +463,7 @@ def create_app(archive_root: str | Path, manager=None, token: str | None = None,
                     raise HTTPException(429, f"{len(jobs)} animations are being computed; try again in a moment",
                                         headers={"Retry-After": str(FRAME_RETRY_S)})
                 job = asyncio.ensure_future(_frame_job(manager, reader.run_id, eval_id, manifest.config["task"],
-                                                       row, every, key, cache))
+                                                       row, every, key, cache, frame_slots))
                 jobs[key] = job
                 job.add_done_callback(lambda _: jobs.pop(key, None))
         try:
@@ -571,12 +575,13 @@ def create_app(archive_root: str | Path, manager=None, token: str | None = None,
 
 
 async def _frame_job(manager, run_id: str, eval_id: int, task: str, row: dict, every: int, key: tuple,
-                     cache: _FrameCache) -> bytes:
-    """Compute one design's frames on Ray and cache the serialised response."""
+                     cache: _FrameCache, slots: asyncio.Semaphore) -> bytes:
+    """Compute one design's frames on Ray (when one of the ``slots`` is free) and cache the serialised response."""
     from workers.manager import RayUnavailableError
 
     try:
-        geometry = await _ray_frames(manager, task, row["body"], row["actions"], every)
+        async with slots:
+            geometry = await _ray_frames(manager, task, row["body"], row["actions"], every)
     except RayUnavailableError as exc:
         raise HTTPException(503, str(exc), headers={"Retry-After": str(FRAME_RETRY_S * 5)}) from None
     except Exception:

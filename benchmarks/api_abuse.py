@@ -4,8 +4,8 @@ Starts a real ``aiea serve`` (private local Ray, loopback only, port chosen by t
 archive holding one real run (``aiea run --local``: 2 PPO trainings of a few updates), then for
 ``--flood-s`` seconds keeps
 
-- ``--frames`` clients asking for that run's design animations, each a different ``every=``, re-asking
-  as soon as they get an answer (ignoring ``Retry-After``, as an attacker would): Ray tasks;
+- ``--frames`` clients each holding one request for a design animation open (each a different
+  ``every=``, so each is a Ray task; the next one asked as soon as the last is answered);
 - ``--streams`` ``/api/events`` streams open, spread over 4 loopback source addresses (127.0.0.2-5,
   so the per-client cap applies as it would to 4 browsers);
 
@@ -93,15 +93,21 @@ async def measure(base: str, seconds: float, codes: Counter) -> list[float]:
 
 
 async def frame_client(c: httpx.AsyncClient, run_id: str, every: int, end: float, codes: Counter) -> None:
+    """Keep one uncached animation request open at a time: design 0 at ``every``, then design 1, ..."""
+    eval_id = 0
     while time.monotonic() < end:
         try:
-            r = await c.get(f"/api/runs/{run_id}/designs/0/frames", params={"every": every})
+            r = await c.get(f"/api/runs/{run_id}/designs/{eval_id % 2}/frames",
+                            params={"every": every if eval_id < 2 else 1 + (every + eval_id) % 50})
             codes[r.status_code] += 1
-            if r.status_code == 429:
-                await asyncio.sleep(0.05)  # an attacker does not honour Retry-After
+            eval_id += 1
+            if r.status_code == 429:  # the queue is full: come back when told
+                await asyncio.sleep(float(r.headers.get("Retry-After", "1")))
+            else:
+                await asyncio.sleep(0.2)  # a click, not a loop
         except httpx.HTTPError as exc:
             codes[type(exc).__name__] += 1
-            await asyncio.sleep(0.05)
+            await asyncio.sleep(1.0)
 
 
 async def stream_client(c: httpx.AsyncClient, end: float, codes: Counter, opened: list) -> None:

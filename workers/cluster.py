@@ -26,7 +26,10 @@ from __future__ import annotations
 import json
 import logging
 import os
+import signal
+import time
 from dataclasses import dataclass
+from pathlib import Path
 
 LOCAL = "local"
 LOOPBACK = "127.0.0.1"
@@ -96,20 +99,126 @@ def connect(num_cpus: int | None = None, num_gpus: int | None = None, headroom: 
     address = resolve_address()
     if address == LOCAL:
         cpus = int(num_cpus) if num_cpus else (os.cpu_count() or 1)
-        for attempt in (1, 2):  # a busy machine can miss Ray's node start-up deadline: try once more
-            try:
-                # _node_ip_address: the private instance's GCS, raylet and agents listen on loopback only
-                ray.init(address=LOCAL, num_cpus=cpus + max(0, int(headroom)), num_gpus=num_gpus,
-                         _node_ip_address=LOOPBACK,
-                         include_dashboard=bool(include_dashboard), logging_level=logging.WARNING,
-                         log_to_driver=bool(log_to_driver), configure_logging=True)
-                break
-            except Exception as exc:
-                if attempt == 2 or "timed out during startup" not in str(exc):
-                    raise
-                logging.getLogger(__name__).warning("local Ray did not start in time (%s); retrying once", exc)
-                ray.shutdown()
+        # ray.init maps _node_ip_address=127.0.0.1 to the host's address unless Ray thinks clusters are off
+        # (its Windows/macOS mode); for a private instance that is exactly right: it listens on loopback only.
+        from ray._private import ray_constants  # private: Ray has no public switch for this
+
+        cluster_mode = ray_constants.ENABLE_RAY_CLUSTER
+        ray_constants.ENABLE_RAY_CLUSTER = False
+        try:
+            _init_private(ray, cpus, headroom, num_gpus, include_dashboard, log_to_driver)
+        finally:
+            ray_constants.ENABLE_RAY_CLUSTER = cluster_mode
         return RayConnection(LOCAL, started=True, private=True)
     ray.init(address=address, runtime_env=runtime_env, logging_level=logging.WARNING,
              log_to_driver=True if log_to_driver is None else log_to_driver)
     return RayConnection(address, started=True, private=False)
+
+
+def _init_private(ray, cpus: int, headroom: int, num_gpus, include_dashboard, log_to_driver) -> None:
+    for attempt in (1, 2):  # a busy machine can miss Ray's node start-up deadline: try once more
+        try:
+            # _node_ip_address: the private instance's GCS, raylet and agents listen on loopback only
+            ray.init(address=LOCAL, num_cpus=cpus + max(0, int(headroom)), num_gpus=num_gpus,
+                     _node_ip_address=LOOPBACK,
+                     include_dashboard=bool(include_dashboard), logging_level=logging.WARNING,
+                     log_to_driver=bool(log_to_driver), configure_logging=True)
+            break
+        except Exception as exc:
+            if attempt == 2 or "timed out during startup" not in str(exc):
+                raise
+            logging.getLogger(__name__).warning("local Ray did not start in time (%s); retrying once", exc)
+            ray.shutdown()
+
+
+# --------------------------------------------------------------------------- leftovers of a killed private instance
+# A private instance's node processes die with the driver, but after a kill -9 of the driver Ray's
+# dashboard and runtime-env agents can outlive it and keep their fixed ports (52365, ...), so the
+# next private start fails. The coordinator records its instance's session folder; the next start
+# (and a clean shutdown) ends the processes still running from that session, and only those.
+
+def private_session_dir() -> str | None:
+    """The session folder of the private instance this process started (None if unknown)."""
+    try:
+        import ray._private.worker as w  # private: Ray has no public accessor for the node's session folder
+
+        node = w._global_node
+        return node.get_session_dir_path() if node is not None else None
+    except Exception:  # noqa: BLE001
+        return None
+
+
+def _session_processes(session_dir: str) -> list[int]:
+    """Pids of this user's processes whose command line names ``session_dir`` (Ray's agents pass it)."""
+    me, uid = os.getpid(), os.getuid()
+    out = []
+    for d in Path("/proc").iterdir():
+        if not d.name.isdigit() or int(d.name) == me:
+            continue
+        try:
+            if d.stat().st_uid != uid:
+                continue
+            cmd = (d / "cmdline").read_bytes().replace(b"\0", b" ").decode("utf-8", "replace")
+        except OSError:
+            continue
+        if session_dir in cmd:
+            out.append(int(d.name))
+    return out
+
+
+def reap_session(session_dir: str, grace_s: float = 5.0) -> list[int]:
+    """End the processes left from a private instance's session (SIGTERM, then SIGKILL); their pids."""
+    if not session_dir or "session_" not in Path(session_dir).name:
+        return []  # only ever a Ray session folder, never a broad match
+    pids = _session_processes(session_dir)
+    for pid in pids:
+        try:
+            os.kill(pid, signal.SIGTERM)
+        except OSError:
+            pass
+    end = time.monotonic() + grace_s
+    while time.monotonic() < end and any(Path(f"/proc/{p}").exists() and not _zombie(p) for p in pids):
+        time.sleep(0.1)
+    for pid in pids:
+        if Path(f"/proc/{pid}").exists() and not _zombie(pid):
+            try:
+                os.kill(pid, signal.SIGKILL)
+            except OSError:
+                pass
+    return pids
+
+
+def _zombie(pid: int) -> bool:
+    try:
+        text = Path(f"/proc/{pid}/stat").read_text()
+    except OSError:
+        return True
+    return text[text.rindex(")") + 2:].startswith("Z")
+
+
+def reap_recorded(record: Path) -> list[int]:
+    """End what is left of the session recorded in ``record`` (by a previous, killed coordinator)."""
+    try:
+        data = json.loads(Path(record).read_text())
+        session, owner = data.get("session_dir"), data.get("pid")
+    except (OSError, ValueError, AttributeError):
+        return []
+    if isinstance(owner, int) and owner != os.getpid() and Path(f"/proc/{owner}").exists() and not _zombie(owner):
+        return []  # its coordinator is alive (another one on this archive): its Ray is not ours to end
+    pids = reap_session(session) if isinstance(session, str) else []
+    if pids:
+        logging.getLogger(__name__).warning("ended %d process(es) left from the private Ray session %s of a "
+                                            "previous coordinator: %s", len(pids), session, pids)
+    try:
+        Path(record).unlink()
+    except OSError:
+        pass
+    return pids
+
+
+def record_session(record: Path) -> None:
+    session = private_session_dir()
+    if session:
+        tmp = Path(record).with_suffix(".tmp")
+        tmp.write_text(json.dumps({"session_dir": session, "pid": os.getpid()}))
+        os.replace(tmp, record)

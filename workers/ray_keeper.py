@@ -12,6 +12,9 @@ One :class:`RayKeeper` per default :class:`workers.manager.RunManager`, with one
 - **Loss.** The runs being driven are interrupted (stopped without recording anything: they stay
   ``running`` on disk, resumable, never ``failed``), Ray is shut down in this process and restarted
   (private) or rejoined (``RAY_ADDRESS``), then the interrupted runs are resumed. Each step is logged.
+- **Leftovers.** The private instance's session folder is recorded in ``<archive>/.coordinator-ray.json``;
+  the next start ends what a killed coordinator left of it (Ray's agents keep fixed ports), and a clean
+  shutdown ends whatever of it is still running.
 
 Ray's core worker exits the whole process when its GCS has been unreachable for
 ``gcs_rpc_server_reconnect_timeout_s`` (60 s by default); the keeper raises that for this process (the
@@ -32,6 +35,7 @@ CHECK_S = 2.0
 LOST_AFTER = 3
 RETRY_S = (1.0, 2.0, 5.0, 10.0, 30.0)  # backoff between attempts to (re)connect
 RECONNECT_ENV = "RAY_gcs_rpc_server_reconnect_timeout_s"
+SESSION_RECORD = ".coordinator-ray.json"  # in the archive: the private Ray session of the coordinator using it
 
 
 def gcs_reachable(address: str, timeout: float = 1.0) -> bool:
@@ -94,7 +98,13 @@ class RayKeeper:
         with m._lock:
             conn, m._connection = m._connection, None
         if conn is not None:
+            session = cluster_session() if conn.private else None
             conn.close()
+            if session:  # a clean shutdown leaves nothing of the private instance behind
+                from . import cluster
+
+                cluster.reap_session(session)
+                (m.root / SESSION_RECORD).unlink(missing_ok=True)
 
     # -- the keeper's thread ---------------------------------------------------------------------
     def _connect(self) -> None:
@@ -106,7 +116,12 @@ class RayKeeper:
         address = cluster.resolve_address()
         if address not in (cluster.LOCAL, "auto") and not gcs_reachable(address):
             raise ConnectionError(f"the Ray cluster at RAY_ADDRESS={address} does not answer")
+        record = self.manager.root / SESSION_RECORD
+        if address == cluster.LOCAL:
+            cluster.reap_recorded(record)  # agents a killed coordinator left behind hold the ports we need
         conn = cluster.connect(num_cpus=self.manager.ray_options.get("local_cpus"), headroom=1)
+        if conn.private:
+            cluster.record_session(record)
         try:
             self.gcs_address = ray.get_runtime_context().gcs_address
         except Exception:  # noqa: BLE001 - without it the keeper cannot watch, but runs still work
@@ -187,6 +202,12 @@ class RayKeeper:
                 ray.shutdown()
         except Exception as exc:  # noqa: BLE001
             logger.warning("Ray: shutdown after the loss failed: %s", exc)
+
+
+def cluster_session() -> str | None:
+    from . import cluster
+
+    return cluster.private_session_dir()
 
 
 def wait_ready(keeper: RayKeeper, timeout: float) -> bool:

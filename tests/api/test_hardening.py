@@ -36,44 +36,50 @@ def make_client(archive, manager, **kwargs) -> TestClient:
 
 # --------------------------------------------------------------------------- 1 frames
 
-def test_frames_are_bounded_and_other_routes_stay_responsive(client, manager, monkeypatch):
-    """Item 1: distinct frame requests beyond the in-flight bound get 429 + Retry-After at once; requests for a
-    design already being computed share its job; /api/tasks answers meanwhile; results are cached."""
+def test_frames_are_bounded_and_other_routes_stay_responsive(archive, manager, monkeypatch):
+    """Item 1: at most ``frame_jobs`` designs compute at once, up to ``frame_queue`` wait (no thread held),
+    more distinct requests get 429 + Retry-After at once; requests for a design already computing share its
+    job; /api/tasks answers meanwhile; results are cached."""
     from api import app as app_module
 
-    run_id = completed(client, manager)
     release = threading.Event()
-    calls = []
+    running, calls = [0, 0], []  # now, most at once
 
     async def slow_frames(manager, task, body, actions, every):
         calls.append(every)
-        while not release.is_set():  # a Ray task that takes its time (no thread held while it does)
+        running[0] += 1
+        running[1] = max(running[1], running[0])
+        while not release.is_set():  # a Ray task that takes its time
             await anyio.sleep(0.01)
+        running[0] -= 1
         return {"world": [], "frames": [{"step": 0, "robot_com": [0.0, 0.0], "polygons": []}]}
 
     monkeypatch.setattr(app_module, "_ray_frames", slow_frames)
     results: list = []
+    with make_client(archive, manager, frame_jobs=2, frame_queue=6) as client:
+        run_id = completed(client, manager)
 
-    def get(every):
-        results.append(client.get(f"/api/runs/{run_id}/designs/0/frames", params={"every": every}))
+        def get(every):
+            results.append(client.get(f"/api/runs/{run_id}/designs/0/frames", params={"every": every}))
 
-    threads = [threading.Thread(target=get, args=(e,)) for e in [1, 1, 1, *range(2, 20)]]
-    for t in threads:
-        t.start()
-    wait_for(lambda: len(results) >= len(threads) - app_module.FRAME_JOBS - 2, timeout=30)
-    t0 = time.monotonic()
-    assert client.get("/api/tasks").status_code == 200
-    assert time.monotonic() - t0 < 2.0
-    release.set()
-    for t in threads:
-        t.join(30)
-    codes = [r.status_code for r in results]
-    assert set(codes) <= {200, 429} and codes.count(429) >= len(threads) - app_module.FRAME_JOBS - 2
-    assert all(r.headers.get("Retry-After") for r in results if r.status_code == 429)
-    assert len(calls) <= app_module.FRAME_JOBS and calls.count(1) <= 1  # every=1 asked 3 times, computed once
-    n = len(calls)
-    assert client.get(f"/api/runs/{run_id}/designs/0/frames", params={"every": calls[0]}).status_code == 200
-    assert len(calls) == n  # cached
+        everies = [1, 1, 1, *range(2, 20)]  # 19 distinct designs, one asked 3 times
+        threads = [threading.Thread(target=get, args=(e,)) for e in everies]
+        for t in threads:
+            t.start()
+        wait_for(lambda: len(results) >= 19 - 6, timeout=30)  # the refused ones answer at once
+        t0 = time.monotonic()
+        assert client.get("/api/tasks").status_code == 200
+        assert time.monotonic() - t0 < 2.0
+        release.set()
+        for t in threads:
+            t.join(30)
+        codes = [r.status_code for r in results]
+        assert set(codes) <= {200, 429} and codes.count(429) >= 19 - 6 and codes.count(200) >= 6, codes
+        assert all(r.headers.get("Retry-After") for r in results if r.status_code == 429)
+        assert running[1] <= 2 and len(calls) <= 6 and calls.count(1) <= 1, (running, calls)
+        n = len(calls)
+        assert client.get(f"/api/runs/{run_id}/designs/0/frames", params={"every": calls[0]}).status_code == 200
+        assert len(calls) == n  # cached
 
 
 def test_frame_cache_is_bounded_in_bytes():
@@ -374,6 +380,36 @@ def test_ray_loss_interrupts_and_resumes_runs(archive, monkeypatch, caplog):
         m.close(cancel=True, timeout=30)
 
 
+# --------------------------------------------------------------------------- 15 leftovers of a killed private Ray
+
+def test_a_killed_coordinators_ray_leftovers_are_ended(tmp_path):
+    """Item 15: processes still running from the recorded private session (as Ray's agents do after a kill -9
+    of the coordinator) are ended at the next start; others, and a live coordinator's, are left alone."""
+    import subprocess
+    import sys
+
+    from workers import cluster
+
+    session = str(tmp_path / "ray" / "session_2026-12-16_00-00-00_000000_1")
+    code = "import time; time.sleep(120)"
+    left = subprocess.Popen([sys.executable, "-c", code, f"--session-dir={session}"])
+    other = subprocess.Popen([sys.executable, "-c", code, "--session-dir=/tmp/ray/session_someone_else"])
+    dead = subprocess.Popen(["true"])
+    dead.wait()
+    record = tmp_path / ".coordinator-ray.json"
+    try:
+        record.write_text(json.dumps({"session_dir": session, "pid": other.pid}))  # owner alive: untouched
+        assert cluster.reap_recorded(record) == [] and left.poll() is None
+        record.write_text(json.dumps({"session_dir": session, "pid": dead.pid}))  # owner gone: its leftovers end
+        assert cluster.reap_recorded(record) == [left.pid]
+        assert left.wait(10) is not None and other.poll() is None and not record.exists()
+        assert cluster.reap_session("/tmp") == []  # never a broad match
+    finally:
+        for p in (left, other):
+            p.kill()
+            p.wait()
+
+
 # --------------------------------------------------------------------------- 7 Host header
 
 def test_host_header_is_checked(archive, manager, monkeypatch):
@@ -429,11 +465,13 @@ def test_private_ray_binds_loopback(monkeypatch):
 
     seen = {}
     monkeypatch.setattr(ray, "is_initialized", lambda: False)
-    monkeypatch.setattr(ray, "init", lambda **kw: seen.update(kw))
+    from ray._private import ray_constants
+
+    monkeypatch.setattr(ray, "init", lambda **kw: seen.update(kw, cluster_mode=ray_constants.ENABLE_RAY_CLUSTER))
     monkeypatch.delenv("RAY_ADDRESS", raising=False)
     monkeypatch.delenv(cluster.JOB_ENV, raising=False)
     cluster.connect(num_cpus=1)
-    assert seen["_node_ip_address"] == "127.0.0.1"
+    assert seen["_node_ip_address"] == "127.0.0.1" and seen["cluster_mode"] is False  # else Ray maps it to the host IP
 
 
 def test_busy_port_is_one_line(tmp_path, capsys):
