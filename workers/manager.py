@@ -7,7 +7,7 @@ pool, so ten concurrent runs do not start ten pools.
 
 - :meth:`launch` creates the run folder (status ``pending``, lease held) before it returns, so
   the run is listed at once; the run starts when one of ``max_concurrent`` slots is free. At
-  most ``max_pending`` runs wait (:class:`TooManyRunsError` beyond: the coordinator's 429), and a
+  most ``max_pending`` runs wait if set (:class:`TooManyRunsError` beyond: the coordinator's 429), and a
   waiting run has no thread of its own: one keeper thread renews the leases of all waiting runs,
   and a run's thread (and its lease's heartbeat thread) starts when it gets its slot.
 - :meth:`resume` takes over a run whose writer is gone (stale lease) and drives it to its end.
@@ -49,7 +49,7 @@ from aiea_service.runs import create_run, drive_run
 logger = logging.getLogger(__name__)
 
 Listener = Callable[[str, dict], None]
-MAX_PENDING = 32  # runs waiting for a slot; each holds a folder and a lease
+MAX_PENDING = 32  # the coordinator's cap on runs waiting for a slot (each holds a folder and a lease)
 
 
 class TooManyRunsError(RuntimeError):
@@ -82,16 +82,17 @@ class RunManager:
         :class:`RayEvaluator` sharing this manager's connection and simulator pool).
     :param max_concurrent: runs driven at once (the rest wait, ``pending``).
     :param ray_options: RayEvaluator keyword arguments (num_cpus, num_gpus, pool_size, local_cpus, ...).
-    :param max_pending: runs that may wait for a slot (more: :class:`TooManyRunsError`).
+    :param max_pending: runs that may wait for a slot (more: :class:`TooManyRunsError`); None: no cap (a study
+        queues all its members; the coordinator caps what clients can queue).
     """
 
     def __init__(self, root: str | Path, *, evaluator_factory: Callable | None = None, max_concurrent: int = 4,
-                 ray_options: dict | None = None, max_pending: int = MAX_PENDING):
+                 ray_options: dict | None = None, max_pending: int | None = None):
         self.root = Path(root)
         self.ray_options = dict(ray_options or {})
         self.evaluator_factory = evaluator_factory or _ray_evaluator
         self.max_concurrent = max(1, int(max_concurrent))
-        self.max_pending = max(0, int(max_pending))
+        self.max_pending = None if max_pending is None else max(0, int(max_pending))
         self._queue: deque[RunHandle] = deque()
         self._running = 0
         self._queue_keeper: threading.Thread | None = None
@@ -201,7 +202,8 @@ class RunManager:
         with self._lock:
             if self._closed:
                 raise RuntimeError("the run manager is shut down")
-            if len(self._queue) >= self.max_pending and self._running >= self.max_concurrent:
+            if self.max_pending is not None and len(self._queue) >= self.max_pending and \
+                    self._running >= self.max_concurrent:
                 raise TooManyRunsError(f"{len(self._queue)} runs are already waiting for a slot "
                                        f"({self._running} running); try again when one has started")
 
@@ -359,11 +361,19 @@ class RunManager:
         with self._lock:
             handles = [self._handles[r] for r in (run_ids or list(self._handles)) if r in self._handles]
         for h in handles:
-            left = None if end is None else max(0.0, end - time.monotonic())
-            if h.thread is not None:
-                h.thread.join(left)
-                if h.thread.is_alive():
+            while True:  # a queued run has no thread yet: wait for it to get one, then for that to end
+                left = None if end is None else max(0.0, end - time.monotonic())
+                thread = h.thread
+                if thread is not None:
+                    thread.join(left)
+                    if thread.is_alive():
+                        return False
+                    break
+                if h.state == "done":
+                    break
+                if left == 0.0:
                     return False
+                time.sleep(0.02 if left is None else min(0.02, left))
         return True
 
     def close(self, cancel: bool = True, timeout: float = 30.0, detach: bool = False) -> None:
