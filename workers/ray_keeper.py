@@ -142,7 +142,6 @@ class RayKeeper:
                 wait = RETRY_S[min(attempt, len(RETRY_S) - 1)]
                 self.status, self.reason = "unreachable", f"{type(exc).__name__}: {exc}"
                 logger.warning("Ray: cannot connect (%s); serving reads, retrying in %.0f s", self.reason, wait)
-                self._shutdown_quietly()
                 attempt += 1
                 self._stop.wait(wait)
         return False
@@ -193,13 +192,11 @@ class RayKeeper:
 
     @staticmethod
     def _shutdown_quietly(conn=None) -> None:
+        """Close the lost connection (only one this keeper opened: never someone else's Ray)."""
+        if conn is None:
+            return
         try:
-            import ray
-
-            if conn is not None:
-                conn.close()
-            elif ray.is_initialized():
-                ray.shutdown()
+            conn.close()
         except Exception as exc:  # noqa: BLE001
             logger.warning("Ray: shutdown after the loss failed: %s", exc)
 
