@@ -651,6 +651,13 @@ export function runView(root, runId) {
         },
         evaluation: () => schedule(),
         generation: () => schedule(),
+        // the server's `error` event: the run's folder is damaged; say why and stop following it
+        damaged: (d) => {
+          stream = null;
+          finished = true;
+          setLive(live, "closed");
+          live.textContent = (d && d.detail) || "the run's data cannot be read";
+        },
       },
       {
         poll: () => schedule(0),
