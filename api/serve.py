@@ -82,6 +82,11 @@ def startup_notes(host: str, port: int, root: Path, token: str, token_generated:
     lines = [f"aiea serve: archive {root.resolve()}", f"aiea serve: listening on http://"
              f"{'[' + host + ']' if ':' in host else host or '0.0.0.0'}:{port}",
              f"aiea serve: dashboard {dashboard_url(host, port, token)}"]
+    if host in WILDCARDS:
+        addrs = _host_addresses()
+        if addrs:
+            lines.append("aiea serve: reachable at " + ", ".join(f"http://{'[' + a + ']' if ':' in a else a}:{port}/"
+                                                               for a in addrs))
     if host in WILDCARDS or not _is_loopback(host):
         lines.append(f"aiea serve: WARNING: bound to {host or 'all interfaces'}: every GET (runs, evaluations, "
                      "designs, reports) is open to anyone who can reach this port, and traffic is plain HTTP "
@@ -92,6 +97,15 @@ def startup_notes(host: str, port: int, root: Path, token: str, token_generated:
         lines.append("aiea serve: (a Ray warning about 'token authentication' concerns Ray's own cluster auth, "
                      "not this token)")
     return lines
+
+
+def _host_addresses() -> list[str]:
+    """This machine's non-loopback addresses (what a wildcard bind is reachable at)."""
+    try:
+        infos = socket.getaddrinfo(socket.gethostname(), None, type=socket.SOCK_STREAM)
+    except OSError:
+        return []
+    return sorted({i[4][0] for i in infos if not _is_loopback(i[4][0])})
 
 
 def _is_loopback(host: str) -> bool:

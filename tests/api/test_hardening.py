@@ -453,6 +453,8 @@ def test_serve_start_notes():
     text = "\n".join(lines)
     assert "listening on http://10.0.0.5:8123" in text and "WARNING" in text and "plain HTTP" in text
     assert "export AIEA_API_TOKEN=tok" in text and "Ray" in text
+    wild = "\n".join(startup_notes("0.0.0.0", 8000, Path("/srv/a"), "tok", token_generated=False))
+    assert "listening on http://0.0.0.0:8000" in wild and "WARNING" in wild and "GET" in wild
     quiet = "\n".join(startup_notes("127.0.0.1", 8000, Path("/srv/a"), "tok", token_generated=False))
     assert "WARNING" not in quiet and "export" not in quiet and "#?token=tok" in quiet
 
