@@ -316,12 +316,14 @@ def test_allowed_hosts_setting_exists_in_aiea_serve(coordinator, monkeypatch, tm
     manifest does not name is refused. The setting comes with the coordinator's hardening."""
     parser = serve_parser()
     if "--allowed-host" not in parser._option_string_actions:
-        pytest.skip("`aiea serve --allowed-host` / AIEA_ALLOWED_HOSTS is not in this tree yet")
+        pytest.fail("`aiea serve --allowed-host` / AIEA_ALLOWED_HOSTS is missing: the manifests rely on it")
     from fastapi.testclient import TestClient
 
     with TestClient(serve_app(coordinator, tmp_path, monkeypatch), base_url="http://localhost") as client:
-        assert client.get("/api/health", headers={"Host": "aiea-coordinator"}).status_code == 200
-        assert client.get("/api/health", headers={"Host": "evil.example"}).status_code == 400
+        # /api/health answers any Host (probes send the pod IP or localhost); other routes check it
+        assert client.get("/api/tasks", headers={"Host": "aiea-coordinator"}).status_code == 200
+        assert client.get("/api/tasks", headers={"Host": "evil.example"}).status_code == 400
+        assert client.get("/api/health", headers={"Host": "evil.example"}).status_code == 200
 
 
 # --------------------------------------------------------------------------- the image
