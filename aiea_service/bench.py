@@ -9,19 +9,25 @@ import numpy as np
 
 
 def bench_sim(task: str = "Walker-v0", batch: int = 64, steps: int = 200, seed: int = 0, arch: str = "cpu",
-              threads: int | None = None) -> dict:
+              threads: int | None = None, layout: str = "auto") -> dict:
     """env-steps/s of the batched simulator on random valid 5x5 bodies with random actions.
 
     The first step (kernel compile or offline-cache load) is timed separately as compile_s.
-    Instances that end (goal, instability) are reset so the batch stays full.
+    Instances that end (goal, instability) are reset so the batch stays full. ``layout``:
+    the simulator layout (``packed``, ``simd`` or ``auto``; see BatchSimulator).
     """
+    from .sim import simulator
     from .sim.voxels import random_body
     from .tasks.runner import TaskBatch
 
     rng = np.random.default_rng(seed)
     bodies = [random_body(rng) for _ in range(batch)]
     t0 = time.perf_counter()
-    tb = TaskBatch(task, bodies, arch=arch, threads=threads)
+    saved, simulator.DEFAULT_LAYOUT = simulator.DEFAULT_LAYOUT, layout  # TaskBatch builds the simulator
+    try:
+        tb = TaskBatch(task, bodies, arch=arch, threads=threads)
+    finally:
+        simulator.DEFAULT_LAYOUT = saved
     setup_s = time.perf_counter() - t0
     tb.reset()
     acts = rng.uniform(0.6, 1.6, size=(steps + 1, batch, int(tb.n_actuators.max())))
@@ -39,6 +45,7 @@ def bench_sim(task: str = "Walker-v0", batch: int = 64, steps: int = 200, seed: 
     wall, cpu = time.perf_counter() - w0, time.process_time() - c0
     return {
         "simulator": "aiea-taichi",
+        "layout": tb.sim.layout,
         "arch": tb.sim.arch,
         "task": task,
         "batch": batch,

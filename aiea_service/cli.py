@@ -131,11 +131,12 @@ def cmd_bench(args) -> int:
         raise CliError("--batch and --steps must be positive")
     from .bench import bench_sim
 
-    out = bench_sim(args.task, args.batch, args.steps, seed=args.seed, arch=args.arch, threads=args.threads)
+    out = bench_sim(args.task, args.batch, args.steps, seed=args.seed, arch=args.arch, threads=args.threads,
+                    layout=args.layout)
     if args.json:
         _print_json(out)
     else:
-        print(f"{out['task']} batch {out['batch']}: {out['env_steps_per_s']:.0f} env-steps/s "
+        print(f"{out['task']} batch {out['batch']} ({out['layout']}): {out['env_steps_per_s']:.0f} env-steps/s "
               f"(wall {out['wall_s']:.2f} s, cpu {out['cpu_s']:.2f} s, first step {out['compile_s']:.2f} s, "
               f"load {out['loadavg'][0]:.2f})")
     return 0
@@ -465,6 +466,8 @@ def build_parser() -> argparse.ArgumentParser:
     s.add_argument("--task", default="Walker-v0")
     s.add_argument("--batch", type=int, default=64, help="sim: instances stepped together")
     s.add_argument("--steps", type=int, default=200, help="sim: env steps")
+    s.add_argument("--layout", default="auto", choices=["auto", "packed", "simd"],
+                   help="sim: simulator layout (auto: lanes where every instance fits, else packed)")
     s.add_argument("--envs", type=int, default=1, help="ppo: envs per training")
     s.add_argument("--updates", type=int, default=20, help="ppo: timed PPO updates (after one untimed)")
     s.add_argument("--stock", action="store_true", help="ppo: SB3's stock path (fast_collect and fused_adam off)")

@@ -23,6 +23,10 @@ from .layout import C, InstanceLayout, build_instance, pack
 from .world import World
 
 SUBSTEPS = 30
+LAYOUTS = ("auto", "packed", "simd")
+# What ``layout="auto"`` (the default) runs: the lane layout wherever every instance fits it
+# (benchmarks/bench_sim.py: faster at every batch size measured); the packed kernel otherwise.
+DEFAULT_LAYOUT = "auto"
 
 
 @dataclass
@@ -42,15 +46,24 @@ class BatchSimulator:
     :param arch: ``cpu``, ``cuda`` or ``auto`` (Taichi is initialised once per process; the
         first simulator decides the arch).
     :param threads: CPU threads for Taichi (first simulator in the process decides).
+    :param layout: ``packed`` (one instance per thread, its own packed topology), ``simd``
+        (blocks of 4 instances in SIMD lanes over one dense 5x5 topology; instances that do
+        not fit it, e.g. worlds with packages or bodies over 5x5, make the batch packed) or
+        ``auto``/None (``DEFAULT_LAYOUT``). Both give the same bits; ``self.layout`` says
+        which one runs.
     """
 
     def __init__(self, worlds: list[World], arch: str = "cpu", threads: int | None = None,
-                 reserve: list[World] = ()):
+                 reserve: list[World] = (), layout: str | None = None):
         if not worlds:
             raise ValueError("a simulator needs at least one instance")
+        layout = layout or DEFAULT_LAYOUT
+        if layout not in LAYOUTS:
+            raise ValueError(f"unknown layout {layout!r}; choose {', '.join(LAYOUTS)}")
         t0 = time.perf_counter()
         self.instances: list[InstanceLayout] = [build_instance(w) for w in worlds]
-        self.arrays = pack(self.instances, [build_instance(w) for w in reserve])
+        reserved = [build_instance(w) for w in reserve]
+        self.arrays = pack(self.instances, reserved)
         self.arch = K.init(arch, threads)
         self.batch = len(worlds)
         a = self.arrays
@@ -79,8 +92,36 @@ class BatchSimulator:
         self._o = {name: int(a.offsets[i]) for name, i in K.OFF.items()}
         self._np2 = 2 * a.capacity["NP"]
         self._live_np = np.zeros(self.batch, dtype=bool)
+        self.layout = "packed"
+        if layout != "packed":
+            self._lanes = self._simd_lanes(self.instances + reserved)
+            if self._lanes is not None:
+                self.layout = "simd"
+                self._setup_simd(self._lanes[: self.batch], nd)
         self.setup_s = time.perf_counter() - t0
         self.reset()
+
+    def _simd_lanes(self, insts: list[InstanceLayout]):
+        from .simd_layout import lane_of
+
+        lanes = [lane_of(inst, self.arrays.plan) for inst in insts]
+        return None if any(ln is None for ln in lanes) else lanes
+
+    def _setup_simd(self, lanes, nd) -> None:
+        import taichi as ti
+
+        from .simd_layout import LANES, pack_lanes, topology_table
+
+        F, I, S = pack_lanes(lanes, self.capacity["NSTAT"])
+
+        def vnd(arr: np.ndarray):
+            out = ti.Vector.ndarray(LANES, ti.f64 if arr.dtype == np.float64 else ti.i32, arr.shape[:-1])
+            out.from_numpy(np.ascontiguousarray(arr))
+            return out
+
+        self._vnd = vnd
+        self._sF, self._sI, self._sS = vnd(F), vnd(I), vnd(S)
+        self._T = nd(topology_table())
 
     def replace(self, index: list[int], worlds: list[World]) -> None:
         """Give instances ``index`` new worlds (same robot; world reserved at construction, e.g.
@@ -91,6 +132,18 @@ class BatchSimulator:
         F, I = pack_rows(self.arrays.plan, insts)
         idx = np.asarray(index, dtype=np.int32)
         K.set_rows_kernel(self._F, self._I, F, I, idx)
+        if self.layout == "simd":
+            from .simd_layout import lane_of, put_lane
+
+            lanes = [lane_of(inst, self.arrays.plan) for inst in insts]
+            if any(ln is None for ln in lanes):
+                raise ValueError("a replacement world does not fit the lane layout it was reserved for")
+            sF, sI, sS = self._sF.to_numpy(), self._sI.to_numpy(), self._sS.to_numpy()
+            for i, ln in zip(index, lanes):
+                put_lane(sF, sI, sS, int(i), ln)
+            self._sF.from_numpy(sF)
+            self._sI.from_numpy(sI)
+            self._sS.from_numpy(sS)
         for i, inst in zip(index, insts):
             self.instances[i] = inst
         self.__dict__.pop("_masks", None)
@@ -108,7 +161,13 @@ class BatchSimulator:
         m = np.ones(self.batch, dtype=bool) if mask is None else np.asarray(mask, dtype=bool)
         if m.shape != (self.batch,):
             raise ValueError(f"reset mask must have shape ({self.batch},), got {m.shape}")
-        K.reset_kernel(self._F, self._I, self._O, self.io, m.astype(np.int32))
+        if self.layout == "simd":
+            from . import simd_kernels as SK
+
+            SK.reset_kernel(self._sF, self._sI, self.io, m.astype(np.int32), self._o["status"],
+                            self._o["snap_pos"], self._o["snap_vel"])
+        else:
+            K.reset_kernel(self._F, self._I, self._O, self.io, m.astype(np.int32))
         self._live_np = self._live_np | m
 
     def step(self, actions: np.ndarray, live: np.ndarray | None = None) -> np.ndarray:
@@ -125,7 +184,14 @@ class BatchSimulator:
         o = self._o["actions"]
         self.io[:, o: o + self.max_actuators] = acts[:, : self.max_actuators]
         self.io[:, self._o["live"]] = self._live_np
-        K.step_kernel(SUBSTEPS, self._F, self._I, self._O, self.io, self._st_i, self._st_f)
+        if self.layout == "simd":
+            from . import simd_kernels as SK
+
+            o = self._o
+            SK.step_kernel(SUBSTEPS, self._sF, self._sI, self._sS, self._T, self.io, self._st_i, self._st_f,
+                           o["actions"], o["live"], o["status"], o["done"], o["snap_pos"], o["snap_vel"])
+        else:
+            K.step_kernel(SUBSTEPS, self._F, self._I, self._O, self.io, self._st_i, self._st_f)
         status = self.io[:, self._o["status"]].astype(np.int32)
         self._live_np = self._live_np & (status == K.OK)
         return status

@@ -1,0 +1,657 @@
+"""Taichi kernels of the lane layout (simd_layout): LANES instances per SIMD vector.
+
+The parallel loop runs over blocks; inside a block every physics phase reads the same dense
+topology indices for all lanes and works on ``LANES``-wide vectors (Taichi's CPU backend turns
+element-wise math on ``ti.Vector`` values into ``<4 x double>`` instructions; it does not
+vectorise across loop iterations). Where lanes differ, masks and ``ti.select`` keep each
+lane's own result; nothing ever combines two lanes' values, so a lane's trajectory is the same
+whatever its companions, and it is bit-for-bit the packed kernel's (same operations, same
+order: see simd_layout for the spring order).
+
+What stays scalar per lane, inside the block: the contact resolution once a corner is found
+inside another voxel (a rare, data-dependent edge search), the static-terrain cells near each
+voxel (a data-dependent grid window), actuation and the output copies (once per env step).
+"""
+
+
+import taichi as ti
+
+from . import kernels as K
+from .kernels import (
+    C_DAMP,
+    D_OFFSET,
+    DRAG,
+    DT,
+    FRICTION,
+    GRAVITY,
+    K_GROUND,
+    K_OBJ,
+    MU,
+    OK,
+    RELAX,
+    STRAIN,
+    STRAIN_RIGID,
+    UNSTABLE,
+    dist_point_line,
+    edge_ends,
+    segments_intersect,
+)
+from .simd_layout import CNT_NACT, CNT_NP, CNT_NRS, CNT_WORLD, FO, IO_, LANES, NPTS, NSPR, NVOX, SIDE, T_OFF
+
+vec = ti.types.vector(LANES, ti.f64)
+ivec = ti.types.vector(LANES, ti.i32)
+vec2 = K.vec2
+ivec4 = K.ivec4
+
+P_POS, P_VEL, P_VT, P_PLAST, P_FC, P_FRC = FO["pos"], FO["vel"], FO["vt"], FO["plast"], FO["fc"], FO["frc"]
+P_PS, P_VS, P_ACCP, P_ACCV, P_POS0 = FO["ps"], FO["vs"], FO["accp"], FO["accv"], FO["pos0"]
+P_L0, P_K, P_GOAL, P_REST, P_SF, P_BB = FO["l0"], FO["k"], FO["goal"], FO["rest"], FO["sf"], FO["bbox"]
+Q_EC, Q_VSM, Q_VRIG, Q_PM, Q_SM = IO_["ecode"], IO_["vsm"], IO_["vrig"], IO_["pm"], IO_["sm"]
+Q_DM, Q_STW, Q_CTW = IO_["dm"], IO_["stw"], IO_["ctw"]
+Q_CNT, Q_BN, Q_ACT = IO_["cnt"], IO_["bnode"], IO_["act"]
+T_SAB, T_VC, T_VE, T_INC, T_SGN = T_OFF["sab"], T_OFF["vc"], T_OFF["ve"], T_OFF["inc"], T_OFF["sgn"]
+T_TWIN, T_PNODE = T_OFF["twin"], T_OFF["pnode"]
+
+
+@ti.func
+def lpos(F: ti.template(), S: ti.template(), b: ti.i32, ln: ti.i32, pid: ti.i32) -> vec2:
+    """Position of point pid in lane ln: a point slot (< NPTS) or a static terrain point."""
+    out = vec2(0.0, 0.0)
+    if pid < NPTS:
+        out = vec2(F[b, P_POS + 2 * pid][ln], F[b, P_POS + 2 * pid + 1][ln])
+    else:
+        q = pid - NPTS
+        out = vec2(S[b, 2 * q][ln], S[b, 2 * q + 1][ln])
+    return out
+
+
+@ti.func
+def lvt(F: ti.template(), b: ti.i32, ln: ti.i32, pid: ti.i32) -> vec2:
+    out = vec2(0.0, 0.0)  # static points never move
+    if pid < NPTS:
+        out = vec2(F[b, P_VT + 2 * pid][ln], F[b, P_VT + 2 * pid + 1][ln])
+    return out
+
+
+@ti.func
+def ladd(F: ti.template(), b: ti.i32, ln: ti.i32, pid: ti.i32, v: vec2):
+    F[b, P_FC + 2 * pid][ln] += v[0]
+    F[b, P_FC + 2 * pid + 1][ln] += v[1]
+
+
+@ti.func
+def corner_force(F: ti.template(), S: ti.template(), b: ti.i32, ln: ti.i32, ci: ti.i32, p: vec2,
+                 mid: ivec4, rid: ivec4, mmask: ti.i32, rmask: ti.i32, w: ti.f64):
+    """The packed kernel's resolve_pair after 'corner ci of M is inside R', for one lane."""
+    pid = mid[ci]
+    e1 = 0
+    if ci >= 2:
+        e1 = 2
+    e2 = 1
+    if ci == 0 or ci == 3:
+        e2 = 3
+    m1a, m1b = edge_ends(e1, mmask)
+    m2a, m2b = edge_ends(e2, mmask)
+    a1 = lpos(F, S, b, ln, mid[m1a])
+    b1 = lpos(F, S, b, ln, mid[m1b])
+    a2 = lpos(F, S, b, ln, mid[m2a])
+    b2 = lpos(F, S, b, ln, mid[m2b])
+    best = -1
+    best_d = 0.0
+    for e in range(4):
+        if (rmask >> e) & 1:
+            ra = lpos(F, S, b, ln, rid[e])
+            rb = lpos(F, S, b, ln, rid[(e + 1) % 4])
+            if segments_intersect(a1, b1, ra, rb) or segments_intersect(a2, b2, ra, rb):
+                d = dist_point_line(p, ra, rb)
+                if best < 0 or d < best_d:
+                    best = e
+                    best_d = d
+    if best >= 0:
+        pa = rid[best]
+        pb = rid[(best + 1) % 4]
+        ra = lpos(F, S, b, ln, pa)
+        rb = lpos(F, S, b, ln, pb)
+        slope = rb - ra
+        nraw = vec2(-slope[1], slope[0])
+        n = nraw / ti.sqrt(nraw[0] * nraw[0] + nraw[1] * nraw[1])
+        normal_force = n * K_OBJ * (D_OFFSET + best_d)
+        vp = lvt(F, b, ln, pid)
+        va = lvt(F, b, ln, pa)
+        vb = lvt(F, b, ln, pb)
+        damp_p = n * (-1.0) * (n[0] * vp[0] + n[1] * vp[1]) * C_DAMP
+        damp_a = n * (n[0] * va[0] + n[1] * va[1]) * C_DAMP
+        damp_b = n * (n[0] * vb[0] + n[1] * vb[1]) * C_DAMP
+        tangent = vec2(-n[1], n[0])
+        s = tangent[0] * vp[0] + tangent[1] * vp[1]
+        nmag = ti.sqrt(normal_force[0] * normal_force[0] + normal_force[1] * normal_force[1])
+        if s < 0:
+            s = -s
+            tangent = -tangent
+        friction = FRICTION * tangent * (-1.0) * MU * nmag * ti.tanh(s / (MU * nmag))
+        if pid < NPTS:
+            ladd(F, b, ln, pid, w * (normal_force + damp_p + friction))
+        if pa < NPTS:
+            ladd(F, b, ln, pa, -w * (normal_force / 2 + damp_a / 2 + friction / 2))
+        if pb < NPTS:
+            ladd(F, b, ln, pb, -w * (normal_force / 2 + damp_b / 2 + friction / 2))
+
+
+@ti.func
+def resolve_lane(F: ti.template(), S: ti.template(), b: ti.i32, ln: ti.i32, mid: ivec4, rid: ivec4,
+                 mmask: ti.i32, rmask: ti.i32, w: ti.f64, rx0: ti.f64, ry0: ti.f64, rx1: ti.f64, ry1: ti.f64):
+    """The packed kernel's resolve_pair for one lane (robot voxel against a terrain cell)."""
+    for ci in range(4):
+        pid = mid[ci]
+        p = lpos(F, S, b, ln, pid)
+        inside = False
+        if rx0 <= p[0] and p[0] <= rx1 and ry0 <= p[1] and p[1] <= ry1:
+            shared = False
+            for cj in range(4):
+                if rid[cj] == pid:
+                    shared = True
+            if not shared:
+                tl = lpos(F, S, b, ln, rid[0]) - p
+                tr = lpos(F, S, b, ln, rid[1]) - p
+                br = lpos(F, S, b, ln, rid[2]) - p
+                bl = lpos(F, S, b, ln, rid[3]) - p
+                ca = K.cross2(tl, tr)
+                cb = K.cross2(tr, br)
+                cc = K.cross2(br, tl)
+                inside = cc * ca >= 0.0 and cc * cb >= 0.0
+                if not inside:
+                    inside = cc * K.cross2(tl, bl) >= 0.0 and cc * K.cross2(bl, br) >= 0.0
+        if inside:
+            corner_force(F, S, b, ln, ci, p, mid, rid, mmask, rmask, w)
+
+
+@ti.func
+def vpt(F: ti.template(), b: ti.i32, o: ti.i32, pid: ti.i32):
+    return F[b, o + 2 * pid], F[b, o + 2 * pid + 1]
+
+
+@ti.func
+def twin_xy(F: ti.template(), T: ti.template(), b: ti.i32, o: ti.i32, n: ti.i32, tw: ivec):
+    """x, y vectors of node n's point in region o, or of its twin in the lanes where tw is set."""
+    x, y = vpt(F, b, o, n)
+    t = T[T_TWIN + n]
+    if t >= 0:
+        use = tw != 0
+        if use.any():
+            tx, ty = vpt(F, b, o, t)
+            x = ti.select(use, tx, x)
+            y = ti.select(use, ty, y)
+    return x, y
+
+
+@ti.func
+def end_xy(F: ti.template(), I: ti.template(), T: ti.template(), b: ti.i32, o: ti.i32, s: ti.i32, end: ti.i32):
+    return twin_xy(F, T, b, o, T[T_SAB + 2 * s + end], I[b, Q_STW + 2 * s + end])
+
+
+@ti.func
+def corner_xy(F: ti.template(), I: ti.template(), T: ti.template(), b: ti.i32, v: ti.i32, c: ti.i32):
+    return twin_xy(F, T, b, P_POS, T[T_VC + 4 * v + c], I[b, Q_CTW + 4 * v + c])
+
+
+@ti.func
+def put_end(F: ti.template(), I: ti.template(), T: ti.template(), b: ti.i32, s: ti.i32, end: ti.i32, do: ivec,
+            x: vec, y: vec):
+    """Write a spring end's new position in the lanes of ``do`` (to the twin where the end uses it)."""
+    n = T[T_SAB + 2 * s + end]
+    t = T[T_TWIN + n]
+    tw = ivec(0)
+    if t >= 0:
+        tw = I[b, Q_STW + 2 * s + end]
+    on_n = (do != 0) & (tw == 0)
+    F[b, P_POS + 2 * n] = ti.select(on_n, x, F[b, P_POS + 2 * n])
+    F[b, P_POS + 2 * n + 1] = ti.select(on_n, y, F[b, P_POS + 2 * n + 1])
+    if t >= 0:
+        on_t = (do != 0) & (tw != 0)
+        if on_t.any():
+            F[b, P_POS + 2 * t] = ti.select(on_t, x, F[b, P_POS + 2 * t])
+            F[b, P_POS + 2 * t + 1] = ti.select(on_t, y, F[b, P_POS + 2 * t + 1])
+
+
+@ti.func
+def lane_ids(I: ti.template(), T: ti.template(), b: ti.i32, v: ti.i32, ln: ti.i32) -> ivec4:
+    """Point slots of voxel v's corners (TL, TR, BR, BL) in lane ln."""
+    out = ivec4(0)
+    for c in ti.static(range(4)):
+        n = T[T_VC + 4 * v + c]
+        out[c] = n
+        if I[b, Q_CTW + 4 * v + c][ln] != 0:
+            out[c] = T[T_TWIN + n]
+    return out
+
+
+@ti.func
+def resolve_vec(F: ti.template(), S: ti.template(), I: ti.template(), T: ti.template(), b: ti.i32, mv: ti.i32,
+                rv: ti.i32, lanes: ivec):
+    """Robot voxel slot mv against robot voxel slot rv in every lane of ``lanes`` at once.
+
+    Corner nodes are the dense topology's (the same in every lane, twins by select); the
+    inside tests run on vectors, and only a lane whose corner is inside goes on to the scalar
+    edge search.
+    """
+    rx0 = F[b, P_BB + 4 * rv]
+    ry0 = F[b, P_BB + 4 * rv + 1]
+    rx1 = F[b, P_BB + 4 * rv + 2]
+    ry1 = F[b, P_BB + 4 * rv + 3]
+    tlx, tly = corner_xy(F, I, T, b, rv, 0)
+    trx, try_ = corner_xy(F, I, T, b, rv, 1)
+    brx, bry = corner_xy(F, I, T, b, rv, 2)
+    blx, bly = corner_xy(F, I, T, b, rv, 3)
+    for ci in range(4):
+        nd = T[T_VC + 4 * mv + ci]
+        tw_m = I[b, Q_CTW + 4 * mv + ci]
+        shared = ivec(0)  # the same point: same node and both the node's point or both its twin
+        for cj in range(4):
+            if T[T_VC + 4 * rv + cj] == nd:
+                shared = shared | ti.select(tw_m == I[b, Q_CTW + 4 * rv + cj], ivec(1), ivec(0))
+        cand = (lanes != 0) & (shared == 0)
+        if cand.any():
+            px, py = corner_xy(F, I, T, b, mv, ci)
+            inbox = cand & (rx0 <= px) & (px <= rx1) & (ry0 <= py) & (py <= ry1)
+            if inbox.any():
+                ax, ay = tlx - px, tly - py
+                bx, by = trx - px, try_ - py
+                cx, cy = brx - px, bry - py
+                dx, dy = blx - px, bly - py
+                ca = ax * by - ay * bx
+                cb = bx * cy - by * cx
+                cc = cx * ay - cy * ax
+                first = (cc * ca >= 0.0) & (cc * cb >= 0.0)
+                second = (cc * (ax * dy - ay * dx) >= 0.0) & (cc * (dx * cy - dy * cx) >= 0.0)
+                inside = inbox & (first | second)
+                if inside.any():
+                    for ln in range(LANES):
+                        if inside[ln]:
+                            corner_force(F, S, b, ln, ci, vec2(px[ln], py[ln]), lane_ids(I, T, b, mv, ln),
+                                         lane_ids(I, T, b, rv, ln), I[b, Q_VSM + mv][ln], I[b, Q_VSM + rv][ln], 2.0)
+
+
+@ti.func
+def edge_term(F: ti.template(), T: ti.template(), b: ti.i32, nd: ti.i32, e: ti.template()):
+    s = ti.max(T[T_INC + 8 * nd + e], 0)  # -1 (outside the lattice) is never selected
+    sg = ti.cast(T[T_SGN + 8 * nd + e], ti.f64)
+    return sg * F[b, P_SF + 2 * s], sg * F[b, P_SF + 2 * s + 1]
+
+
+@ti.func
+def node_sum(F: ti.template(), I: ti.template(), T: ti.template(), b: ti.i32, i: ti.i32, ax: vec, ay: vec):
+    """ax, ay plus the spring terms of sf on point slot i in the packed kernel's order (simd_layout)."""
+    nd = T[T_PNODE + i]
+    e0x, e0y = edge_term(F, T, b, nd, 0)
+    e1x, e1y = edge_term(F, T, b, nd, 1)
+    e2x, e2y = edge_term(F, T, b, nd, 2)
+    e3x, e3y = edge_term(F, T, b, nd, 3)
+    for k in ti.static(range(4)):
+        code = I[b, Q_EC + 4 * i + k]
+        px = ti.select(code == 0, e0x, ti.select(code == 1, e1x, ti.select(code == 2, e2x, e3x)))
+        py = ti.select(code == 0, e0y, ti.select(code == 1, e1y, ti.select(code == 2, e2y, e3y)))
+        use = code >= 0
+        ax = ti.select(use, ax + px, ax)
+        ay = ti.select(use, ay + py, ay)
+    for k in ti.static(range(4, 8)):
+        s = T[T_INC + 8 * nd + k]
+        if s >= 0:
+            sg = ti.cast(T[T_SGN + 8 * nd + k], ti.f64)
+            use = I[b, Q_DM + 4 * i + k - 4] != 0
+            ax = ti.select(use, ax + sg * F[b, P_SF + 2 * s], ax)
+            ay = ti.select(use, ay + sg * F[b, P_SF + 2 * s + 1], ay)
+    return ax, ay
+
+
+@ti.func
+def stage_forces(F: ti.template(), I: ti.template(), T: ti.template(), b: ti.i32):
+    for s in range(NSPR):
+        ax, ay = end_xy(F, I, T, b, P_PS, s, 0)
+        cx, cy = end_xy(F, I, T, b, P_PS, s, 1)
+        dx = ax - cx
+        dy = ay - cy
+        dist = ti.sqrt(dx * dx + dy * dy)
+        mag = (dist - F[b, P_REST + s]) * F[b, P_K + s] / dist
+        F[b, P_SF + 2 * s] = dx * mag
+        F[b, P_SF + 2 * s + 1] = dy * mag
+    for i in range(NPTS):
+        vx = F[b, P_VS + 2 * i]
+        fx = vx * (-DRAG) + F[b, P_FC + 2 * i]
+        fy = F[b, P_VS + 2 * i + 1] * (-DRAG) + (-GRAVITY) + F[b, P_FC + 2 * i + 1]
+        y = F[b, P_PS + 2 * i + 1]
+        under = y < 0
+        if under.any():  # rare: tanh has no vector form, so only then
+            ng = y * (-K_GROUND)
+            fy = ti.select(under, fy + ng, fy)
+            g = vec(0.0)
+            for ln in ti.static(range(LANES)):
+                if under[ln]:
+                    g[ln] = (-10.0 * MU) * (ng[ln] * ti.tanh(vx[ln] * ng[ln] * MU))
+            fx = ti.select(under, fx + g, fx)
+        fx, fy = node_sum(F, I, T, b, i, fx, fy)
+        F[b, P_FRC + 2 * i] = fx
+        F[b, P_FRC + 2 * i + 1] = fy
+
+
+@ti.func
+def box_of(F: ti.template(), b: ti.i32, v: ti.i32):
+    return F[b, P_BB + 4 * v], F[b, P_BB + 4 * v + 1], F[b, P_BB + 4 * v + 2], F[b, P_BB + 4 * v + 3]
+
+
+@ti.kernel
+def reset_kernel(F: ti.types.ndarray(dtype=vec, ndim=2), I: ti.types.ndarray(dtype=ivec, ndim=2),
+                 IO: ti.types.ndarray(), mask: ti.types.ndarray(), o_status: ti.i32, o_sp: ti.i32, o_sv: ti.i32):
+    for b in range(F.shape[0]):
+        m = ivec(0)
+        for ln in ti.static(range(LANES)):
+            inst = b * LANES + ln
+            if inst < mask.shape[0]:
+                m[ln] = mask[inst]
+        if m.any():
+            on = m != 0
+            for i in range(2 * NPTS):
+                x = F[b, P_POS0 + i]
+                F[b, P_POS + i] = ti.select(on, x, F[b, P_POS + i])
+                F[b, P_PLAST + i] = ti.select(on, x, F[b, P_PLAST + i])
+                F[b, P_VEL + i] = ti.select(on, vec(0.0), F[b, P_VEL + i])
+                F[b, P_VT + i] = ti.select(on, vec(0.0), F[b, P_VT + i])
+            for s in range(NSPR):
+                F[b, P_GOAL + s] = ti.select(on, F[b, P_L0 + s], F[b, P_GOAL + s])
+            for ln in range(LANES):
+                if m[ln] != 0:
+                    inst = b * LANES + ln
+                    for k in range(I[b, Q_CNT + CNT_NP][ln]):
+                        nd = I[b, Q_BN + k][ln]
+                        for c in ti.static(range(2)):
+                            IO[inst, o_sp + 2 * k + c] = F[b, P_POS0 + 2 * nd + c][ln]
+                            IO[inst, o_sv + 2 * k + c] = 0.0
+                    IO[inst, o_status] = OK
+
+
+@ti.func
+def contacts_phase(F: ti.template(), I: ti.template(), S: ti.template(), T: ti.template(), b: ti.i32, run: ivec, st_i: ti.template(), st_f: ti.template()) -> ivec:
+    """Contact forces into fc; returns the self-intersection hit count of every lane."""
+    gh = st_i.shape[1]
+    gw = st_i.shape[2]
+    world = I[b, Q_CNT + CNT_WORLD]
+    # 1. contacts from positions and true velocities at the start of the substep
+    for i in range(2 * NPTS):
+        F[b, P_FC + i] = vec(0.0)
+    for v in range(NVOX):
+        x0, y0 = corner_xy(F, I, T, b, v, 0)
+        x1, y1 = x0, y0
+        for c in range(1, 4):
+            px, py = corner_xy(F, I, T, b, v, c)
+            x0 = ti.min(x0, px)
+            x1 = ti.max(x1, px)
+            y0 = ti.min(y0, py)
+            y1 = ti.max(y1, py)
+        F[b, P_BB + 4 * v] = x0
+        F[b, P_BB + 4 * v + 1] = y0
+        F[b, P_BB + 4 * v + 2] = x1
+        F[b, P_BB + 4 * v + 3] = y1
+    hits = ivec(0)
+    for i in range(NVOX):
+        on_i = run & (I[b, Q_VSM + i] != 0)
+        if on_i.any():
+            bx0, by0, bx1, by1 = box_of(F, b, i)
+            ri = i // SIDE
+            ci = i % SIDE
+            for j in range(i + 1, NVOX):
+                sx0, sy0, sx1, sy1 = box_of(F, b, j)
+                ov = on_i & (I[b, Q_VSM + j] != 0) & (
+                    ((bx0 > sx1) | (bx1 < sx0) | (by0 > sy1) | (by1 < sy0)) == 0)
+                if ov.any():
+                    resolve_vec(F, S, I, T, b, i, j, ov)
+                    resolve_vec(F, S, I, T, b, j, i, ov)
+                    # self-intersection (spec 3.6): overlapping boxes of voxels
+                    # that are not neighbours
+                    if ti.abs(ri - j // SIDE) > 1 or ti.abs(ci - j % SIDE) > 1:
+                        hits += ti.select(ov, ivec(2), ivec(0))
+            # static terrain cells near this voxel, lane by lane
+            for ln in range(LANES):
+                if on_i[ln]:
+                    lx0, ly0, lx1, ly1 = bx0[ln], by0[ln], bx1[ln], by1[ln]
+                    wid = world[ln]
+                    cx0 = ti.max(ti.cast(ti.floor(lx0 * 10.0), ti.i32) - 1, 0)
+                    cx1 = ti.min(ti.cast(ti.floor(lx1 * 10.0), ti.i32) + 1, gw - 1)
+                    cy0 = ti.max(ti.cast(ti.floor(ly0 * 10.0), ti.i32) - 1, 0)
+                    cy1 = ti.min(ti.cast(ti.floor(ly1 * 10.0), ti.i32) + 1, gh - 1)
+                    ncx = ti.max(cx1 - cx0 + 1, 0)
+                    ncy = ti.max(cy1 - cy0 + 1, 0)
+                    if not (lx0 > -1e6 and lx1 < 1e6 and ly0 > -1e6 and ly1 < 1e6):
+                        ncx = 0
+                        ncy = 0
+                    mid = lane_ids(I, T, b, i, ln)
+                    mask_i = I[b, Q_VSM + i][ln]
+                    for cell in range(ncx * ncy):
+                        cy = cy0 + cell // ncx
+                        cx = cx0 + cell % ncx
+                        mask_j = st_i[wid, cy, cx, 0]
+                        if mask_j != 0:
+                            sx0 = st_f[wid, cy, cx, 0]
+                            sy0 = st_f[wid, cy, cx, 1]
+                            sx1 = st_f[wid, cy, cx, 2]
+                            sy1 = st_f[wid, cy, cx, 3]
+                            if not (lx0 > sx1 or lx1 < sx0 or ly0 > sy1 or ly1 < sy0):
+                                rid = ivec4(0)
+                                for c in ti.static(range(4)):
+                                    rid[c] = NPTS + st_i[wid, cy, cx, 2 + c]
+                                w = 1.0
+                                if st_i[wid, cy, cx, 1] == 0:
+                                    w = 2.0
+                                resolve_lane(F, S, b, ln, mid, rid, mask_i, mask_j, w,
+                                             sx0, sy0, sx1, sy1)
+                                resolve_lane(F, S, b, ln, rid, mid, mask_j, mask_i, w,
+                                             lx0, ly0, lx1, ly1)
+    return hits
+
+
+@ti.func
+def relax_phase(F: ti.template(), I: ti.template(), S: ti.template(), T: ti.template(), b: ti.i32, run: ivec):
+    # 2. rest-length relaxation (this is how actuation acts)
+    for s in range(NSPR):
+        ax, ay = end_xy(F, I, T, b, P_POS, s, 0)
+        cx, cy = end_xy(F, I, T, b, P_POS, s, 1)
+        dx = ax - cx
+        dy = ay - cy
+        dist = ti.sqrt(dx * dx + dy * dy)
+        F[b, P_REST + s] = dist + (F[b, P_GOAL + s] - dist) * RELAX
+
+
+@ti.func
+def rk4_phase(F: ti.template(), I: ti.template(), S: ti.template(), T: ti.template(), b: ti.i32, run: ivec):
+    # 3. RK4 over dt with contact forces and rest lengths frozen
+    for i in range(2 * NPTS):
+        F[b, P_PS + i] = F[b, P_POS + i]
+        F[b, P_VS + i] = F[b, P_VEL + i]
+    for stage in range(4):
+        stage_forces(F, I, T, b)
+        weight = 1.0
+        if stage == 1 or stage == 2:
+            weight = 2.0
+        nxt = 0.5
+        if stage >= 2:
+            nxt = 1.0
+        for i in range(2 * NPTS):
+            kp = F[b, P_VS + i] * DT
+            kv = F[b, P_FRC + i] * DT
+            if stage == 0:
+                F[b, P_ACCP + i] = kp
+                F[b, P_ACCV + i] = kv
+            else:
+                F[b, P_ACCP + i] = F[b, P_ACCP + i] + weight * kp
+                F[b, P_ACCV + i] = F[b, P_ACCV + i] + weight * kv
+            F[b, P_PS + i] = F[b, P_POS + i] + kp * nxt
+            F[b, P_VS + i] = F[b, P_VEL + i] + kv * nxt
+    for i in range(NPTS):
+        here = I[b, Q_PM + i] != 0
+        for k in ti.static(range(2)):
+            F[b, P_POS + 2 * i + k] = ti.select(
+                here, F[b, P_POS + 2 * i + k] + F[b, P_ACCP + 2 * i + k] / 6, F[b, P_POS + 2 * i + k])
+            F[b, P_VEL + 2 * i + k] = ti.select(
+                here, F[b, P_VEL + 2 * i + k] + F[b, P_ACCV + 2 * i + k] / 6, F[b, P_VEL + 2 * i + k])
+
+
+@ti.func
+def strain_phase(F: ti.template(), I: ti.template(), S: ti.template(), T: ti.template(), b: ti.i32, run: ivec):
+    # 4a. strain limiting (Jacobi), only in lanes where some spring is violated
+    violated = ivec(0)
+    for s in range(NSPR):
+        ax, ay = end_xy(F, I, T, b, P_POS, s, 0)
+        cx, cy = end_xy(F, I, T, b, P_POS, s, 1)
+        dx = ax - cx
+        dy = ay - cy
+        stress = ti.sqrt(dx * dx + dy * dy) / F[b, P_L0 + s]
+        bad = (I[b, Q_SM + s] != 0) & ((stress > 1 + STRAIN) | (stress < 1 - STRAIN))
+        violated = violated | ti.select(bad, ivec(1), ivec(0))
+    violated = violated & run
+    if violated.any():
+        for s in range(NSPR):
+            l0 = F[b, P_L0 + s]
+            ax, ay = end_xy(F, I, T, b, P_POS, s, 0)
+            cx, cy = end_xy(F, I, T, b, P_POS, s, 1)
+            dx = ax - cx
+            dy = ay - cy
+            dist = ti.sqrt(dx * dx + dy * dy)
+            stress = dist / l0
+            mag = vec(0.0)
+            mag = ti.select(stress > 1 + STRAIN, (dist - l0 * (1 + STRAIN)) / (dist * 2), mag)
+            mag = ti.select(stress < 1 - STRAIN, (dist - l0 * (1 - STRAIN)) / (dist * 2), mag)
+            # a spring with no correction adds +-0.0: exact no-op on a sum that starts at +0
+            nz = mag != 0.0
+            F[b, P_SF + 2 * s] = ti.select(nz, dx * mag * 0.8, vec(0.0))
+            F[b, P_SF + 2 * s + 1] = ti.select(nz, dy * mag * 0.8, vec(0.0))
+        on = violated != 0
+        for i in range(NPTS):
+            cx, cy = node_sum(F, I, T, b, i, vec(0.0), vec(0.0))
+            F[b, P_POS + 2 * i] = ti.select(on, F[b, P_POS + 2 * i] + cx, F[b, P_POS + 2 * i])
+            F[b, P_POS + 2 * i + 1] = ti.select(on, F[b, P_POS + 2 * i + 1] + cy,
+                                                F[b, P_POS + 2 * i + 1])
+
+
+@ti.func
+def rigid_phase(F: ti.template(), I: ti.template(), S: ti.template(), T: ti.template(), b: ti.i32, run: ivec):
+    # 4b. rigid voxels' edges, sequentially in voxel order (Gauss-Seidel)
+    for v in range(NVOX):
+        rig = run & (I[b, Q_VRIG + v] != 0)
+        if rig.any():
+            for e in range(4):
+                s = T[T_VE + 4 * v + e]
+                l0 = F[b, P_L0 + s]
+                ax, ay = end_xy(F, I, T, b, P_POS, s, 0)
+                cx, cy = end_xy(F, I, T, b, P_POS, s, 1)
+                dx = ax - cx
+                dy = ay - cy
+                dist = ti.sqrt(dx * dx + dy * dy)
+                stress = dist / l0
+                mag = vec(0.0)
+                mag = ti.select((stress < 1 + STRAIN_RIGID) == 0,
+                                (dist - l0 * (1 + STRAIN_RIGID)) / (dist * 2), mag)
+                mag = ti.select((stress > 1 - STRAIN_RIGID) == 0,
+                                mag + (dist - l0 * (1 - STRAIN_RIGID)) / (dist * 2), mag)
+                do = rig & (mag != 0.0)
+                if do.any():
+                    put_end(F, I, T, b, s, 0, do, ax - dx * mag * 0.5, ay - dy * mag * 0.5)
+                    put_end(F, I, T, b, s, 1, do, cx + dx * mag * 0.5, cy + dy * mag * 0.5)
+
+
+@ti.func
+def velocity_phase(F: ti.template(), I: ti.template(), S: ti.template(), T: ti.template(), b: ti.i32, run: ivec):
+    # 5. finite-difference ("true") velocity, used only by contacts
+    for i in range(2 * NPTS):
+        F[b, P_VT + i] = (F[b, P_POS + i] - F[b, P_PLAST + i]) / DT
+        F[b, P_PLAST + i] = F[b, P_POS + i]
+
+
+@ti.kernel
+def step_kernel(n_sub: ti.i32, F: ti.types.ndarray(dtype=vec, ndim=2), I: ti.types.ndarray(dtype=ivec, ndim=2),
+                S: ti.types.ndarray(dtype=vec, ndim=2), T: ti.types.ndarray(), IO: ti.types.ndarray(),
+                st_i: ti.types.ndarray(), st_f: ti.types.ndarray(), o_act: ti.i32, o_live: ti.i32,
+                o_status: ti.i32, o_done: ti.i32, o_sp: ti.i32, o_sv: ti.i32):
+    for b in range(F.shape[0]):
+        active = ivec(0)
+        for ln in ti.static(range(LANES)):
+            inst = b * LANES + ln
+            if inst < IO.shape[0]:
+                if IO[inst, o_live] != 0.0 and IO[inst, o_status] == OK:
+                    active[ln] = 1
+        if active.any():
+            # Actuation (once per env step, scalar per lane): L_goal = L0 * mean of clipped actions.
+            for ln in range(LANES):
+                if active[ln] != 0:
+                    inst = b * LANES + ln
+                    for e in range(I[b, Q_CNT + CNT_NACT][ln]):
+                        sid = I[b, Q_ACT + 3 * e][ln]
+                        a1 = I[b, Q_ACT + 3 * e + 1][ln]
+                        a2 = I[b, Q_ACT + 3 * e + 2][ln]
+                        total = 0.0 + ti.min(ti.max(IO[inst, o_act + a1], 0.6), 1.6)
+                        cnt = 1.0
+                        if a2 >= 0:
+                            total += ti.min(ti.max(IO[inst, o_act + a2], 0.6), 1.6)
+                            cnt = 2.0
+                        F[b, P_GOAL + sid][ln] = total * (F[b, P_L0 + sid][ln] / cnt)
+            nrs = I[b, Q_CNT + CNT_NRS]
+            done = ivec(0)
+            unstable = ivec(0)
+            for _sub in range(n_sub):
+                run = active & (unstable == 0)
+                if run.any():
+                    hits = contacts_phase(F, I, S, T, b, run, st_i, st_f)
+                    relax_phase(F, I, S, T, b, run)
+                    rk4_phase(F, I, S, T, b, run)
+                    strain_phase(F, I, S, T, b, run)
+                    rigid_phase(F, I, S, T, b, run)
+                    velocity_phase(F, I, S, T, b, run)
+                    # 6. robot self-intersection verdict (hits counted with the contacts)
+                    now = run & (hits > nrs)
+                    unstable = unstable | now
+                    done += ti.select(run & (now == 0), ivec(1), ivec(0))
+            for ln in range(LANES):
+                if active[ln] != 0:
+                    inst = b * LANES + ln
+                    IO[inst, o_done] = done[ln]
+                    if unstable[ln] != 0:
+                        IO[inst, o_status] = UNSTABLE
+                    else:
+                        n_pts = I[b, Q_CNT + CNT_NP][ln]
+                        finite = True
+                        for k in range(n_pts):
+                            nd = I[b, Q_BN + k][ln]
+                            for c in ti.static(range(2)):
+                                if not (ti.abs(F[b, P_POS + 2 * nd + c][ln]) < 1e6) or not (
+                                        ti.abs(F[b, P_VEL + 2 * nd + c][ln]) < 1e9):
+                                    finite = False
+                        if finite:
+                            for k in range(n_pts):
+                                nd = I[b, Q_BN + k][ln]
+                                for c in ti.static(range(2)):
+                                    IO[inst, o_sp + 2 * k + c] = F[b, P_POS + 2 * nd + c][ln]
+                                    IO[inst, o_sv + 2 * k + c] = F[b, P_VEL + 2 * nd + c][ln]
+                        else:
+                            IO[inst, o_status] = K.FAILED
+
+
+@ti.kernel
+def profile_kernel(phase: ti.template(), reps: ti.i32, F: ti.types.ndarray(dtype=vec, ndim=2),
+                   I: ti.types.ndarray(dtype=ivec, ndim=2), S: ti.types.ndarray(dtype=vec, ndim=2),
+                   T: ti.types.ndarray(), st_i: ti.types.ndarray(), st_f: ti.types.ndarray()):
+    """One phase ``reps`` times in every block, all lanes on (benchmarks/bench_sim.py --phases)."""
+    for b in range(F.shape[0]):
+        run = ivec(1)
+        for _ in range(reps):
+            if ti.static(phase == 0):
+                contacts_phase(F, I, S, T, b, run, st_i, st_f)
+            if ti.static(phase == 1):
+                relax_phase(F, I, S, T, b, run)
+            if ti.static(phase == 2):
+                rk4_phase(F, I, S, T, b, run)
+            if ti.static(phase == 3):
+                strain_phase(F, I, S, T, b, run)
+            if ti.static(phase == 4):
+                rigid_phase(F, I, S, T, b, run)
+            if ti.static(phase == 5):
+                velocity_phase(F, I, S, T, b, run)
+
+
+PHASES = ("contacts", "relax", "rk4", "strain", "rigid", "velocity")

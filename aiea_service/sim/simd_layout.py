@@ -1,0 +1,272 @@
+"""Lane layout: blocks of LANES instances sharing one dense padded 5x5 topology.
+
+Every point, spring and voxel a body of at most 5x5 voxels can have exists once in the dense
+topology (a 6x6 lattice of points, 110 springs, 25 voxel slots); an instance uses the subset
+its body has, marked by per-lane masks. Because the topology is the same for every lane, the
+kernel reads the same indices for the LANES instances of a block and does each operation on
+a LANES-wide vector (one instance per SIMD lane).
+
+Bit-identity with the packed kernel: the packed kernel adds the springs' forces on a point in
+the order of the body's spring ids. Diagonals always come after the edges and in a fixed order
+(voxel scan order), but the order of a point's up to four edges depends on which of the four
+voxels around it exist. Each lane therefore carries, per point, the order of its edges (``ecode``)
+and the kernel sums them in that order with selects: the same additions in the same order as the
+packed kernel, so the same bits.
+
+Two voxels that touch only at a corner (their common neighbours empty) do not share that
+corner's point in EvoGym: such an inner lattice node has two points. Each of the 16 inner nodes
+therefore has a twin point slot, and per lane every spring end and voxel corner says whether it
+uses the node's point or its twin (a select on the position, the same in all other respects).
+
+An instance fits when its only simulated object is the robot and the robot fits in 5x5;
+everything else in its world must be all-fixed (static terrain). ``lane_of`` returns None for
+the others, which run in the packed layout.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from .layout import InstanceLayout, Plan
+from .voxels import RIGID
+
+LANES = 4
+SIDE = 5  # voxels per side
+NODES = (SIDE + 1) ** 2  # 36 lattice nodes
+INNER = [r * (SIDE + 1) + c for r in range(1, SIDE) for c in range(1, SIDE)]
+NPTS = NODES + len(INNER)  # point slots: a point per node, then a twin per inner node
+TWIN = np.full(NODES, -1, dtype=np.int32)
+TWIN[INNER] = NODES + np.arange(len(INNER))
+PNODE = np.concatenate([np.arange(NODES), INNER]).astype(np.int32)  # point slot -> its node
+NVOX = SIDE * SIDE  # 25 voxel slots
+MAX_ACT = 60  # every edge of the lattice at most (30 horizontal + 30 vertical)
+
+
+def node(r: int, c: int) -> int:
+    return r * (SIDE + 1) + c
+
+
+def _dense_springs() -> tuple[np.ndarray, dict, np.ndarray]:
+    """Dense springs (a, b), their index by unordered node pair, and voxel edges (T, R, B, L)."""
+    ab = []
+    for r in range(SIDE + 1):  # horizontal edges
+        for c in range(SIDE):
+            ab.append((node(r, c), node(r, c + 1)))
+    for r in range(SIDE):  # vertical edges
+        for c in range(SIDE + 1):
+            ab.append((node(r, c), node(r + 1, c)))
+    for r in range(SIDE):  # diagonals: TR-BL then TL-BR of every voxel
+        for c in range(SIDE):
+            ab.append((node(r, c + 1), node(r + 1, c)))
+            ab.append((node(r, c), node(r + 1, c + 1)))
+    ab = np.array(ab, dtype=np.int32)
+    index = {frozenset((int(a), int(b))): s for s, (a, b) in enumerate(ab)}
+    edges = np.zeros((NVOX, 4), dtype=np.int32)
+    for r in range(SIDE):
+        for c in range(SIDE):
+            tl, tr, br, bl = node(r, c), node(r, c + 1), node(r + 1, c + 1), node(r + 1, c)
+            edges[r * SIDE + c] = [index[frozenset(p)] for p in ((tl, tr), (tr, br), (bl, br), (tl, bl))]
+    return ab, index, edges
+
+
+SPRINGS, SPRING_INDEX, VOXEL_EDGES = _dense_springs()
+NSPR = len(SPRINGS)  # 110
+VOXEL_CORNERS = np.array([[node(r, c), node(r, c + 1), node(r + 1, c + 1), node(r + 1, c)]
+                          for r in range(SIDE) for c in range(SIDE)], dtype=np.int32)
+
+
+def _incidence() -> tuple[np.ndarray, np.ndarray]:
+    """Per node: dense ids of [up, left, right, down, diag NW, NE, SW, SE] (-1 if outside) and
+    the sign of each spring's force on the node (-1: node is the spring's a, +1: its b)."""
+    inc = np.full((NODES, 8), -1, dtype=np.int32)
+    sgn = np.zeros((NODES, 8), dtype=np.int32)
+    for r in range(SIDE + 1):
+        for c in range(SIDE + 1):
+            n = node(r, c)
+            cands = [
+                (r - 1, c) if r > 0 else None, (r, c - 1) if c > 0 else None,
+                (r, c + 1) if c < SIDE else None, (r + 1, c) if r < SIDE else None,
+                (r - 1, c - 1) if r > 0 and c > 0 else None, (r - 1, c + 1) if r > 0 and c < SIDE else None,
+                (r + 1, c - 1) if r < SIDE and c > 0 else None, (r + 1, c + 1) if r < SIDE and c < SIDE else None,
+            ]
+            for k, other in enumerate(cands):
+                if other is None:
+                    continue
+                s = SPRING_INDEX[frozenset((n, node(*other)))]
+                inc[n, k] = s
+                sgn[n, k] = -1 if SPRINGS[s, 0] == n else 1
+    return inc, sgn
+
+
+INCIDENT, INCIDENT_SIGN = _incidence()
+
+
+def topology_table() -> np.ndarray:
+    """The uniform (all lanes, all blocks) topology as one int32 array; offsets in T_OFF."""
+    parts = [SPRINGS.ravel(), VOXEL_CORNERS.ravel(), VOXEL_EDGES.ravel(), INCIDENT.ravel(), INCIDENT_SIGN.ravel(),
+             TWIN, PNODE]
+    return np.concatenate(parts).astype(np.int32)
+
+
+T_OFF = {"sab": 0, "vc": 2 * NSPR, "ve": 2 * NSPR + 4 * NVOX, "inc": 2 * NSPR + 8 * NVOX,
+         "sgn": 2 * NSPR + 8 * NVOX + 8 * NODES, "twin": 2 * NSPR + 8 * NVOX + 16 * NODES,
+         "pnode": 2 * NSPR + 8 * NVOX + 17 * NODES}
+
+# Per-lane float regions (one LANES-vector per entry), fixed offsets.
+F_SIZES = {"pos": 2 * NPTS, "vel": 2 * NPTS, "vt": 2 * NPTS, "plast": 2 * NPTS, "fc": 2 * NPTS,
+           "frc": 2 * NPTS, "ps": 2 * NPTS, "vs": 2 * NPTS, "accp": 2 * NPTS, "accv": 2 * NPTS,
+           "pos0": 2 * NPTS, "l0": NSPR, "k": NSPR, "goal": NSPR, "rest": NSPR, "sf": 2 * NSPR,
+           "bbox": 4 * NVOX}
+# Per-lane int regions: per point slot the order of its edges and which diagonals it has,
+# twin flags of spring ends and voxel corners, masks, counts, body point -> slot, actuated edges.
+I_SIZES = {"ecode": 4 * NPTS, "dm": 4 * NPTS, "stw": 2 * NSPR, "ctw": 4 * NVOX, "vsm": NVOX, "vrig": NVOX,
+           "pm": NPTS, "sm": NSPR, "cnt": 4, "bnode": NPTS, "act": 3 * MAX_ACT}
+CNT_NP, CNT_NRS, CNT_NACT, CNT_WORLD = range(4)
+
+
+def _offsets(sizes: dict) -> dict:
+    out, col = {}, 0
+    for name, n in sizes.items():
+        out[name] = col
+        col += n
+    out["_width"] = col
+    return out
+
+
+FO = _offsets(F_SIZES)
+IO_ = _offsets(I_SIZES)
+
+
+@dataclass
+class Lane:
+    """One instance in lane form (unpadded numpy rows of the F and I regions)."""
+
+    f: dict[str, np.ndarray]
+    i: dict[str, np.ndarray]
+    static_pos: np.ndarray
+
+
+def lane_of(inst: InstanceLayout, plan: Plan) -> Lane | None:
+    """The instance in lane form, or None when it does not fit the dense topology."""
+    if len(inst.dynamic) != 1 or inst.world_key not in plan.worlds:
+        return None
+    robot = inst.objects[inst.dynamic[0]]
+    if not robot.is_robot or robot.voxel_rc[:, 0].max() >= SIDE or robot.voxel_rc[:, 1].max() >= SIDE:
+        return None
+    if robot.fixed.any():
+        return None
+    n_pts = robot.n_points
+    bslot = np.full(n_pts, -1, dtype=np.int64)  # body point -> point slot
+    owner: dict[int, int] = {}  # point slot -> body point
+    ctw = np.zeros((NVOX, 4), dtype=np.int32)
+    for (r, c), cs in zip(robot.voxel_rc, robot.corners):
+        v = int(r) * SIDE + int(c)
+        for k_, (p, nd) in enumerate(zip(cs, VOXEL_CORNERS[v])):
+            if bslot[p] < 0:
+                slot = int(nd) if int(nd) not in owner else int(TWIN[nd])
+                if slot < 0 or slot in owner:
+                    return None
+                owner[slot] = int(p)
+                bslot[p] = slot
+            if PNODE[bslot[p]] != nd:
+                return None
+            ctw[v, k_] = int(bslot[p] >= NODES)
+    pos0 = np.zeros((NPTS, 2))
+    for sl in range(NPTS):  # absent slots: lattice positions (never moved, never read)
+        r, c = divmod(int(PNODE[sl]), SIDE + 1)
+        pos0[sl] = (c * 0.1, -r * 0.1)
+    pos0[bslot] = robot.pos
+    pm = np.zeros(NPTS, dtype=np.int32)
+    pm[bslot] = 1
+    dense = np.array([SPRING_INDEX.get(frozenset((int(PNODE[bslot[a]]), int(PNODE[bslot[b]]))), -1)
+                      for a, b in robot.springs])
+    if (dense < 0).any() or len(set(dense.tolist())) != len(dense):
+        return None
+    sm = np.zeros(NSPR, dtype=np.int32)
+    sm[dense] = 1
+    stw = np.zeros((NSPR, 2), dtype=np.int32)
+    end_slot = np.zeros((NSPR, 2), dtype=np.int64)
+    for (a, b), s in zip(robot.springs, dense):
+        for end in range(2):
+            slot = next(int(bslot[p]) for p in (a, b) if PNODE[bslot[p]] == SPRINGS[s, end])
+            end_slot[s, end] = slot
+            stw[s, end] = int(slot >= NODES)
+    l0 = np.ones(NSPR)
+    k = np.zeros(NSPR)
+    l0[dense] = robot.rest0
+    k[dense] = robot.stiffness
+    # The order in which the packed kernel adds each point's springs (body spring id order).
+    body_id = np.full(NSPR, -1)
+    body_id[dense] = np.arange(len(dense))
+    ecode = np.full((NPTS, 4), -1, dtype=np.int32)
+    dm = np.zeros((NPTS, 4), dtype=np.int32)
+    for sl in range(NPTS):
+        if not pm[sl]:
+            continue
+        nd = int(PNODE[sl])
+        inc = [(int(body_id[s]), k_) for k_, s in enumerate(INCIDENT[nd])
+               if s >= 0 and body_id[s] >= 0 and sl in end_slot[s]]
+        order = [k_ for _, k_ in sorted(inc)]
+        edges = [k_ for k_ in order if k_ < 4]
+        diags = [k_ for k_ in order if k_ >= 4]
+        if order != edges + sorted(diags):
+            return None  # not the order the kernel assumes (edges, then diagonals NW, NE, SW, SE)
+        ecode[sl, : len(edges)] = edges
+        dm[sl, [k_ - 4 for k_ in diags]] = 1
+    vsm = np.zeros(NVOX, dtype=np.int32)
+    vrig = np.zeros(NVOX, dtype=np.int32)
+    for v, (r, c) in enumerate(robot.voxel_rc):
+        slot = int(r) * SIDE + int(c)
+        vsm[slot] = robot.surface_mask[v]
+        vrig[slot] = robot.voxel_type[v] == RIGID
+    # Robot surface voxels must be the instance's dynamic voxels in slot order.
+    dv = inst.dyn_voxels
+    slots = [int(r) * SIDE + int(c) for r, c in dv[:, 6:8]]
+    if slots != sorted(slots) or len(slots) != int((vsm != 0).sum()):
+        return None
+    for cell in inst.static_cells:
+        if any(kind != "static" for kind, _ in cell[4]):
+            return None
+    act = np.full((MAX_ACT, 3), -1, dtype=np.int32)
+    act[: len(inst.act_edges), 0] = dense[inst.act_edges]
+    act[: len(inst.act_edges), 1:] = inst.act_slots
+    cnt = np.array([n_pts, inst.n_robot_surface, len(inst.act_edges), plan.worlds[inst.world_key]], dtype=np.int32)
+    bn = np.zeros(NPTS, dtype=np.int32)
+    bn[:n_pts] = bslot
+    return Lane(
+        f={"pos0": pos0.ravel(), "l0": l0, "k": k},
+        i={"ecode": ecode.ravel(), "dm": dm.ravel(), "stw": stw.ravel(), "ctw": ctw.ravel(), "vsm": vsm, "vrig": vrig, "pm": pm, "sm": sm, "cnt": cnt, "bnode": bn,
+           "act": act.ravel()},
+        static_pos=inst.static_pos,
+    )
+
+
+def pack_lanes(lanes: list[Lane], n_static: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Block arrays F (NB, WF, LANES), I (NB, WI, LANES), S (NB, 2*n_static, LANES).
+
+    Lanes beyond the batch (the last block's padding) have every mask zero and are never live.
+    """
+    nb = (len(lanes) + LANES - 1) // LANES
+    F = np.zeros((nb, FO["_width"], LANES))
+    I = np.zeros((nb, IO_["_width"], LANES), dtype=np.int32)
+    S = np.zeros((nb, max(2 * n_static, 1), LANES))
+    l0 = FO["l0"]
+    F[:, l0: l0 + NSPR, :] = 1.0
+    for idx, lane in enumerate(lanes):
+        put_lane(F, I, S, idx, lane)
+    return F, I, S
+
+
+def put_lane(F: np.ndarray, I: np.ndarray, S: np.ndarray, idx: int, lane: Lane) -> None:
+    b, ln = divmod(idx, LANES)
+    for name, v in lane.f.items():
+        F[b, FO[name]: FO[name] + len(v), ln] = v
+    for name, v in lane.i.items():
+        I[b, IO_[name]: IO_[name] + len(v), ln] = v
+    sp = lane.static_pos.ravel()
+    if len(sp) > S.shape[1]:
+        raise ValueError("instance does not fit the batch's static point capacity")
+    S[b, :, ln] = 0.0
+    S[b, : len(sp), ln] = sp
