@@ -2,8 +2,8 @@
 
 The parallel loop runs over blocks; inside a block every physics phase reads the same dense
 topology indices for all lanes and works on ``LANES``-wide vectors (Taichi's CPU backend turns
-element-wise math on ``ti.Vector`` values into ``<4 x double>`` instructions; it does not
-vectorise across loop iterations). Where lanes differ, masks and ``ti.select`` keep each
+element-wise math on ``ti.Vector`` values into ``<4 x double>`` instructions, two per 8-lane
+value; it does not vectorise across loop iterations). Where lanes differ, masks and ``ti.select`` keep each
 lane's own result; nothing ever combines two lanes' values, so a lane's trajectory is the same
 whatever its companions, and it is bit-for-bit the packed kernel's (same operations, same
 order: see simd_layout for the spring order).
@@ -36,7 +36,21 @@ from .kernels import (
     edge_ends,
     segments_intersect,
 )
-from .simd_layout import CNT_NACT, CNT_NP, CNT_NRS, CNT_WORLD, FO, IO_, LANES, NPTS, NSPR, NVOX, SIDE, T_OFF
+from .simd_layout import (
+    CNT_NACT,
+    CNT_NP,
+    CNT_NRS,
+    CNT_WORLD,
+    FO,
+    IO_,
+    LANES,
+    NPTS,
+    NSPR,
+    NVOX,
+    SIDE,
+    T_OFF,
+    topology_table,
+)
 
 vec = ti.types.vector(LANES, ti.f64)
 ivec = ti.types.vector(LANES, ti.i32)
@@ -51,17 +65,31 @@ Q_DM, Q_STW, Q_CTW = IO_["dm"], IO_["stw"], IO_["ctw"]
 Q_CNT, Q_BN, Q_ACT = IO_["cnt"], IO_["bnode"], IO_["act"]
 T_SAB, T_VC, T_VE, T_INC, T_SGN = T_OFF["sab"], T_OFF["vc"], T_OFF["ve"], T_OFF["inc"], T_OFF["sgn"]
 T_TWIN, T_PNODE = T_OFF["twin"], T_OFF["pnode"]
+WF, WI = FO["_width"], IO_["_width"]
+
+# Scratch slots in Taichi fields: stores to an ndarray make LLVM reload the array's pointer
+# and shape (no alias information) and so split every vector store into four scalar ones,
+# which undoes the vectorisation; field stores keep <4 x double> (README, "Lanes"). A launch copies its blocks in, steps them, and copies
+# their state out, MAX_BLOCKS blocks per launch. Fields need Taichi initialised (a no-op when
+# the simulator already did it).
+MAX_BLOCKS = 64
+K.init()
+SF = ti.Vector.field(LANES, ti.f64, shape=(MAX_BLOCKS, WF))
+SI = ti.Vector.field(LANES, ti.i32, shape=(MAX_BLOCKS, WI))
+ST = ti.field(ti.i32, shape=len(topology_table()))
+ST.from_numpy(topology_table())
 
 
 @ti.func
-def lpos(F: ti.template(), S: ti.template(), b: ti.i32, ln: ti.i32, pid: ti.i32) -> vec2:
+def lpos(F: ti.template(), S: ti.template(), b: ti.i32, sb: ti.i32, ln: ti.i32, pid: ti.i32) -> vec2:
+    # b: the block's scratch slot (F); sb: the block itself (S, the static points, is not copied)
     """Position of point pid in lane ln: a point slot (< NPTS) or a static terrain point."""
     out = vec2(0.0, 0.0)
     if pid < NPTS:
         out = vec2(F[b, P_POS + 2 * pid][ln], F[b, P_POS + 2 * pid + 1][ln])
     else:
         q = pid - NPTS
-        out = vec2(S[b, 2 * q][ln], S[b, 2 * q + 1][ln])
+        out = vec2(S[sb, 2 * q][ln], S[sb, 2 * q + 1][ln])
     return out
 
 
@@ -80,7 +108,7 @@ def ladd(F: ti.template(), b: ti.i32, ln: ti.i32, pid: ti.i32, v: vec2):
 
 
 @ti.func
-def corner_force(F: ti.template(), S: ti.template(), b: ti.i32, ln: ti.i32, ci: ti.i32, p: vec2,
+def corner_force(F: ti.template(), S: ti.template(), b: ti.i32, sb: ti.i32, ln: ti.i32, ci: ti.i32, p: vec2,
                  mid: ivec4, rid: ivec4, mmask: ti.i32, rmask: ti.i32, w: ti.f64):
     """The packed kernel's resolve_pair after 'corner ci of M is inside R', for one lane."""
     pid = mid[ci]
@@ -92,16 +120,16 @@ def corner_force(F: ti.template(), S: ti.template(), b: ti.i32, ln: ti.i32, ci: 
         e2 = 3
     m1a, m1b = edge_ends(e1, mmask)
     m2a, m2b = edge_ends(e2, mmask)
-    a1 = lpos(F, S, b, ln, mid[m1a])
-    b1 = lpos(F, S, b, ln, mid[m1b])
-    a2 = lpos(F, S, b, ln, mid[m2a])
-    b2 = lpos(F, S, b, ln, mid[m2b])
+    a1 = lpos(F, S, b, sb, ln, mid[m1a])
+    b1 = lpos(F, S, b, sb, ln, mid[m1b])
+    a2 = lpos(F, S, b, sb, ln, mid[m2a])
+    b2 = lpos(F, S, b, sb, ln, mid[m2b])
     best = -1
     best_d = 0.0
     for e in range(4):
         if (rmask >> e) & 1:
-            ra = lpos(F, S, b, ln, rid[e])
-            rb = lpos(F, S, b, ln, rid[(e + 1) % 4])
+            ra = lpos(F, S, b, sb, ln, rid[e])
+            rb = lpos(F, S, b, sb, ln, rid[(e + 1) % 4])
             if segments_intersect(a1, b1, ra, rb) or segments_intersect(a2, b2, ra, rb):
                 d = dist_point_line(p, ra, rb)
                 if best < 0 or d < best_d:
@@ -110,8 +138,8 @@ def corner_force(F: ti.template(), S: ti.template(), b: ti.i32, ln: ti.i32, ci: 
     if best >= 0:
         pa = rid[best]
         pb = rid[(best + 1) % 4]
-        ra = lpos(F, S, b, ln, pa)
-        rb = lpos(F, S, b, ln, pb)
+        ra = lpos(F, S, b, sb, ln, pa)
+        rb = lpos(F, S, b, sb, ln, pb)
         slope = rb - ra
         nraw = vec2(-slope[1], slope[0])
         n = nraw / ti.sqrt(nraw[0] * nraw[0] + nraw[1] * nraw[1])
@@ -138,12 +166,12 @@ def corner_force(F: ti.template(), S: ti.template(), b: ti.i32, ln: ti.i32, ci: 
 
 
 @ti.func
-def resolve_lane(F: ti.template(), S: ti.template(), b: ti.i32, ln: ti.i32, mid: ivec4, rid: ivec4,
+def resolve_lane(F: ti.template(), S: ti.template(), b: ti.i32, sb: ti.i32, ln: ti.i32, mid: ivec4, rid: ivec4,
                  mmask: ti.i32, rmask: ti.i32, w: ti.f64, rx0: ti.f64, ry0: ti.f64, rx1: ti.f64, ry1: ti.f64):
     """The packed kernel's resolve_pair for one lane (robot voxel against a terrain cell)."""
     for ci in range(4):
         pid = mid[ci]
-        p = lpos(F, S, b, ln, pid)
+        p = lpos(F, S, b, sb, ln, pid)
         inside = False
         if rx0 <= p[0] and p[0] <= rx1 and ry0 <= p[1] and p[1] <= ry1:
             shared = False
@@ -151,10 +179,10 @@ def resolve_lane(F: ti.template(), S: ti.template(), b: ti.i32, ln: ti.i32, mid:
                 if rid[cj] == pid:
                     shared = True
             if not shared:
-                tl = lpos(F, S, b, ln, rid[0]) - p
-                tr = lpos(F, S, b, ln, rid[1]) - p
-                br = lpos(F, S, b, ln, rid[2]) - p
-                bl = lpos(F, S, b, ln, rid[3]) - p
+                tl = lpos(F, S, b, sb, ln, rid[0]) - p
+                tr = lpos(F, S, b, sb, ln, rid[1]) - p
+                br = lpos(F, S, b, sb, ln, rid[2]) - p
+                bl = lpos(F, S, b, sb, ln, rid[3]) - p
                 ca = K.cross2(tl, tr)
                 cb = K.cross2(tr, br)
                 cc = K.cross2(br, tl)
@@ -162,7 +190,7 @@ def resolve_lane(F: ti.template(), S: ti.template(), b: ti.i32, ln: ti.i32, mid:
                 if not inside:
                     inside = cc * K.cross2(tl, bl) >= 0.0 and cc * K.cross2(bl, br) >= 0.0
         if inside:
-            corner_force(F, S, b, ln, ci, p, mid, rid, mmask, rmask, w)
+            corner_force(F, S, b, sb, ln, ci, p, mid, rid, mmask, rmask, w)
 
 
 @ti.func
@@ -226,7 +254,8 @@ def lane_ids(I: ti.template(), T: ti.template(), b: ti.i32, v: ti.i32, ln: ti.i3
 
 
 @ti.func
-def resolve_vec(F: ti.template(), S: ti.template(), I: ti.template(), T: ti.template(), b: ti.i32, mv: ti.i32,
+def resolve_vec(F: ti.template(), S: ti.template(), I: ti.template(), T: ti.template(), b: ti.i32, sb: ti.i32,
+                mv: ti.i32,
                 rv: ti.i32, lanes: ivec):
     """Robot voxel slot mv against robot voxel slot rv in every lane of ``lanes`` at once.
 
@@ -242,14 +271,23 @@ def resolve_vec(F: ti.template(), S: ti.template(), I: ti.template(), T: ti.temp
     trx, try_ = corner_xy(F, I, T, b, rv, 1)
     brx, bry = corner_xy(F, I, T, b, rv, 2)
     blx, bly = corner_xy(F, I, T, b, rv, 3)
+    dr = rv // SIDE - mv // SIDE
+    dc = rv % SIDE - mv % SIDE
     for ci in range(4):
-        nd = T[T_VC + 4 * mv + ci]
-        tw_m = I[b, Q_CTW + 4 * mv + ci]
-        shared = ivec(0)  # the same point: same node and both the node's point or both its twin
-        for cj in range(4):
-            if T[T_VC + 4 * rv + cj] == nd:
-                shared = shared | ti.select(tw_m == I[b, Q_CTW + 4 * rv + cj], ivec(1), ivec(0))
-        cand = (lanes != 0) & (shared == 0)
+        # The corner of R at the same lattice node as corner ci of M, if any (corner offsets:
+        # TL (0, 0), TR (0, 1), BR (1, 1), BL (1, 0)); the same node is the same point unless
+        # the voxels touch only there and one of them uses the node's twin.
+        ty = ci // 2 - dr
+        tx = ti.cast(ci == 1 or ci == 2, ti.i32) - dc
+        cand = lanes
+        if 0 <= ty and ty <= 1 and 0 <= tx and tx <= 1:
+            cj = tx
+            if ty == 1:
+                cj = 3 - tx
+            if dr == 0 or dc == 0:
+                cand = ivec(0)  # edge neighbours share these points in every lane that has both
+            else:
+                cand = lanes & (I[b, Q_CTW + 4 * mv + ci] != I[b, Q_CTW + 4 * rv + cj])
         if cand.any():
             px, py = corner_xy(F, I, T, b, mv, ci)
             inbox = cand & (rx0 <= px) & (px <= rx1) & (ry0 <= py) & (py <= ry1)
@@ -267,7 +305,7 @@ def resolve_vec(F: ti.template(), S: ti.template(), I: ti.template(), T: ti.temp
                 if inside.any():
                     for ln in range(LANES):
                         if inside[ln]:
-                            corner_force(F, S, b, ln, ci, vec2(px[ln], py[ln]), lane_ids(I, T, b, mv, ln),
+                            corner_force(F, S, b, sb, ln, ci, vec2(px[ln], py[ln]), lane_ids(I, T, b, mv, ln),
                                          lane_ids(I, T, b, rv, ln), I[b, Q_VSM + mv][ln], I[b, Q_VSM + rv][ln], 2.0)
 
 
@@ -315,6 +353,8 @@ def stage_forces(F: ti.template(), I: ti.template(), T: ti.template(), b: ti.i32
         F[b, P_SF + 2 * s] = dx * mag
         F[b, P_SF + 2 * s + 1] = dy * mag
     for i in range(NPTS):
+        if i >= NPTS - 16 and not (I[b, Q_PM + i] != 0).any():
+            continue  # a twin no lane of the block uses: its force is never read
         vx = F[b, P_VS + 2 * i]
         fx = vx * (-DRAG) + F[b, P_FC + 2 * i]
         fy = F[b, P_VS + 2 * i + 1] * (-DRAG) + (-GRAVITY) + F[b, P_FC + 2 * i + 1]
@@ -369,7 +409,9 @@ def reset_kernel(F: ti.types.ndarray(dtype=vec, ndim=2), I: ti.types.ndarray(dty
 
 
 @ti.func
-def contacts_phase(F: ti.template(), I: ti.template(), S: ti.template(), T: ti.template(), b: ti.i32, run: ivec, st_i: ti.template(), st_f: ti.template()) -> ivec:
+def contacts_phase(F: ti.template(), I: ti.template(), S: ti.template(), T: ti.template(), b: ti.i32, sb: ti.i32,
+                   run: ivec, st_i: ti.template(), st_f: ti.template(),
+                   st_r: ti.template(), part: ti.template() = 0) -> ivec:
     """Contact forces into fc; returns the self-intersection hit count of every lane."""
     gh = st_i.shape[1]
     gw = st_i.shape[2]
@@ -377,7 +419,7 @@ def contacts_phase(F: ti.template(), I: ti.template(), S: ti.template(), T: ti.t
     # 1. contacts from positions and true velocities at the start of the substep
     for i in range(2 * NPTS):
         F[b, P_FC + i] = vec(0.0)
-    for v in range(NVOX):
+    for v in range(NVOX if ti.static(part in (0, 1)) else 0):  # part: profiling only
         x0, y0 = corner_xy(F, I, T, b, v, 0)
         x1, y1 = x0, y0
         for c in range(1, 4):
@@ -397,19 +439,20 @@ def contacts_phase(F: ti.template(), I: ti.template(), S: ti.template(), T: ti.t
             bx0, by0, bx1, by1 = box_of(F, b, i)
             ri = i // SIDE
             ci = i % SIDE
-            for j in range(i + 1, NVOX):
+            for j in range(i + 1, NVOX if ti.static(part in (0, 2, 4)) else 0):
                 sx0, sy0, sx1, sy1 = box_of(F, b, j)
                 ov = on_i & (I[b, Q_VSM + j] != 0) & (
                     ((bx0 > sx1) | (bx1 < sx0) | (by0 > sy1) | (by1 < sy0)) == 0)
                 if ov.any():
-                    resolve_vec(F, S, I, T, b, i, j, ov)
-                    resolve_vec(F, S, I, T, b, j, i, ov)
+                    if ti.static(part != 4):
+                        for d in range(2):  # one call site: the contact code is most of the compile time
+                            resolve_vec(F, S, I, T, b, sb, i + d * (j - i), j - d * (j - i), ov)
                     # self-intersection (spec 3.6): overlapping boxes of voxels
                     # that are not neighbours
                     if ti.abs(ri - j // SIDE) > 1 or ti.abs(ci - j % SIDE) > 1:
                         hits += ti.select(ov, ivec(2), ivec(0))
             # static terrain cells near this voxel, lane by lane
-            for ln in range(LANES):
+            for ln in range(LANES if ti.static(part in (0, 3)) else 0):
                 if on_i[ln]:
                     lx0, ly0, lx1, ly1 = bx0[ln], by0[ln], bx1[ln], by1[ln]
                     wid = world[ln]
@@ -427,7 +470,10 @@ def contacts_phase(F: ti.template(), I: ti.template(), S: ti.template(), T: ti.t
                     for cell in range(ncx * ncy):
                         cy = cy0 + cell // ncx
                         cx = cx0 + cell % ncx
-                        mask_j = st_i[wid, cy, cx, 0]
+                        mask_j = 0
+                        # st_r: the occupied columns of each row; skipping empty cells changes nothing
+                        if st_r[wid, cy, 0] <= cx and cx <= st_r[wid, cy, 1]:
+                            mask_j = st_i[wid, cy, cx, 0]
                         if mask_j != 0:
                             sx0 = st_f[wid, cy, cx, 0]
                             sy0 = st_f[wid, cy, cx, 1]
@@ -440,10 +486,13 @@ def contacts_phase(F: ti.template(), I: ti.template(), S: ti.template(), T: ti.t
                                 w = 1.0
                                 if st_i[wid, cy, cx, 1] == 0:
                                     w = 2.0
-                                resolve_lane(F, S, b, ln, mid, rid, mask_i, mask_j, w,
-                                             sx0, sy0, sx1, sy1)
-                                resolve_lane(F, S, b, ln, rid, mid, mask_j, mask_i, w,
-                                             lx0, ly0, lx1, ly1)
+                                for d in range(2):  # one call site (compile time)
+                                    m_ids, r_ids, mm, rm = mid, rid, mask_i, mask_j
+                                    q0, q1, q2, q3 = sx0, sy0, sx1, sy1
+                                    if d == 1:
+                                        m_ids, r_ids, mm, rm = rid, mid, mask_j, mask_i
+                                        q0, q1, q2, q3 = lx0, ly0, lx1, ly1
+                                    resolve_lane(F, S, b, sb, ln, m_ids, r_ids, mm, rm, w, q0, q1, q2, q3)
     return hits
 
 
@@ -566,10 +615,12 @@ def velocity_phase(F: ti.template(), I: ti.template(), S: ti.template(), T: ti.t
 
 @ti.kernel
 def step_kernel(n_sub: ti.i32, F: ti.types.ndarray(dtype=vec, ndim=2), I: ti.types.ndarray(dtype=ivec, ndim=2),
-                S: ti.types.ndarray(dtype=vec, ndim=2), T: ti.types.ndarray(), IO: ti.types.ndarray(),
-                st_i: ti.types.ndarray(), st_f: ti.types.ndarray(), o_act: ti.i32, o_live: ti.i32,
-                o_status: ti.i32, o_done: ti.i32, o_sp: ti.i32, o_sv: ti.i32):
-    for b in range(F.shape[0]):
+                S: ti.types.ndarray(dtype=vec, ndim=2), IO: ti.types.ndarray(), st_i: ti.types.ndarray(),
+                st_f: ti.types.ndarray(), st_r: ti.types.ndarray(), b0: ti.i32, nb: ti.i32, o_act: ti.i32,
+                o_live: ti.i32, o_status: ti.i32, o_done: ti.i32, o_sp: ti.i32, o_sv: ti.i32):
+    """One env step of blocks b0 .. b0+nb-1 (nb <= MAX_BLOCKS), each in scratch slot b - b0."""
+    for bl in range(nb):
+        b = b0 + bl
         active = ivec(0)
         for ln in ti.static(range(LANES)):
             inst = b * LANES + ln
@@ -577,32 +628,38 @@ def step_kernel(n_sub: ti.i32, F: ti.types.ndarray(dtype=vec, ndim=2), I: ti.typ
                 if IO[inst, o_live] != 0.0 and IO[inst, o_status] == OK:
                     active[ln] = 1
         if active.any():
+            for q in range(P_FC):  # the block's state and constants into its scratch slot
+                SF[bl, q] = F[b, q]
+            for q in range(P_POS0, WF):
+                SF[bl, q] = F[b, q]
+            for q in range(WI):
+                SI[bl, q] = I[b, q]
             # Actuation (once per env step, scalar per lane): L_goal = L0 * mean of clipped actions.
             for ln in range(LANES):
                 if active[ln] != 0:
                     inst = b * LANES + ln
-                    for e in range(I[b, Q_CNT + CNT_NACT][ln]):
-                        sid = I[b, Q_ACT + 3 * e][ln]
-                        a1 = I[b, Q_ACT + 3 * e + 1][ln]
-                        a2 = I[b, Q_ACT + 3 * e + 2][ln]
+                    for e in range(SI[bl, Q_CNT + CNT_NACT][ln]):
+                        sid = SI[bl, Q_ACT + 3 * e][ln]
+                        a1 = SI[bl, Q_ACT + 3 * e + 1][ln]
+                        a2 = SI[bl, Q_ACT + 3 * e + 2][ln]
                         total = 0.0 + ti.min(ti.max(IO[inst, o_act + a1], 0.6), 1.6)
                         cnt = 1.0
                         if a2 >= 0:
                             total += ti.min(ti.max(IO[inst, o_act + a2], 0.6), 1.6)
                             cnt = 2.0
-                        F[b, P_GOAL + sid][ln] = total * (F[b, P_L0 + sid][ln] / cnt)
-            nrs = I[b, Q_CNT + CNT_NRS]
+                        SF[bl, P_GOAL + sid][ln] = total * (SF[bl, P_L0 + sid][ln] / cnt)
+            nrs = SI[bl, Q_CNT + CNT_NRS]
             done = ivec(0)
             unstable = ivec(0)
             for _sub in range(n_sub):
                 run = active & (unstable == 0)
                 if run.any():
-                    hits = contacts_phase(F, I, S, T, b, run, st_i, st_f)
-                    relax_phase(F, I, S, T, b, run)
-                    rk4_phase(F, I, S, T, b, run)
-                    strain_phase(F, I, S, T, b, run)
-                    rigid_phase(F, I, S, T, b, run)
-                    velocity_phase(F, I, S, T, b, run)
+                    hits = contacts_phase(SF, SI, S, ST, bl, b, run, st_i, st_f, st_r)
+                    relax_phase(SF, SI, S, ST, bl, run)
+                    rk4_phase(SF, SI, S, ST, bl, run)
+                    strain_phase(SF, SI, S, ST, bl, run)
+                    rigid_phase(SF, SI, S, ST, bl, run)
+                    velocity_phase(SF, SI, S, ST, bl, run)
                     # 6. robot self-intersection verdict (hits counted with the contacts)
                     now = run & (hits > nrs)
                     unstable = unstable | now
@@ -614,44 +671,54 @@ def step_kernel(n_sub: ti.i32, F: ti.types.ndarray(dtype=vec, ndim=2), I: ti.typ
                     if unstable[ln] != 0:
                         IO[inst, o_status] = UNSTABLE
                     else:
-                        n_pts = I[b, Q_CNT + CNT_NP][ln]
+                        n_pts = SI[bl, Q_CNT + CNT_NP][ln]
                         finite = True
                         for k in range(n_pts):
-                            nd = I[b, Q_BN + k][ln]
+                            nd = SI[bl, Q_BN + k][ln]
                             for c in ti.static(range(2)):
-                                if not (ti.abs(F[b, P_POS + 2 * nd + c][ln]) < 1e6) or not (
-                                        ti.abs(F[b, P_VEL + 2 * nd + c][ln]) < 1e9):
+                                if not (ti.abs(SF[bl, P_POS + 2 * nd + c][ln]) < 1e6) or not (
+                                        ti.abs(SF[bl, P_VEL + 2 * nd + c][ln]) < 1e9):
                                     finite = False
                         if finite:
                             for k in range(n_pts):
-                                nd = I[b, Q_BN + k][ln]
+                                nd = SI[bl, Q_BN + k][ln]
                                 for c in ti.static(range(2)):
-                                    IO[inst, o_sp + 2 * k + c] = F[b, P_POS + 2 * nd + c][ln]
-                                    IO[inst, o_sv + 2 * k + c] = F[b, P_VEL + 2 * nd + c][ln]
+                                    IO[inst, o_sp + 2 * k + c] = SF[bl, P_POS + 2 * nd + c][ln]
+                                    IO[inst, o_sv + 2 * k + c] = SF[bl, P_VEL + 2 * nd + c][ln]
                         else:
                             IO[inst, o_status] = K.FAILED
+            for q in range(P_FC):  # state back (the scratch regions need not survive the step)
+                F[b, q] = SF[bl, q]
+            for s in range(NSPR):
+                F[b, P_GOAL + s] = SF[bl, P_GOAL + s]
 
 
 @ti.kernel
 def profile_kernel(phase: ti.template(), reps: ti.i32, F: ti.types.ndarray(dtype=vec, ndim=2),
                    I: ti.types.ndarray(dtype=ivec, ndim=2), S: ti.types.ndarray(dtype=vec, ndim=2),
-                   T: ti.types.ndarray(), st_i: ti.types.ndarray(), st_f: ti.types.ndarray()):
-    """One phase ``reps`` times in every block, all lanes on (benchmarks/bench_sim.py --phases)."""
-    for b in range(F.shape[0]):
+                   st_i: ti.types.ndarray(), st_f: ti.types.ndarray(), st_r: ti.types.ndarray(), nb: ti.i32):
+    """One phase ``reps`` times in blocks 0..nb-1, all lanes on (benchmarks/sim_phases.py)."""
+    for b in range(nb):
+        for q in range(WF):
+            SF[b, q] = F[b, q]
+        for q in range(WI):
+            SI[b, q] = I[b, q]
         run = ivec(1)
         for _ in range(reps):
             if ti.static(phase == 0):
-                contacts_phase(F, I, S, T, b, run, st_i, st_f)
+                contacts_phase(SF, SI, S, ST, b, b, run, st_i, st_f, st_r)
             if ti.static(phase == 1):
-                relax_phase(F, I, S, T, b, run)
+                relax_phase(SF, SI, S, ST, b, run)
             if ti.static(phase == 2):
-                rk4_phase(F, I, S, T, b, run)
+                rk4_phase(SF, SI, S, ST, b, run)
             if ti.static(phase == 3):
-                strain_phase(F, I, S, T, b, run)
+                strain_phase(SF, SI, S, ST, b, run)
             if ti.static(phase == 4):
-                rigid_phase(F, I, S, T, b, run)
+                rigid_phase(SF, SI, S, ST, b, run)
             if ti.static(phase == 5):
-                velocity_phase(F, I, S, T, b, run)
+                velocity_phase(SF, SI, S, ST, b, run)
+            if ti.static(phase >= 6):  # contacts split: 6 boxes, 7 robot pairs, 8 terrain cells, 9 pair tests
+                contacts_phase(SF, SI, S, ST, b, b, run, st_i, st_f, st_r, phase - 5)
 
 
-PHASES = ("contacts", "relax", "rk4", "strain", "rigid", "velocity")
+PHASES = ("contacts", "relax", "rk4", "strain", "rigid", "velocity", "c:boxes", "c:pairs", "c:terrain", "c:pairtests")

@@ -32,7 +32,7 @@ import numpy as np
 from .layout import InstanceLayout, Plan
 from .voxels import RIGID
 
-LANES = 4
+LANES = 8  # two AVX2 vectors per value: per-block overhead (indices, masks, branches) is shared by 8
 SIDE = 5  # voxels per side
 NODES = (SIDE + 1) ** 2  # 36 lattice nodes
 INNER = [r * (SIDE + 1) + c for r in range(1, SIDE) for c in range(1, SIDE)]

@@ -13,6 +13,7 @@ over instances in Python.
 
 from __future__ import annotations
 
+import os
 import time
 from dataclasses import dataclass
 
@@ -24,9 +25,16 @@ from .world import World
 
 SUBSTEPS = 30
 LAYOUTS = ("auto", "packed", "simd")
-# What ``layout="auto"`` (the default) runs: the lane layout wherever every instance fits it
-# (benchmarks/bench_sim.py: faster at every batch size measured); the packed kernel otherwise.
-DEFAULT_LAYOUT = "auto"
+# What layout=None means (TaskBatch builds its simulator that way; bench sets it, and
+# AIEA_SIM_LAYOUT=simd|packed forces one for a whole process, e.g. a test run).
+DEFAULT_LAYOUT = os.environ.get("AIEA_SIM_LAYOUT", "auto")
+# "auto" runs the lane layout from this batch size on (where every instance fits it) and the
+# packed kernel below it: the crossover measured by benchmarks/bench_sim.py (README, "Lanes").
+SIMD_FROM_BATCH = 16
+
+
+def auto_layout(batch: int) -> str:
+    return "simd" if batch >= SIMD_FROM_BATCH else "packed"
 
 
 @dataclass
@@ -49,8 +57,8 @@ class BatchSimulator:
     :param layout: ``packed`` (one instance per thread, its own packed topology), ``simd``
         (blocks of 4 instances in SIMD lanes over one dense 5x5 topology; instances that do
         not fit it, e.g. worlds with packages or bodies over 5x5, make the batch packed) or
-        ``auto``/None (``DEFAULT_LAYOUT``). Both give the same bits; ``self.layout`` says
-        which one runs.
+        ``auto`` (``auto_layout``: by batch size), None (``DEFAULT_LAYOUT``). Both layouts give
+        the same bits; ``self.layout`` says which one runs.
     """
 
     def __init__(self, worlds: list[World], arch: str = "cpu", threads: int | None = None,
@@ -60,6 +68,8 @@ class BatchSimulator:
         layout = layout or DEFAULT_LAYOUT
         if layout not in LAYOUTS:
             raise ValueError(f"unknown layout {layout!r}; choose {', '.join(LAYOUTS)}")
+        if layout == "auto":
+            layout = auto_layout(len(worlds))
         t0 = time.perf_counter()
         self.instances: list[InstanceLayout] = [build_instance(w) for w in worlds]
         reserved = [build_instance(w) for w in reserve]
@@ -110,7 +120,7 @@ class BatchSimulator:
     def _setup_simd(self, lanes, nd) -> None:
         import taichi as ti
 
-        from .simd_layout import LANES, pack_lanes, topology_table
+        from .simd_layout import LANES, pack_lanes
 
         F, I, S = pack_lanes(lanes, self.capacity["NSTAT"])
 
@@ -119,9 +129,12 @@ class BatchSimulator:
             out.from_numpy(np.ascontiguousarray(arr))
             return out
 
-        self._vnd = vnd
         self._sF, self._sI, self._sS = vnd(F), vnd(I), vnd(S)
-        self._T = nd(topology_table())
+        occ = self.arrays.plan.static_i[..., 0] != 0  # (W, GH, GW)
+        cols = np.arange(occ.shape[2])
+        rows = np.stack([np.where(occ, cols, occ.shape[2]).min(axis=2), np.where(occ, cols, -1).max(axis=2)], axis=-1)
+        self._st_r = nd(rows.astype(np.int32))  # occupied columns of every static row (lo > hi: none)
+        self._n_blocks = F.shape[0]
 
     def replace(self, index: list[int], worlds: list[World]) -> None:
         """Give instances ``index`` new worlds (same robot; world reserved at construction, e.g.
@@ -188,8 +201,10 @@ class BatchSimulator:
             from . import simd_kernels as SK
 
             o = self._o
-            SK.step_kernel(SUBSTEPS, self._sF, self._sI, self._sS, self._T, self.io, self._st_i, self._st_f,
-                           o["actions"], o["live"], o["status"], o["done"], o["snap_pos"], o["snap_vel"])
+            for b0 in range(0, self._n_blocks, SK.MAX_BLOCKS):
+                nb = min(SK.MAX_BLOCKS, self._n_blocks - b0)
+                SK.step_kernel(SUBSTEPS, self._sF, self._sI, self._sS, self.io, self._st_i, self._st_f, self._st_r,
+                               b0, nb, o["actions"], o["live"], o["status"], o["done"], o["snap_pos"], o["snap_vel"])
         else:
             K.step_kernel(SUBSTEPS, self._F, self._I, self._O, self.io, self._st_i, self._st_f)
         status = self.io[:, self._o["status"]].astype(np.int32)

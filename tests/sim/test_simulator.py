@@ -29,8 +29,8 @@ def test_unstable_step_repeats_state_and_costs_three():
 
 def test_exploding_instance_is_flagged_and_others_continue():
     worlds = walker_worlds(3)
-    ref = BatchSimulator(worlds)
-    sim = BatchSimulator(worlds)
+    ref = BatchSimulator(worlds, layout="packed")
+    sim = BatchSimulator(worlds, layout="packed")  # the test edits the packed layout's arrays
     acts = np.full((3, sim.max_actuators), 1.2)
     # Instance 1 flies off to |x| > 1e6 (the "failed" guard); instance 2 gets a NaN coordinate,
     # which EvoGym's own self-intersection test also catches (NaN boxes overlap everything).
