@@ -112,3 +112,22 @@ def test_lane_kernel_compiles_once_for_bodies_sizes_tasks_and_launches():
     for task, n in (("Climber-v0", 3), ("Walker-v0", SL.LANES * SK.MAX_BLOCKS + 1)):  # the last: two launches
         assert run(task, [random_body(rng) for _ in range(n)], "simd", 1)[2] == "simd"
     assert len(SK.step_kernel._primal.compiled_kernels) == 1
+
+
+def test_replace_gives_a_lane_a_new_body():
+    rng = np.random.default_rng(21)
+    a, b, c = random_body(rng), random_body(rng), CORNER_ONLY
+    base = load_world("Walker-v0.json")
+    sim = BatchSimulator([place_robot(base, x, 1, 1) for x in (a, b)], layout="simd",
+                         reserve=[place_robot(base, c, 1, 1)])
+    sim.step(np.full((2, sim.max_actuators), 1.3))
+    sim.replace([1], [place_robot(base, c, 1, 1)])
+    ref = BatchSimulator([place_robot(base, x, 1, 1) for x in (a, c)], layout="packed")
+    assert sim.layout == "simd"
+    sim.reset()
+    for t in range(15):
+        acts = 1.1 + 0.4 * np.sin(0.5 * t + np.arange(max(sim.max_actuators, ref.max_actuators)))[None].repeat(2, 0)
+        sim.step(acts[:, : max(sim.max_actuators, ref.max_actuators)])
+        ref.step(acts)
+        n = ref.n_robot_points[1]
+        assert np.array_equal(sim.snapshot_pos()[1, :n], ref.snapshot_pos()[1, :n])
