@@ -14,7 +14,10 @@ const FIELDS = [
   ["ppo_envs", "ppo_envs", "int", "1", "parallel copies of the body per training (1–64)"],
   ["ppo_steps", "ppo_steps", "int", "128", "steps per env per PPO update (≥ 2)"],
   ["eval_every", "eval_every", "int", "50", "PPO updates between deterministic evaluation episodes"],
-  ["variant", "variant", "select:paper,code", "paper", "paper, or the authors' released code"],
+  ["variant", "variant", "select:paper,code,mutants", "paper",
+   "paper; code: AIEA as the authors' released code; mutants: BO's pool half mutants of the best"],
+  ["ppo_engine", "ppo_engine", "select:batched,sb3", "batched",
+   "PPO learner: batched (a generation's bodies trained together) or sb3 (one by one)"],
   ["audit", "audit", "list?", "", "generations to audit (train every candidate, off budget), e.g. 2,5"],
   ["run_id", "run_id", "str?", "", "optional run id; blank = generated"],
 ];
