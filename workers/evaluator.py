@@ -14,6 +14,7 @@ The driver never runs a simulator or PPO: it only submits, waits and writes the 
 
 from __future__ import annotations
 
+import functools
 import logging
 import math
 import threading
@@ -22,6 +23,7 @@ import time
 from aiea_service.evolution.evaluator import RealRequest, RealResult, RunCancelled
 
 from . import cluster
+from .deadline import Deadlines
 
 logger = logging.getLogger(__name__)
 
@@ -58,6 +60,7 @@ class RayEvaluator:
         self.pool = pool
         self._own_pool = pool is None
         self.cancel = threading.Event()
+        self.deadlines = Deadlines.from_env()  # per-training deadlines, learnt from this run's measured time per update
         self.stats = {"ray_wait_s": 0.0, "submit_s": 0.0, "trainings": 0, "failed": 0, "system_failures": 0,
                       "rollout_calls": 0, "rollouts": 0, "rollout_s": 0.0}
 
@@ -110,38 +113,40 @@ class RayEvaluator:
 
     # -- the protocol -------------------------------------------------------------------------
     def evaluate(self, requests: list[RealRequest], progress=None) -> list[RealResult]:
-        import ray
-
         from .ppo_task import submit
 
         if not requests:
             return []
         self.connect()
         t0 = time.perf_counter()
-        refs = [submit(r, num_cpus=self.num_cpus, num_gpus=self.num_gpus, resources=self.resources,
-                       max_retries=self.max_retries) for r in requests]
+        dl = self.deadlines
+        dl.slots = _ppo_slots(self.num_cpus)
+        for i, r in enumerate(requests):  # deadline.py: an overdue training is cancelled and resubmitted
+            dl.add(i, functools.partial(submit, r, num_cpus=self.num_cpus, num_gpus=self.num_gpus,
+                                        resources=self.resources, max_retries=self.max_retries),
+                   units=_updates(r))
         self.stats["submit_s"] += time.perf_counter() - t0
-        index = {ref: i for i, ref in enumerate(refs)}
         out: list[RealResult | None] = [None] * len(requests)
         try:
-            while index:
+            while dl.pending:
                 if self.cancel.is_set():
-                    raise RunCancelled(f"cancelled with {len(index)} trainings in flight")
+                    raise RunCancelled(f"cancelled with {len(dl.pending)} trainings in flight")
                 t0 = time.perf_counter()
-                ready, _ = ray.wait(list(index), num_returns=1, timeout=0.5)
-                results = [(ref, self._result(ref, requests[index[ref]])) for ref in ready]
+                results = [(i, self._result(ref, requests[i])) for i, ref in dl.wait(0.5)]
                 self.stats["ray_wait_s"] += time.perf_counter() - t0
-                for ref, res in results:
-                    i = index.pop(ref)
+                for i, res in results:
+                    if res.status == "ok":
+                        dl.observe(_updates(requests[i]), (res.timings or {}).get("wall_s", 0.0))
                     out[i] = res
                     self.stats["trainings"] += 1
                     self.stats["failed"] += res.status != "ok"
                     if progress is not None:
                         progress(res)
         except BaseException:
-            for ref in index:  # cancelled, Ctrl-C, a failing progress callback: stop what still runs
-                ray.cancel(ref, force=True)
+            dl.cancel_all()  # cancelled, Ctrl-C, a failing progress callback: stop what still runs
             raise
+        finally:
+            self.stats["deadline_resubmits"] = dl.resubmits
         return out
 
     def _result(self, ref, request: RealRequest) -> RealResult:
@@ -199,6 +204,20 @@ def pool_cpus_that_fit(size: int, pool_cpus: float, ppo_cpus: float) -> float:
     logger.warning("a simulator pool of %d x %.2f CPU would leave no %.2g-CPU slot for PPO on this %g-CPU "
                    "node; its actors reserve no CPU instead", size, pool_cpus, ppo_cpus, cpu)
     return 0.0
+
+
+def _updates(request: RealRequest) -> float:
+    return float(getattr(request.settings, "updates", None) or 1)
+
+
+def _ppo_slots(num_cpus: float) -> int:
+    """Trainings the cluster can run at once (alive CPUs / CPUs per training)."""
+    import ray
+
+    try:
+        return max(1, int(ray.cluster_resources().get("CPU", 1) // max(num_cpus, 1e-9)))
+    except Exception:
+        return 1
 
 
 def _cpu_count() -> int:

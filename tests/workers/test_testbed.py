@@ -1,0 +1,46 @@
+"""The testbed (deploy/testbed/): a head and two workers on separate network hosts, one short fault.
+
+Needs root, `ip netns`, `unshare` and `nsenter` (skipped otherwise). The whole scenario table is
+benchmarks/testbed_faults.py; this runs the cheapest one: a worker's link cut for 5 s while it
+trains a run launched over REST from the root namespace, and the archive check after it.
+"""
+
+import sys
+from pathlib import Path
+
+import pytest
+
+TESTBED = Path(__file__).resolve().parents[2] / "deploy" / "testbed"
+sys.path.insert(0, str(TESTBED))
+
+import testbed  # noqa: E402
+
+pytestmark = pytest.mark.slow
+
+WHY = testbed.have_privileges()
+
+
+@pytest.mark.skipif(WHY is not None, reason=f"testbed unavailable: {WHY}")
+def test_short_link_cut_on_separate_hosts_loses_nothing():
+    import scenarios
+
+    tiny = {"task": "Walker-v0", "algorithm": "aiea", "seed": 3, "pop_size": 2, "max_evals": 3, "ppo_updates": 2,
+            "ppo_steps": 32, "eval_every": 2}
+    saved = dict(scenarios.CONFIG)
+    scenarios.CONFIG.clear()
+    scenarios.CONFIG.update(tiny)
+    tb = testbed.Testbed(workers=2, system_config=testbed.FAST_DETECTION, log=lambda *a: None)
+    try:
+        tb.up()
+        assert tb.sees_archive("head")
+        assert not tb.sees_archive("w1") and not tb.sees_archive("w2")  # no shared filesystem
+        row = scenarios.s_shortcut(tb, None)
+    finally:
+        tb.close()
+        scenarios.CONFIG.clear()
+        scenarios.CONFIG.update(saved)
+    a = row["archive"]
+    assert a["status"] == "completed" and a["exactly_once"] and a["all_ok"] and a["verify_rc"] == 0, row
+    assert a["rows_lost"] == 0 and a["duplicates"] == 0
+    assert row["go_on_after_fault_s"] is not None and row["go_on_after_fault_s"] <= 60, row
+    assert not [n for n in testbed.sh("ip", "netns", "list").stdout.split() if n.startswith(tb.tag)]  # cleaned up
