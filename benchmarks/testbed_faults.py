@@ -52,6 +52,7 @@ def main() -> int:
     ap.add_argument("--json", default=None)
     ap.add_argument("--ray-defaults", action="store_true", help="no --system-config (Ray's own failure timeouts)")
     ap.add_argument("--no-deadline", action="store_true", help="the coordinator without training deadlines")
+    ap.add_argument("--no-baseline", action="store_true", help="skip scenario 0 (no archive comparisons)")
     ap.add_argument("--keep", action="store_true", help="keep the testbed folder (logs, archive) afterwards")
     args = ap.parse_args()
     why = have_privileges()
@@ -59,7 +60,7 @@ def main() -> int:
         print(f"testbed_faults: error: {why}", file=sys.stderr)
         return 2
     which = args.only.split(",")
-    if which[0] != "0":
+    if which[0] != "0" and not args.no_baseline:
         which.insert(0, "0")  # every comparison needs the baseline
     bad = [k for k in which if k not in SCENARIOS]
     if bad:

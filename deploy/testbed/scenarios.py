@@ -343,6 +343,10 @@ def s_coordkill(tb: Testbed, base_id: str | None) -> dict:
 def s_headkill(tb: Testbed, base_id: str | None) -> dict:
     log_at = 0  # a new coordinator log segment follows the restart
     job = tb.job_submit("headjob", job_flags())
+    jobdir = tb.archive / "headjob" / "evaluations"
+    end = time.monotonic() + 300  # the job's driver has started and stored something: a real resume later
+    while time.monotonic() < end and not (jobdir.exists() and any(jobdir.glob("*.parquet"))):
+        time.sleep(1)
     w, t0 = launch(tb, "headkill")
     both = all_workers_training(tb)
     a = time.monotonic()

@@ -162,7 +162,9 @@ class Testbed:
         for p in (h.dir / "tmp").iterdir():
             if p.name != "home":
                 shutil.rmtree(p, ignore_errors=True) if p.is_dir() else p.unlink()
+        sh("ip", "-n", self.lan, "link", "del", h.port, check=False)  # a host restarted: its old cable
         sh("ip", "netns", "add", h.ns)
+        self.hosts[name] = h  # from here on, close() removes it
         sh("ip", "link", "add", "eth0", "netns", h.ns, "type", "veth", "peer", "name", h.port, "netns", self.lan)
         sh("ip", "-n", self.lan, "link", "set", h.port, "master", "br0", "up")
         sh("ip", "-n", h.ns, "addr", "add", f"{ip}/24", "dev", "eth0")
@@ -183,7 +185,6 @@ class Testbed:
         _wait(lambda: (h.dir / "tmp" / ".ready").exists() or h.anchor.poll() is not None, 20, f"host {name} setup")
         if h.anchor.poll() is not None:
             raise RuntimeError(f"host {name} setup failed: {(self.logs / f'{name}-anchor.log').read_text()[-500:]}")
-        self.hosts[name] = h
         return h
 
     def _env(self, h: Host, extra: dict | None = None) -> dict:
@@ -385,6 +386,7 @@ class Testbed:
         n = _kill_ns(h.ns)
         for p in [h.anchor, *h.procs.values()]:
             p.poll()
+        sh("ip", "-n", self.lan, "link", "del", h.port, check=False)  # both ends of its veth go
         sh("ip", "netns", "del", h.ns, check=False)
         return n
 
