@@ -296,6 +296,11 @@ def s_shortcut(tb, base_id):
     return _cut_for(tb, "2 shortcut", 5, base_id)
 
 
+def s_cut(tb, base_id, seconds: float):
+    """A training worker's link cut for ``seconds`` (the slow test's scenario)."""
+    return _cut_for(tb, f"cut cut{int(seconds)}", seconds, base_id)
+
+
 def s_hostkill(tb: Testbed, base_id: str | None) -> dict:
     log_at = serve_log_size(tb)
     w, t0 = launch(tb, "hostkill")

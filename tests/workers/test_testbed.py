@@ -5,6 +5,7 @@ benchmarks/testbed_faults.py; this runs the cheapest one: a worker's link cut fo
 trains a run launched over REST from the root namespace, and the archive check after it.
 """
 
+import os
 import sys
 from pathlib import Path
 
@@ -15,13 +16,17 @@ sys.path.insert(0, str(TESTBED))
 
 import testbed  # noqa: E402
 
-pytestmark = pytest.mark.slow
-
 WHY = testbed.have_privileges()
 
 
+def test_a_machine_without_root_gets_a_reason(monkeypatch):
+    monkeypatch.setattr(testbed.os, "geteuid", lambda: 1000)
+    assert testbed.have_privileges() == "the testbed needs root (network and mount namespaces)"
+
+
+@pytest.mark.slow
 @pytest.mark.skipif(WHY is not None, reason=f"testbed unavailable: {WHY}")
-def test_short_link_cut_on_separate_hosts_loses_nothing():
+def test_link_cut_on_separate_hosts_loses_nothing_and_goes_on():
     import scenarios
 
     tiny = {"task": "Walker-v0", "algorithm": "aiea", "seed": 3, "pop_size": 2, "max_evals": 3, "ppo_updates": 2,
@@ -29,12 +34,14 @@ def test_short_link_cut_on_separate_hosts_loses_nothing():
     saved = dict(scenarios.CONFIG)
     scenarios.CONFIG.clear()
     scenarios.CONFIG.update(tiny)
-    tb = testbed.Testbed(workers=2, system_config=testbed.FAST_DETECTION, log=lambda *a: None)
+    before = bool(os.environ.get("AIEA_TESTBED_RAY_DEFAULTS"))
+    tb = testbed.Testbed(workers=2, system_config=None if before else testbed.FAST_DETECTION,
+                         deadline_factor=0 if before else None, log=lambda *a: None)
     try:
         tb.up()
         assert tb.sees_archive("head")
         assert not tb.sees_archive("w1") and not tb.sees_archive("w2")  # no shared filesystem
-        row = scenarios.s_shortcut(tb, None)
+        row = scenarios.s_cut(tb, None, 25)
     finally:
         tb.close()
         scenarios.CONFIG.clear()
