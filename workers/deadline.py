@@ -17,6 +17,9 @@ work (a PPO update), the attempt is cancelled and the work submitted again.
   worker's start-up: imports, Taichi).
 - **Exactly once**: :meth:`Deadlines.wait` hands back each key once, with the ref of its
   current attempt; a cancelled attempt's ref is dropped, so a late result from it is never read.
+- A finished attempt's result is fetched in a background thread before its key is handed back
+  (then ``ray.get`` is local and quick); a fetch that outlasts the deadline (the result sits on
+  a node behind a partition) is overdue like a running attempt.
 """
 
 from __future__ import annotations
@@ -24,6 +27,7 @@ from __future__ import annotations
 import logging
 import math
 import os
+import threading
 import time
 from collections.abc import Callable, Hashable
 from dataclasses import dataclass
@@ -39,6 +43,26 @@ class _Item:
     started: float  # when this attempt was submitted
     ahead: int  # items pending when it was submitted
     attempts: int = 1
+    fetch: _Fetch | None = None  # the attempt finished; its result is being fetched
+
+
+class _Fetch:
+    """``ray.wait(fetch_local=True)`` in a daemon thread: a fetch from an unreachable node may
+    block for minutes, and must neither hold up the others nor keep the process from exiting."""
+
+    def __init__(self, ref):
+        self.done = threading.Event()
+        threading.Thread(target=self._run, args=(ref,), name="deadline-fetch", daemon=True).start()
+
+    def _run(self, ref) -> None:
+        import ray
+
+        try:
+            ray.wait([ref], num_returns=1, timeout=None, fetch_local=True)
+        except Exception:  # the caller's ray.get reports it
+            pass
+        finally:
+            self.done.set()
 
 
 class Deadlines:
@@ -102,29 +126,38 @@ class Deadlines:
         self.enforce()
         if not self._items:
             return []
-        by_ref = {it.ref: k for k, it in self._items.items()}
-        ready, _ = ray.wait(list(by_ref), num_returns=1, timeout=timeout)
-        if ready:  # take everything else that is ready too, without waiting
-            more, _ = ray.wait([r for r in by_ref if r not in ready], num_returns=len(by_ref) - len(ready),
-                               timeout=0) if len(by_ref) > len(ready) else ([], [])
-            ready = list(ready) + list(more)
+        # Done = the owner (this process) knows the task finished: fetch_local=False asks nobody
+        # else, so the timeout holds. With fetch_local=True a result still on a node behind a
+        # partition blocked ray.wait far past its timeout (measured: minutes, deadlines never ran).
+        waiting = {it.ref: k for k, it in self._items.items() if it.fetch is None}
+        if waiting:
+            short = min(timeout, 0.05) if self._fetching() else timeout  # a fetch may end any moment
+            done, _ = ray.wait(list(waiting), num_returns=len(waiting), timeout=short, fetch_local=False)
+            for ref in done:
+                self._items[waiting[ref]].fetch = _Fetch(ref)  # bring the result here, in the background
+        elif timeout:
+            time.sleep(min(timeout, 0.05))
         out = []
-        for ref in ready:
-            key = by_ref[ref]
-            del self._items[key]
-            out.append((key, ref))
+        for key, it in list(self._items.items()):
+            if it.fetch is not None and it.fetch.done.is_set():
+                del self._items[key]
+                out.append((key, it.ref))
         return out
+
+    def _fetching(self) -> bool:
+        return any(it.fetch is not None for it in self._items.values())
 
     def enforce(self) -> list[Hashable]:
         """Cancel and resubmit every overdue attempt; returns their keys."""
         now = self.clock()
-        overdue = [k for k in self._items if (d := self.deadline(k)) is not None and now > d]
+        overdue = [k for k, it in self._items.items() if (d := self.deadline(k)) is not None and now > d
+                   and not (it.fetch is not None and it.fetch.done.is_set())]
         for key in overdue:
             it = self._items[key]
             _cancel(it.ref)
             logger.warning("deadline: %r ran %.0f s (expected %.1f s x %g units, attempt %d); cancelled and "
                            "resubmitted", key, now - it.started, self.rate, it.units, it.attempts)
-            it.ref = it.submit()
+            it.ref, it.fetch = it.submit(), None
             it.started, it.attempts = now, it.attempts + 1
             it.ahead = len(self._items) - 1
             self.resubmits += 1
