@@ -17,6 +17,7 @@ The driver never runs a simulator or PPO: it only submits, waits and writes the 
 
 from __future__ import annotations
 
+import functools
 import logging
 import math
 import threading
@@ -25,6 +26,7 @@ import time
 from aiea_service.evolution.evaluator import RealRequest, RealResult, RunCancelled
 
 from . import cluster
+from .deadline import Deadlines
 
 logger = logging.getLogger(__name__)
 
@@ -66,6 +68,7 @@ class RayEvaluator:
         self.pool = pool
         self._own_pool = pool is None
         self.cancel = threading.Event()
+        self.deadlines = Deadlines.from_env()  # per-group deadlines, learnt from this run's measured time per update
         self.stats = {"ray_wait_s": 0.0, "submit_s": 0.0, "trainings": 0, "failed": 0, "system_failures": 0,
                       "rollout_calls": 0, "rollouts": 0, "rollout_s": 0.0, "groups": 0}
 
@@ -118,8 +121,6 @@ class RayEvaluator:
 
     # -- the protocol -------------------------------------------------------------------------
     def evaluate(self, requests: list[RealRequest], progress=None) -> list[RealResult]:
-        import ray
-
         from aiea_service.evolution.evaluator import group_requests
 
         from .ppo_task import submit_group
@@ -129,24 +130,29 @@ class RayEvaluator:
         self.connect()
         t0 = time.perf_counter()
         groups = group_requests(requests, self.group_size_for)
-        refs = [submit_group(g, num_cpus=self.num_cpus, num_gpus=self.num_gpus, resources=self.resources,
-                             max_retries=self.max_retries) for g in groups]
+        dl = self.deadlines
+        dl.slots = self.ppo_slots()
+        for i, g in enumerate(groups):  # deadline.py: an overdue group is cancelled and resubmitted
+            dl.add(i, functools.partial(submit_group, g, num_cpus=self.num_cpus, num_gpus=self.num_gpus,
+                                        resources=self.resources, max_retries=self.max_retries),
+                   units=_group_units(g))
         self.stats["submit_s"] += time.perf_counter() - t0
         self.stats["groups"] += len(groups)
-        index = {ref: i for i, ref in enumerate(refs)}
         position = {r.eval_id: i for i, r in enumerate(requests)}
         out: list[RealResult | None] = [None] * len(requests)
         try:
-            while index:
+            while dl.pending:
                 if self.cancel.is_set():
-                    raise RunCancelled(f"cancelled with {sum(len(groups[i]) for i in index.values())} trainings "
+                    raise RunCancelled(f"cancelled with {sum(len(groups[i]) for i in dl.pending)} trainings "
                                        f"in flight")
                 t0 = time.perf_counter()
-                ready, _ = ray.wait(list(index), num_returns=1, timeout=0.5)
-                results = [(ref, self._group_results(ref, groups[index[ref]])) for ref in ready]
+                results = [(i, self._group_results(ref, groups[i])) for i, ref in dl.wait(0.5)]
                 self.stats["ray_wait_s"] += time.perf_counter() - t0
-                for ref, group_results in results:
-                    index.pop(ref)
+                for i, group_results in results:
+                    ok = [r for r in group_results if r.status == "ok"]
+                    if ok:  # the group's own run time (queueing excluded) teaches the deadline its rate
+                        t = ok[0].timings or {}
+                        dl.observe(_group_units(groups[i]), t.get("group_wall_s", t.get("wall_s", 0.0)))
                     for res in group_results:  # every body of the group, stored as the group returns
                         out[position[res.eval_id]] = res
                         self.stats["trainings"] += 1
@@ -154,9 +160,10 @@ class RayEvaluator:
                         if progress is not None:
                             progress(res)
         except BaseException:
-            for ref in index:  # cancelled, Ctrl-C, a failing progress callback: stop what still runs
-                ray.cancel(ref, force=True)
+            dl.cancel_all()  # cancelled, Ctrl-C, a failing progress callback: stop what still runs
             raise
+        finally:
+            self.stats["deadline_resubmits"] = dl.resubmits
         return out
 
     def group_size_for(self, requests: list[RealRequest]) -> int:
@@ -243,6 +250,20 @@ def pool_cpus_that_fit(size: int, pool_cpus: float, ppo_cpus: float) -> float:
     logger.warning("a simulator pool of %d x %.2f CPU would leave no %.2g-CPU slot for PPO on this %g-CPU "
                    "node; its actors reserve no CPU instead", size, pool_cpus, ppo_cpus, cpu)
     return 0.0
+
+
+def _updates(request: RealRequest) -> float:
+    return float(getattr(request.settings, "updates", None) or 1)
+
+
+GROUP_COST_EXPONENT = 0.6  # a group of G trains in about G**0.6 times one body's time (bench ppo --bodies)
+
+
+def _group_units(group: list[RealRequest]) -> float:
+    """A group task's work for its deadline: PPO updates x G**0.6 (one body: its updates). Batched
+    bodies share each step's overheads, so a group's time grows slower than its size (measured
+    body-steps per CPU second: G=1 777, G=4 1,730, G=12 2,402), and one rate then fits every size."""
+    return _updates(group[0]) * len(group) ** GROUP_COST_EXPONENT
 
 
 def _cpu_count() -> int:
