@@ -247,6 +247,16 @@ def serve_has_allowed_host() -> bool:
     return "--allowed-host" in sub.choices["serve"]._option_string_actions
 
 
+def wait_ray_line(c, timeout_s: float) -> str | None:
+    """The coordinator's line saying which Ray it uses (printed or logged once it has joined)."""
+    end = time.monotonic() + timeout_s
+    while True:
+        line = next((ln for ln in c.output().splitlines() if "Ray: " in ln and "Ray: connecting" not in ln), None)
+        if line or time.monotonic() > end:
+            return line
+        time.sleep(1)
+
+
 def unreachable_check(tmp: Path, env: dict, cmd: list[str]) -> dict:
     """The coordinator pointed at a GCS nobody listens on: what does it do, and how fast?"""
     port = free_port()
@@ -335,14 +345,15 @@ def main(argv: list[str] | None = None) -> int:
         c1 = Coordinator(cmd, env, tmp / "coordinator.log", port)
         coordinators.append(c1)
         out["coordinator"]["first_start_healthy_s"] = c1.wait_healthy()
-        said = c1.output()
-        out["coordinator"]["first_start_ray_line"] = next((ln for ln in said.splitlines() if "Ray:" in ln), None)
-        joined = f"joined the Ray cluster at {env['RAY_ADDRESS']} (2 nodes" in said and "private" not in said
+        ray_line = wait_ray_line(c1, 90)  # the coordinator joins from a thread of its own: serving reads first
+        out["coordinator"]["first_start_ray_line"] = ray_line
+        joined = bool(ray_line) and f"joined the Ray cluster at {env['RAY_ADDRESS']} (2 nodes" in ray_line
         out["coordinator"]["joined_not_private"] = joined
         auth = {"Authorization": f"Bearer {api_token}"}
         if serve_has_allowed_host():  # the trusted-host setting: the Service name passes, others do not
-            ok_host, _ = http("GET", f"http://127.0.0.1:{port}/api/health", headers={"Host": "aiea-coordinator"})
-            bad_host, _ = http("GET", f"http://127.0.0.1:{port}/api/health", headers={"Host": "evil.example"})
+            # /api/health answers any Host (the probes'); every other route checks it
+            ok_host, _ = http("GET", f"http://127.0.0.1:{port}/api/tasks", headers={"Host": "aiea-coordinator"})
+            bad_host, _ = http("GET", f"http://127.0.0.1:{port}/api/tasks", headers={"Host": "evil.example"})
             out["allowed_hosts"] = {"aiea-coordinator": ok_host, "evil.example": bad_host}
         else:
             out["allowed_hosts"] = "not checked: `aiea serve` has no --allowed-host in this tree"
@@ -370,8 +381,8 @@ def main(argv: list[str] | None = None) -> int:
         coordinators.append(c2)
         out["restart"] = {"healthy_s": c2.wait_healthy()}
         run = wait_run(port, run_id, lambda r: r["status"] in ("completed", "failed", "cancelled"), 400)
+        out["restart"]["ray_line"] = wait_ray_line(c2, 90)
         said2 = c2.output()
-        out["restart"]["ray_line"] = next((ln for ln in said2.splitlines() if "Ray:" in ln), None)
         out["restart"]["joined_same_cluster"] = f"joined the Ray cluster at {env['RAY_ADDRESS']}" in said2
         out["restart"]["cluster_nodes_unchanged"] = (raylet_node_id(head.pid, 5), raylet_node_id(worker.pid, 5)) == (
             head_id, worker_id)

@@ -129,8 +129,7 @@ class RayKeeper:
         with self.manager._lock:
             self.manager._connection = conn
         self.status, self.reason = "connected", ""
-        logger.info("Ray: connected (%s, GCS %s)", "private local instance" if conn.private else conn.address,
-                    self.gcs_address)
+        logger.info("Ray: connected: %s (GCS %s)", conn.describe(), self.gcs_address)  # which Ray: deployments check
 
     def _connect_until_done(self) -> bool:
         attempt = 0
