@@ -41,6 +41,12 @@ OK, UNSTABLE, FAILED = 0, 1, 2
 
 _lock = threading.Lock()
 _arch_name: str | None = None
+_init_thread: int | None = None  # Taichi fields (the lane layout's scratch) work only on this thread
+
+
+def on_init_thread() -> bool:
+    """Whether this thread initialised Taichi (fields may be declared and used only there)."""
+    return _init_thread == threading.get_ident()
 
 
 def init(arch: str = "cpu", threads: int | None = None) -> str:
@@ -67,6 +73,8 @@ def init(arch: str = "cpu", threads: int | None = None) -> str:
                     ti.init(arch=ti.cpu, **kwargs)
             else:
                 ti.init(arch=archs[arch], **kwargs)
+        global _init_thread
+        _init_thread = threading.get_ident()
         _arch_name = str(ti.lang.impl.current_cfg().arch).split(".")[-1]
         if _arch_name == "x64" or _arch_name == "arm64":
             _arch_name = "cpu"

@@ -105,7 +105,9 @@ class BatchSimulator:
         self._np2 = 2 * a.capacity["NP"]
         self._live_np = np.zeros(self.batch, dtype=bool)
         self.layout = "packed"
-        if layout != "packed":
+        # The lanes step in Taichi fields, which Taichi allows only on the thread that initialised
+        # it (another thread aborts the process); elsewhere run packed: the same bits.
+        if layout != "packed" and K.on_init_thread():
             self._lanes = self._simd_lanes(self.instances + reserved)
             if self._lanes is not None:
                 self.layout = "simd"
