@@ -49,12 +49,64 @@ def measured_seconds_per_update(task: str = "Walker-v0", updates: int = 4) -> fl
     return 128 / out["env_steps_per_s"]
 
 
-def cmd_estimate(args) -> int:
+def measured_update_cost(task: str = "Walker-v0", groups: tuple[int, ...] = (1, 12), updates: int = 3):
+    """The batched engine's cost per body per update at a few group sizes, fitted to a + b / G."""
+    from .bench import bench_ppo_batched
+    from .study.estimate import UpdateCost
+
+    points = {}
+    for g in groups:
+        out = bench_ppo_batched(task, bodies=g, updates=updates)
+        points[g] = out["cpu_s"] / (updates * g)  # CPU seconds: the study's own, whatever else loads the machine
+    return UpdateCost.fit(points)
+
+
+def _update_cost(args, spec):
+    """--update-cost A,B, else --seconds-per-update S (flat), else a short measurement for the engine."""
+    from .study.estimate import UpdateCost
+
+    if getattr(args, "update_cost", None):
+        try:
+            a, b = (float(x) for x in args.update_cost.split(","))
+        except ValueError:
+            raise StudyCliError(f"--update-cost takes PER_BODY_S,PER_GROUP_S (two numbers), not {args.update_cost!r}") from None
+        if a < 0 or b < 0 or a + b <= 0:
+            raise StudyCliError("--update-cost: seconds are >= 0 and not both 0")
+        return UpdateCost(a, b)
+    if args.seconds_per_update is not None:
+        if args.seconds_per_update <= 0:
+            raise StudyCliError("--seconds-per-update must be positive")
+        return args.seconds_per_update
+    return measured_update_cost() if _engine(spec) == "batched" else measured_seconds_per_update()
+
+
+def _engine(spec) -> str:
+    from .config import RunConfig
+
+    return spec.ppo_engine or RunConfig.model_fields["ppo_engine"].default
+
+
+def _estimate(args, spec) -> dict:
+    import os
+
     from .study.runner import estimate_cpu_hours
 
+    cores, slots = getattr(args, "cores", None), getattr(args, "slots", None)
+    cores = (os.cpu_count() or 1) if cores is None else cores
+    slots = 1 if slots is None else slots
+    if cores < 1 or slots < 1:
+        raise StudyCliError("--cores and --slots must be positive")
+    overhead = getattr(args, "overhead_s", None)
+    if overhead is not None and overhead < 0:
+        raise StudyCliError("--overhead-s must be >= 0")
+    if overhead is None:  # measured: a 12-body batched generation's fixed share ~0.2 s/body; sb3 ~2 s
+        overhead = 0.25 if _engine(spec) == "batched" else 2.0
+    return estimate_cpu_hours(spec, _update_cost(args, spec), overhead_s=overhead, cores=cores, slots=slots)
+
+
+def cmd_estimate(args) -> int:
     spec = _spec(args)
-    s = args.seconds_per_update or measured_seconds_per_update()
-    est = estimate_cpu_hours(spec, s)
+    est = _estimate(args, spec)
     if args.json:
         print(json.dumps(est, indent=2))
     else:
@@ -64,20 +116,27 @@ def cmd_estimate(args) -> int:
 
 def _print_estimate(spec, est) -> None:
     members = len(spec.members())
-    print(f"study {spec.name}: {members} runs, {est['trainings']} PPO trainings "
-          f"(budgets + audits), ~{est['cpu_hours']:.1f} CPU-hours at {est['seconds_per_update'] * 1000:.0f} ms per "
-          f"PPO update of {spec.ppo_steps} steps + {est['overhead_s']:.0f} s per training "
-          f"(~{est['cpu_hours'] / max(1, spec.concurrent):.1f} h wall at {spec.concurrent} at once, if that many "
-          f"cores)", file=sys.stderr)
+    c = est["update_cost"]
+    if est["engine"] == "batched":
+        how = (f"{c['per_body_s'] * 1000:.0f} ms + {c['per_group_s'] * 1000:.0f} ms / G per body per PPO update of "
+               f"{spec.ppo_steps} steps (batched engine, G = group size)")
+    else:
+        how = f"{est['seconds_per_update'] * 1000:.0f} ms per PPO update of {spec.ppo_steps} steps (sb3 engine)"
+    print(f"study {spec.name}: {members} runs, {est['trainings']} PPO trainings (budgets + audits), "
+          f"~{est['cpu_hours']:.1f} CPU-hours at {how}, evaluation episodes + {est['overhead_s']:.2f} s per training; "
+          f"~{est['wall_hours']:.1f} h wall-clock at {est['parallel']} member(s) at once on {est['cores']} core(s) "
+          f"(longest member {est['longest_member_h']:.1f} h)", file=sys.stderr)
     per = sorted({(v["updates"], v["cpu_h"] * 3600 / max(1, v["trainings"])) for v in est["per_task"].values()})
     print("  seconds per training: " + ", ".join(f"{s:.0f} s ({u} updates)" for u, s in per), file=sys.stderr)
+    print("  per algorithm: " + ", ".join(f"{a} {v['trainings']} trainings {v['cpu_h']:.1f} CPU-h"
+                                        for a, v in est["per_algorithm"].items()), file=sys.stderr)
 
 
 def cmd_run(args) -> int:
     from workers.job import archive_problem
     from workers.manager import RunManager
 
-    from .study.runner import estimate_cpu_hours, run_study
+    from .study.runner import run_study
 
     spec = _spec(args)
     problem = archive_problem(args.archive)
@@ -85,8 +144,7 @@ def cmd_run(args) -> int:
         raise StudyCliError(problem)
     statuses = _status(spec, args.archive)
     todo = [s for s in statuses if s.status != "completed"]
-    s_upd = args.seconds_per_update or measured_seconds_per_update()
-    _print_estimate(spec, estimate_cpu_hours(spec, s_upd))
+    _print_estimate(spec, _estimate(args, spec))
     print(f"{len(statuses) - len(todo)} of {len(statuses)} members already completed; running {len(todo)}",
           file=sys.stderr)
     if args.dry_run or not todo:
@@ -151,19 +209,32 @@ def add_parser(sub) -> None:
     ss = p.add_subparsers(dest="study_command", required=True)
 
     def common(s, concurrent=False):
-        s.add_argument("study", help="a study file (YAML/JSON) or a preset: small | paper")
+        s.add_argument("study", help="a study file (YAML/JSON) or a preset: small | walker6 | paper | paper-walker")
         s.add_argument("--archive", default="aiea-runs")
         s.add_argument("--json", action="store_true")
         if concurrent:
             s.add_argument("--concurrent", type=int, default=None, help="members run at once (default: the study's)")
+
+    def cost_options(s):
+        s.add_argument("--seconds-per-update", type=float, default=None,
+                       help="cost estimate: flat seconds per PPO update per body (default: measured with a short "
+                            "PPO bench of the study's engine)")
+        s.add_argument("--update-cost", default=None, metavar="PER_BODY_S,PER_GROUP_S",
+                       help="cost estimate, batched engine: seconds per body per update = PER_BODY_S + "
+                            "PER_GROUP_S / group size")
+        s.add_argument("--overhead-s", type=float, default=None, help="cost estimate: seconds per training "
+                       "besides its updates and evaluation episodes (default: batched 0.25, sb3 2)")
+        s.add_argument("--cores", type=int, default=None, help="cost estimate: wall-clock over this many cores "
+                       "(default: this machine's)")
+        s.add_argument("--slots", type=int, default=None, help="cost estimate: PPO groups one member's generation "
+                       "is split into (default 1: one group, as on a 2-CPU machine)")
 
     s = ss.add_parser("run", help="run every member not yet completed (resumes interrupted ones)")
     common(s, concurrent=True)
     s.add_argument("--local", action="store_true", help="train in this process (no Ray)")
     s.add_argument("--ray-cpus", type=int, default=None)
     s.add_argument("--ppo-cpus", type=float, default=None)
-    s.add_argument("--seconds-per-update", type=float, default=None,
-                   help="for the cost estimate (default: measured with a short PPO bench)")
+    cost_options(s)
     s.add_argument("--dry-run", action="store_true", help="print the estimate and the members left, run nothing")
     s.set_defaults(fn=cmd_run)
 
@@ -178,7 +249,7 @@ def add_parser(sub) -> None:
 
     s = ss.add_parser("estimate", help="CPU-hours of a study's trainings")
     common(s)
-    s.add_argument("--seconds-per-update", type=float, default=None)
+    cost_options(s)
     s.set_defaults(fn=cmd_estimate)
 
 

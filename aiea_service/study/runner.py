@@ -17,7 +17,7 @@ from pathlib import Path
 
 from ..archive import RunReader, list_runs
 from ..config import RunConfig
-from .spec import SURROGATE_ALGORITHMS, StudySpec, config_differences
+from .spec import StudySpec, config_differences
 
 
 class StudyConfigMismatch(ValueError):
@@ -100,27 +100,13 @@ def run_study(spec: StudySpec, root: str | Path, manager, on_member: Callable[[M
     return study_status(spec, root)
 
 
-def estimate_cpu_hours(spec: StudySpec, seconds_per_update: float, overhead_s: float = 2.0) -> dict:
-    """CPU-hours of a study's trainings: members x budget x (updates x s/update + overhead).
+def estimate_cpu_hours(spec: StudySpec, seconds_per_update, overhead_s: float = 2.0, cores: int = 1,
+                       slots: int = 1) -> dict:
+    """CPU-hours (and wall-clock over ``cores``) of a study's trainings; see :mod:`.estimate`.
 
-    ``seconds_per_update`` is one PPO update of ``ppo_steps`` steps at ``ppo_envs`` envs, learning
-    included (measure it with ``aiea bench ppo``); surrogate rollouts and audits come on top
-    (AIEA's surrogate costs a few % of its PPO time at the paper's settings).
+    ``seconds_per_update``: flat seconds of one PPO update of one body, or an
+    ``estimate.UpdateCost`` (the batched engine's cost per body falling with group size).
     """
-    from ..tasks import get_task
+    from .estimate import estimate_study
 
-    per_task = {}
-    total_s = 0.0
-    trainings = 0
-    for t in spec.tasks:
-        task = get_task(t)
-        budget = spec.max_evals or task.budget
-        updates = spec.ppo_updates or task.max_steps
-        audits = len(spec.audit) * 2 * spec.pop_size * sum(a in SURROGATE_ALGORITHMS for a in spec.algorithms)
-        n = len(spec.seeds) * (len(spec.algorithms) * budget + audits)
-        s = n * (updates * seconds_per_update + overhead_s)
-        per_task[t] = {"trainings": n, "updates": updates, "cpu_h": s / 3600}
-        total_s += s
-        trainings += n
-    return {"trainings": trainings, "cpu_hours": total_s / 3600, "seconds_per_update": seconds_per_update,
-            "overhead_s": overhead_s, "per_task": per_task}
+    return estimate_study(spec, seconds_per_update, overhead_s=overhead_s, cores=cores, slots=slots)

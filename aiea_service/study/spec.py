@@ -126,11 +126,27 @@ PRESETS: dict[str, dict] = {
                   notes="reduced: population 8 (paper 20), 24 real evaluations (paper 100), 32 PPO updates of "
                         "128 steps per training (paper: 500), 3 seeds (paper 5), 2 tasks (paper 31); audits of "
                         "generation 1 (every candidate also trained, off budget) for the surrogate's accuracy"),
+    # The largest study of the paper's headline easy task this 2-vCPU machine finishes in about
+    # 2.5 h: `aiea study estimate walker6 --update-cost 0.026,0.133 --overhead-s 0.25 --cores 1`
+    # gives ~2.2 CPU-hours (README, Studies). The paper's population and budget; 6 seeds (6 paired
+    # seeds in one direction: Wilcoxon p = 0.03125); 64 PPO updates (the paper: 500); RFEA left out
+    # (it would add ~0.55 CPU-hours); generation 1 audited (AIEA vs the forest on the same candidates).
+    "walker6": dict(name="walker6", tasks=("Walker-v0",), algorithms=("aiea", "ga", "aiea-noe"),
+                    seeds=(0, 1, 2, 3, 4, 5), pop_size=20, max_evals=100, ppo_updates=64, eval_every=64, audit=(1,),
+                    concurrent=2,
+                    notes="reduced: 64 PPO updates of 128 steps per training (paper: 500), one task (paper 31), "
+                          "no BO or RFEA; the paper's population 20 and 100 real evaluations; 6 seeds (paper 5); "
+                          "generation 1 audited (every candidate also trained, off budget)"),
+    # Walker-v0 at the paper's exact settings (population 20, 100 evaluations, 500 updates of 128
+    # steps, evaluations every 50 updates), AIEA vs GA, 6 seeds: the full-scale estimate's unit.
+    "paper-walker": dict(name="paper-walker", tasks=("Walker-v0",), algorithms=("aiea", "ga"),
+                         seeds=(0, 1, 2, 3, 4, 5), pop_size=20, max_evals=100, ppo_updates=500, eval_every=50,
+                         concurrent=12),
 }
 
 
 def load_study(source: str | Path, **overrides) -> StudySpec:
-    """A preset name (``paper``, ``small``) or a YAML/JSON file; ``overrides`` replace fields."""
+    """A preset name (``paper``, ``small``, ``walker6``, ``paper-walker``) or a YAML/JSON file; ``overrides`` replace fields."""
     text = str(source)
     if text in PRESETS:
         data = dict(PRESETS[text])

@@ -28,9 +28,10 @@ def test_estimate_json_and_seconds_per_training(capsys):
     est = json.loads(capsys.readouterr().out)
     assert est["trainings"] == 113750 and est["seconds_per_update"] == 0.078
     walker = est["per_task"]["Walker-v0"]
-    assert walker["updates"] == 500 and walker["cpu_h"] * 3600 / walker["trainings"] == pytest.approx(500 * 0.078 + 2.0)
+    assert walker["updates"] == 500 and walker["cpu_h"] * 3600 / walker["trainings"] == pytest.approx(
+        0.078 * (500 + 10 * 500 / 128) + 0.25)  # updates, 10 evaluation episodes of 500 steps, batched overhead
     assert main(["study", "estimate", "paper", "--seconds-per-update", "0.078"]) == 0
-    assert "41 s (500 updates)" in capsys.readouterr().err
+    assert "42 s (500 updates)" in capsys.readouterr().err
 
 
 def test_dry_run_runs_nothing(tmp_path, capsys):

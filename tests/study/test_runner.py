@@ -25,7 +25,7 @@ def test_presets_load_and_paper_has_the_papers_settings():
     small = load_study("small")
     assert {"Walker-v0", "Carrier-v0"} <= set(small.tasks) and {"aiea", "ga", "rfea"} <= set(small.algorithms)
     assert len(small.seeds) >= 3
-    assert set(PRESETS) == {"paper", "small"}
+    assert set(PRESETS) == {"paper", "small", "walker6", "paper-walker"}
 
 
 def test_study_file_yaml_and_json(tmp_path):
@@ -71,7 +71,8 @@ def test_estimate_counts_trainings():
     est = estimate_cpu_hours(s, seconds_per_update=0.1, overhead_s=2.0)
     # 2 seeds x (2 algorithms x 3 evaluations + 1 audited generation x 2N candidates for aiea only)
     assert est["trainings"] == 2 * (2 * 3 + 1 * 2 * 2)
-    assert est["cpu_hours"] == pytest.approx(est["trainings"] * (1 * 0.1 + 2.0) / 3600)
+    # each: 1 update + one evaluation episode of 500 steps (priced per step like an update of 16 steps) + 2 s
+    assert est["cpu_hours"] == pytest.approx(est["trainings"] * (0.1 * (1 + 500 / 16) + 2.0) / 3600)
 
 
 class CountingEvaluator(LocalEvaluator):

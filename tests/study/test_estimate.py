@@ -1,0 +1,93 @@
+"""The study cost estimate: group sizes by the algorithms' rules, the batched cost model, presets."""
+
+import json
+
+import pytest
+
+from aiea_service.cli import main
+from aiea_service.study.estimate import UpdateCost, estimate_study, generation_groups, split
+from aiea_service.study.spec import StudySpec, load_study
+
+
+def test_aiea_groups_shrink_with_the_budget_and_audit_trains_all_candidates():
+    groups = generation_groups("aiea", 20, 100, audit=(1,))
+    real = [n for n, audit in groups if not audit]
+    assert sum(real) == 100 and real[:4] == [20, 10, 9, 8] and real[-1] == 1
+    assert all(a >= b for a, b in zip(real[1:], real[2:]))  # k = ceil(lambda N) falls as N_cur grows
+    assert groups[2] == (40, True)  # generation 1's 2N candidates, trained off budget
+    assert sum(n for n, audit in generation_groups("aiea-noe", 20, 100) if audit) == 0
+
+
+def test_ga_trains_its_children_and_rfea_audits_twice_them():
+    ga = generation_groups("ga", 20, 100, audit=(1,))
+    assert [n for n, _ in ga] == [20, 10, 11, 12, 14, 16, 17]  # GA has no surrogate: no audit
+    rfea = generation_groups("rfea", 20, 100, audit=(1,))
+    assert rfea[2] == (20, True) and sum(n for n, a in rfea if not a) == 100
+
+
+def test_split_is_the_evaluators_even_split():
+    assert split(10, 1) == [10] and split(10, 3) == [4, 3, 3] and split(1, 4) == [1]
+
+
+def test_update_cost_fit_recovers_the_model():
+    c = UpdateCost(0.02, 0.3)
+    fit = UpdateCost.fit({g: c.per_body(g) for g in (1, 4, 12, 20)})
+    assert fit.per_body_s == pytest.approx(0.02) and fit.per_group_s == pytest.approx(0.3)
+    assert UpdateCost.fit({1: 0.5}) == UpdateCost(0.5)
+
+
+def _tiny(**kw):
+    return StudySpec(**({"name": "t", "tasks": ("Walker-v0",), "algorithms": ("ga",), "seeds": (0,), "pop_size": 4,
+                         "max_evals": 6, "ppo_updates": 10, "eval_every": 10} | kw))
+
+
+def test_batched_estimate_prices_each_group_by_its_size():
+    cost = UpdateCost(0.01, 0.1)
+    est = estimate_study(_tiny(), cost, overhead_s=2.0)
+    per = 10 + 500 / 128  # updates + one evaluation episode of 500 steps, in updates of 128 steps
+    want = 4 * (cost.per_body(4) * per + 2) + 2 * (cost.per_body(2) * per + 2)  # generation 0, then 2 children
+    assert est["trainings"] == 6 and est["cpu_hours"] * 3600 == pytest.approx(want)
+    sb3 = estimate_study(_tiny(ppo_engine="sb3"), cost, overhead_s=2.0)  # sb3: every body alone
+    assert sb3["cpu_hours"] * 3600 == pytest.approx(6 * (cost.per_body(1) * per + 2))
+
+
+def test_wall_clock_over_cores_is_bounded_by_the_longest_member():
+    spec = _tiny(seeds=(0, 1, 2, 3), concurrent=4)
+    one, four = (estimate_study(spec, UpdateCost(0.01, 0.1), cores=c) for c in (1, 4))
+    assert one["wall_hours"] == pytest.approx(one["cpu_hours"])
+    assert four["wall_hours"] == pytest.approx(one["cpu_hours"] / 4) == pytest.approx(four["longest_member_h"])
+
+
+def test_walker6_preset():
+    s = load_study("walker6")
+    assert s.tasks == ("Walker-v0",) and {"aiea", "ga", "aiea-noe"} <= set(s.algorithms)
+    assert len(s.seeds) == 6 and s.pop_size == 20 and s.max_evals == 100 and s.ppo_updates >= 64
+    assert s.audit == (1,) and s.baseline == "aiea" and s.target == "ga"
+    members = s.members()
+    assert len(members) == 6 * len(s.algorithms) and all(m.ppo_engine == "batched" for m in members)
+    assert {m.algorithm: m.audit for m in members}["aiea"] == (1,) and {m.algorithm: m.audit for m in members}["ga"] == ()
+
+
+def test_paper_walker_preset_is_the_papers_settings():
+    s = load_study("paper-walker")
+    assert s.tasks == ("Walker-v0",) and s.algorithms == ("aiea", "ga") and len(s.seeds) == 6
+    assert (s.pop_size, s.max_evals, s.ppo_updates, s.ppo_steps, s.eval_every) == (20, 100, 500, 128, 50)
+    assert s.audit == ()
+
+
+def test_cli_estimate_with_a_cost_model_and_cores(capsys):
+    assert main(["study", "estimate", "paper-walker", "--update-cost", "0.02,0.3", "--cores", "24", "--json"]) == 0
+    est = json.loads(capsys.readouterr().out)
+    assert est["engine"] == "batched" and est["trainings"] == 1200 and est["cores"] == 24
+    assert est["update_cost"]["per_group_s"] == 0.3 and est["wall_hours"] == pytest.approx(est["longest_member_h"])
+    assert main(["study", "estimate", "walker6", "--update-cost", "0.02,0.3", "--cores", "1"]) == 0
+    err = capsys.readouterr().err
+    assert "20 ms + 300 ms / G per body" in err and "h wall-clock at 1 member(s) at once on 1 core(s)" in err
+
+
+@pytest.mark.parametrize("bad", [["--update-cost", "x"], ["--update-cost", "0,0"], ["--cores", "0"],
+                                 ["--seconds-per-update", "-1"]])
+def test_cli_estimate_bad_cost_is_one_line(bad, capsys):
+    assert main(["study", "estimate", "walker6", *bad]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and err[0].startswith("aiea: error:")
