@@ -126,7 +126,7 @@ def _print_estimate(spec, est) -> None:
           f"~{est['cpu_hours']:.1f} CPU-hours at {how}, evaluation episodes + {est['overhead_s']:.2f} s per training; "
           f"~{est['wall_hours']:.1f} h wall-clock at {est['parallel']} member(s) at once on {est['cores']} core(s) "
           f"(longest member {est['longest_member_h']:.1f} h)", file=sys.stderr)
-    per = sorted({(v["updates"], v["cpu_h"] * 3600 / max(1, v["trainings"])) for v in est["per_task"].values()})
+    per = sorted({(v["updates"], round(v["cpu_h"] * 3600 / max(1, v["trainings"]))) for v in est["per_task"].values()})
     print("  seconds per training: " + ", ".join(f"{s:.0f} s ({u} updates)" for u, s in per), file=sys.stderr)
     print("  per algorithm: " + ", ".join(f"{a} {v['trainings']} trainings {v['cpu_h']:.1f} CPU-h"
                                         for a, v in est["per_algorithm"].items()), file=sys.stderr)
@@ -247,8 +247,8 @@ def add_parser(sub) -> None:
     s.add_argument("--out", default=None)
     s.set_defaults(fn=cmd_report)
 
-    s = ss.add_parser("estimate", help="CPU-hours of a study's trainings")
-    common(s)
+    s = ss.add_parser("estimate", help="CPU-hours and wall-clock of a study's trainings")
+    common(s, concurrent=True)
     cost_options(s)
     s.set_defaults(fn=cmd_estimate)
 
