@@ -152,11 +152,13 @@ def cmd_run(args) -> int:
     t0 = time.perf_counter()
     done = [len(statuses) - len(todo)]
     options = {"local_cpus": args.ray_cpus, "num_cpus": args.ppo_cpus}
-    factory = None
+    factory, broker = None, None
     if args.local:
         from .evolution.evaluator import LocalEvaluator
 
         factory = lambda manager: LocalEvaluator()  # noqa: E731
+    if args.broker:  # one evaluator for all members, their generations' trainings in shared batches
+        factory, broker = _brokered(factory, args.local)
 
     def member_done(st) -> None:
         done[0] += 1
@@ -169,12 +171,42 @@ def cmd_run(args) -> int:
         final = run_study(spec, args.archive, manager, on_member=member_done)
     finally:
         manager.close(cancel=True)
+        if broker:
+            broker[0].close()
+            print(f"training broker: {len(broker[0].batches)} batches, "
+                  f"{sum(len(b) > 1 for b in broker[0].batches)} of them shared by several members", file=sys.stderr)
     bad = [s for s in final if s.status != "completed"]
     print(f"study {spec.name}: {len(final) - len(bad)}/{len(final)} completed in {time.perf_counter() - t0:.0f} s",
           file=sys.stderr)
     if args.json:
         print(json.dumps([s.to_json() for s in final], indent=2))
     return 0 if not bad else 1
+
+
+def _brokered(factory, local: bool):
+    """``(factory, holder)``: members' evaluators from one TrainingBroker, made on first use
+    (the Ray evaluator needs the manager's connection); ``holder[0]`` is the broker once made."""
+    import threading
+
+    from .study.broker import TrainingBroker
+
+    holder: list = []
+    lock = threading.Lock()
+
+    def member(manager):
+        with lock:
+            if not holder:
+                if local:
+                    from .evolution.evaluator import LocalEvaluator
+
+                    holder.append(TrainingBroker(LocalEvaluator(), exclusive=True))
+                else:
+                    from workers.manager import _ray_evaluator
+
+                    holder.append(TrainingBroker(_ray_evaluator(manager)))
+            return holder[0].member()
+
+    return member, holder
 
 
 def cmd_status(args) -> int:
@@ -232,6 +264,8 @@ def add_parser(sub) -> None:
     s = ss.add_parser("run", help="run every member not yet completed (resumes interrupted ones)")
     common(s, concurrent=True)
     s.add_argument("--local", action="store_true", help="train in this process (no Ray)")
+    s.add_argument("--broker", action="store_true", help="train the generations of members running at once in "
+                   "shared batched groups (one evaluator for all; results as without)")
     s.add_argument("--ray-cpus", type=int, default=None)
     s.add_argument("--ppo-cpus", type=float, default=None)
     cost_options(s)

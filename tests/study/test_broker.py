@@ -57,7 +57,7 @@ def test_brokered_members_get_their_unbrokered_results():
         assert [r.eval_id for r in got] == [r.eval_id for r in reqs] and all(r.status == "ok" for r in got)
         assert [r.fitness for r in got] == [r.fitness for r in alone]
         assert all(np.array_equal(x.actions, y.actions) for x, y in zip(got, alone))
-        assert [x.policy for x in got] == [y.policy for y in alone]
+        assert all(x.policy and x.env_steps == y.env_steps for x, y in zip(got, alone))  # (zips hold timestamps)
         # progress: once per result, the member's own ids, in the member's own thread
         assert sorted(e for e, _, _ in seen[i]) == [r.eval_id for r in reqs] and all(t for _, t, _ in seen[i])
     assert got[0].timings["group_size"] == 5  # trained as one group of both members' bodies
@@ -124,3 +124,28 @@ def test_a_lone_member_waits_only_the_window_and_errors_reach_every_member():
     broker.close()
     with pytest.raises(RuntimeError):
         broker.member()
+
+
+@pytest.mark.slow  # two tiny studies in-process (~10 s on a quiet machine, ~30 s loaded)
+def test_study_run_with_the_broker_stores_the_same_results(tmp_path, capsys):
+    import pyarrow.dataset as ds
+
+    from aiea_service.cli import main
+
+    f = tmp_path / "s.yaml"
+    f.write_text("name: b\ntasks: [Walker-v0]\nalgorithms: [aiea, ga]\nseeds: [0]\npop_size: 2\nmax_evals: 3\n"
+                 "ppo_updates: 1\nppo_steps: 16\neval_every: 1\nconcurrent: 2\n")
+
+    def rewards(archive):
+        out = {}
+        for run in sorted((archive).iterdir()):
+            t = ds.dataset(run / "evaluations").to_table(columns=["kind", "eval_id", "real_reward"]).to_pylist()
+            out[run.name] = sorted((r["eval_id"], r["real_reward"]) for r in t if r["kind"] == "real")
+        return out
+
+    for name, flags in (("plain", []), ("brokered", ["--broker"])):
+        assert main(["study", "run", str(f), "--archive", str(tmp_path / name), "--local", *flags,
+                     "--update-cost", "0.01,0.01"]) == 0
+    assert "training broker:" in capsys.readouterr().err
+    plain, brokered = rewards(tmp_path / "plain"), rewards(tmp_path / "brokered")
+    assert len(plain) == 2 and all(len(v) == 3 for v in plain.values()) and brokered == plain
