@@ -143,7 +143,9 @@ def test_study_run_with_the_broker_stores_the_same_results(tmp_path, capsys):
             out[run.name] = sorted((r["eval_id"], r["real_reward"]) for r in t if r["kind"] == "real")
         return out
 
-    for name, flags in (("plain", []), ("brokered", ["--broker"])):
+    # plain: one member at a time (--local trains in each member's thread; two at once can trip Taichi's
+    # one-thread rule); brokered: both at once, every training on the broker's one thread
+    for name, flags in (("plain", ["--concurrent", "1"]), ("brokered", ["--broker"])):
         assert main(["study", "run", str(f), "--archive", str(tmp_path / name), "--local", *flags,
                      "--update-cost", "0.01,0.01"]) == 0
     assert "training broker:" in capsys.readouterr().err
