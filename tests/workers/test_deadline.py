@@ -91,17 +91,17 @@ def test_evaluator_resubmits_a_hung_training_and_stores_it_once(ray_session, tin
 
     ray = ray_session
     hang = _hang_once_fn(ray)
-    real_submit = ppo_task.submit
+    real_submit = ppo_task.submit_group
 
-    def submit(request, **kw):
-        if request.eval_id == 1 and not (tmp_path / "m").exists():
+    def submit_group(group, **kw):  # the evaluator submits group tasks (one body each here)
+        if any(r.eval_id == 1 for r in group) and not (tmp_path / "m").exists():
             return hang.remote(str(tmp_path / "m"), None)  # attempt 1 of eval 1: a node that went silent
-        return real_submit(request, **kw)
+        return real_submit(group, **kw)
 
-    monkeypatch.setattr(ppo_task, "submit", submit)
+    monkeypatch.setattr(ppo_task, "submit_group", submit_group)
     rng = np.random.default_rng(3)
     reqs = [RealRequest(i, "Walker-v0", random_body(rng), i, tiny_settings) for i in range(2)]
-    ev = RayEvaluator(pool_size=1)
+    ev = RayEvaluator(pool_size=1, group_size=1)
     ev.deadlines = Deadlines(factor=1.0, slack_s=10.0)
     ev.deadlines.observe(1, 1.0)  # as if an earlier generation had measured 1 s per update
     seen, box = [], {}
