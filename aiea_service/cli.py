@@ -1,4 +1,4 @@
-"""The ``aiea`` command line (contract in design.md).
+"""The ``aiea`` command line (contract in docs/contracts.md).
 
 Heavy libraries (Taichi) are imported only after the input has been validated, so bad
 input fails fast with one line and exit status 2.

@@ -1,6 +1,6 @@
 """RunConfig: the one typed description of a run (CLI flags, REST body and manifest alike).
 
-Field names match the ``aiea run`` flags (design.md contract): task, algorithm, seed,
+Field names match the ``aiea run`` flags (docs/contracts.md contract): task, algorithm, seed,
 pop_size, max_evals, ppo_updates, ...
 """
 

@@ -1,4 +1,4 @@
-"""Ray execution layer for aiea_service (design.md: workers/).
+"""Ray execution layer for aiea_service (docs/contracts.md: workers/).
 
 - :mod:`workers.cluster`   where the driver connects (private local Ray, or ``RAY_ADDRESS`` / the job's cluster)
 - :mod:`workers.ppo_task`  PPO training of one body as a Ray task (retried on worker/node death)

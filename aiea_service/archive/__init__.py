@@ -1,4 +1,4 @@
-"""Parquet archive of a run: manifest, evaluation batches, policies, one writer per run (design.md contract).
+"""Parquet archive of a run: manifest, evaluation batches, policies, one writer per run (docs/contracts.md contract).
 
 Layout (``root`` defaults to ``./aiea-runs``, or ``$AIEA_ARCHIVE``)::
 

@@ -1,4 +1,4 @@
-"""Names and folder layout of the archive (the on-disk contract in design.md).
+"""Names and folder layout of the archive (the on-disk contract in docs/contracts.md).
 
 Run ids and eval ids become path components (``<root>/<run_id>/``,
 ``policies/<eval_id>.zip``), so both are checked here before any path is built: a run id

@@ -1,6 +1,6 @@
 """The one Arrow schema of every evaluation file, and the checks rows must pass to be written.
 
-One row per evaluated candidate, real or surrogate (design.md, "Archive — contract").
+One row per evaluated candidate, real or surrogate (docs/contracts.md, "Archive — contract").
 Ids are integers, as the evolution core numbers them: ``candidate_id`` on every row (the
 candidate a row is about), ``eval_id`` on real and audit rows only (the real evaluation,
 0, 1, ... in the order they use budget; names ``policies/<eval_id>.zip``). A surrogate row

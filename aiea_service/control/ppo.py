@@ -1,6 +1,6 @@
 """PPO training of one body (stable-baselines3 on the batched VecEnv).
 
-Defaults follow the EvoGym 1.0 release the AIEA paper used (evogym-spec.md §11): separate
+Defaults follow the EvoGym 1.0 release the AIEA paper used (docs/evogym-physics.md §11): separate
 64-64 tanh actor and critic, lr 2.5e-4, clip 0.1 (value loss clipped too), 4 epochs,
 4 minibatches, 128 steps per env, 1 env, gamma 0.99, GAE lambda 0.95, entropy 0.01, value 0.5,
 grad norm 0.5, observation and reward normalisation. The policy acts in Box(-0.4, 0.6) and the

@@ -4,7 +4,7 @@ ALGO LOGIC lines are the research-significant ones; the rest is bookkeeping.
 Variants: ``aiea`` (paper), ``aiea-noe`` (no error estimation, Fig. 5-6 ablation),
 ``aieac`` (O1 by the paper's crossover of two parents, probability 0.9 with voxel swap 0.3,
 then EvoGym's mutation at 0.1 of each child). ``variant="code"`` follows the authors'
-released code (aiea-code-notes §1, §3, §4): binary-tournament parents; P = the top N excluding
+released code (docs/authors-code.md §1, §3, §4): binary-tournament parents; P = the top N excluding
 this generation's local-search parent (from generation 2 on); their clipped fill/perturbation
 noise with the F_j > f_m/3 filter; and their selection: only children that beat their matched
 design (r-hat >= f_m or r-hat + e > f_m) are candidates, the top k of them by r-hat + e with

@@ -11,7 +11,7 @@ correction raises candidates whose inherited actions are partly random by how mu
 costs their matched design. e_m is a property of m alone, so it is computed once per matched design
 and cached by eval_id.
 
-``variant="code"`` (aiea-code-notes §4): column j replaced by clip(U(-1.6, 1.6)) draws; the
+``variant="code"`` (docs/authors-code.md §4): column j replaced by clip(U(-1.6, 1.6)) draws; the
 reference is the PPO-reported fitness f_m (no baseline replay); only columns with F_j > f_m / 3
 are kept (the authors' filter, inverted in meaning when f_m < 0, kept as they wrote it); e_m is the
 mean of f_m - F_j over the kept columns, or 0 when none is kept.

@@ -1,4 +1,4 @@
-"""EvoGym's GA, one generation (evogym-spec.md §10), and GAC (uniform crossover variant:
+"""EvoGym's GA, one generation (docs/evogym-physics.md §10), and GAC (uniform crossover variant:
 the paper's crossover with probability 0.9, each voxel swapped with probability 0.3, then
 EvoGym's mutation at rate 0.1 of each child; both children of a pair are kept).
 

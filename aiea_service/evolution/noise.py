@@ -2,7 +2,7 @@
 
 ``paper``: i.i.d. U(0.6, 1.6), the env's valid action range (the paper says only "random actions";
 the issue fixes U(0.6, 1.6)). ``code``: the authors' i.i.d. U(-1.6, 1.6), which the env clips to
-[0.6, 1.6], so about 68.75 % of the draws act as 0.6 (full contraction) (aiea-code-notes §3, §4).
+[0.6, 1.6], so about 68.75 % of the draws act as 0.6 (full contraction) (docs/authors-code.md §3, §4).
 The code variant's draws are returned already clipped: the env would clip them identically, and the
 stored matrices then stay in env space.
 """

@@ -1,6 +1,6 @@
 """Body operators of the evolutionary search: sampling, mutation, crossover, validity, hashing, dedupe.
 
-Everything follows EvoGym's GA (which AIEA reuses, aiea-code-notes §1) unless marked otherwise,
+Everything follows EvoGym's GA (which AIEA reuses, docs/authors-code.md §1) unless marked otherwise,
 and every random draw comes from the numpy ``Generator`` passed in (never a global RNG), so a
 run is reproducible from its seed and resumable from its archive.
 
@@ -158,7 +158,7 @@ def crossover(parent_a: object, parent_b: object, rng: np.random.Generator, p_cr
     at most ``max_attempts`` masks in all; each child slot keeps its first valid version (so the two
     children may come from different masks), and a slot with none falls back to a copy of its own
     parent. Callers mutate the children afterwards, as GAC does. (The authors' code has a
-    contiguous 5-gene swap instead, aiea-code-notes §6; not offered.)
+    contiguous 5-gene swap instead, docs/authors-code.md §6; not offered.)
     """
     _check_prob(p_crossover, "p_crossover")
     _check_prob(p_swap, "p_swap")

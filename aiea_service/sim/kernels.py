@@ -2,7 +2,7 @@
 
 One env step of every live instance is one kernel launch: the outer loop over instances is
 parallel, and each instance runs its 30 substeps serially inside one thread, in the order of
-evogym-spec.md §3: contacts -> rest-length relaxation -> RK4 -> strain-limiting projection ->
+docs/evogym-physics.md §3: contacts -> rest-length relaxation -> RK4 -> strain-limiting projection ->
 finite-difference velocity -> self-intersection check. Because an instance never shares a
 thread or an accumulator with another one, its trajectory is bit-identical whatever else is
 in the batch, its slot, the batch size and the thread count (no float atomics anywhere).
@@ -21,7 +21,7 @@ import threading
 os.environ.setdefault("ENABLE_TAICHI_HEADER_PRINT", "0")  # keep stdout clean for --json output
 import taichi as ti  # noqa: E402
 
-# Physical constants (evogym-spec.md §5).
+# Physical constants (docs/evogym-physics.md §5).
 DT = 1e-4
 DRAG = 0.1
 GRAVITY = 110.0

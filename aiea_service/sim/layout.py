@@ -3,7 +3,7 @@
 Each instance simulates only its *dynamic* objects (robot, packages, beams, blocks, terrain
 pieces that contain non-fixed voxels). Objects made only of FIXED voxels never move, so they
 are not integrated at all: their surface voxels go into a per-world grid lookup used by the
-contact pass (design.md: static terrain is data). FIXED voxels of dynamic objects go into that
+contact pass (docs/contracts.md: static terrain is data). FIXED voxels of dynamic objects go into that
 grid too, with the ids of their (pinned) points so that forces on them are still applied.
 """
 

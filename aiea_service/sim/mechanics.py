@@ -1,4 +1,4 @@
-"""Voxels to point masses and springs, exactly as EvoGym builds them (evogym-spec.md §2).
+"""Voxels to point masses and springs, exactly as EvoGym builds them (docs/evogym-physics.md §2).
 
 Everything here mirrors EvoGym's ObjectCreator so that point indices (hence observation
 order), spring constants and the floating-point initial positions are identical:

@@ -1,6 +1,6 @@
 """Voxel codes and body validation (pure numpy: safe to import before Taichi).
 
-Codes follow EvoGym (evogym-spec.md §1): row 0 of a body is its top row, flattened
+Codes follow EvoGym (docs/evogym-physics.md §1): row 0 of a body is its top row, flattened
 indices are row-major, and actuator order is the row-major order of codes 3 and 4.
 """
 

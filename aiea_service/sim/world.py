@@ -1,4 +1,4 @@
-"""EvoGym world files (JSON) and robot placement (evogym-spec.md §7).
+"""EvoGym world files (JSON) and robot placement (docs/evogym-physics.md §7).
 
 A world is a set of named objects on an integer grid (y = 0 is the bottom row). The product
 ships its own copies of EvoGym's world files in ``aiea_service/sim/worlds`` (MIT licence

@@ -1,4 +1,4 @@
-"""The task catalogue: all 32 EvoGym task ids -> TaskSpec (evogym-spec.md §9).
+"""The task catalogue: all 32 EvoGym task ids -> TaskSpec (docs/evogym-physics.md §9).
 
 Difficulty follows the AIEA paper's Tables I-III (11 easy, 11 medium, 9 hard; Traverser-v0,
 which the paper leaves out, is hard), which sets the default budget of real evaluations.

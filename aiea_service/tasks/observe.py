@@ -1,4 +1,4 @@
-"""Observation components (evogym-spec.md §8.5), batched, in simulator units.
+"""Observation components (docs/evogym-physics.md §8.5), batched, in simulator units.
 
 A task lists its components in order, e.g. ``("vel_com", "ort", "rel_pos", "floor:5")``.
 ``rel_pos`` has 2N columns for a robot of N points (all x offsets first, then all y, in

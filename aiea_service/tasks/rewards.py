@@ -1,4 +1,4 @@
-"""Batched reward and termination functions of the 32 tasks (evogym-spec.md §9).
+"""Batched reward and termination functions of the 32 tasks (docs/evogym-physics.md §9).
 
 Each returns (reward (B,), terminated (B,)) *without* the -3 instability penalty, which the
 task runner adds for every task. Thresholds are written as EvoGym writes them (multiples of

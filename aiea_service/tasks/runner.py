@@ -1,5 +1,5 @@
 """TaskBatch: many bodies of one task stepped together, with EvoGym's observations, rewards
-and endings (the batched form of an EvoGym env; evogym-spec.md §8)."""
+and endings (the batched form of an EvoGym env; docs/evogym-physics.md §8)."""
 
 from __future__ import annotations
 

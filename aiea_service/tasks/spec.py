@@ -1,5 +1,5 @@
 """Task specification: a task is data (world, anchor, horizon, observation layout) plus a
-small reward function (evogym-spec.md §8-§9). No Taichi here: safe for fast validation."""
+small reward function (docs/evogym-physics.md §8-§9). No Taichi here: safe for fast validation."""
 
 from __future__ import annotations
 

@@ -1,5 +1,5 @@
 """Tasks with state or randomness: BidirectionalWalker-v0's goals, Flipper-v0's flip counter,
-Catcher-v0's random drop and Traverser-v0's block soup (evogym-spec.md §9.1).
+Catcher-v0's random drop and Traverser-v0's block soup (docs/evogym-physics.md §9.1).
 
 Reset-time draws use one ``random.Random`` per instance. EvoGym draws from Python's global
 ``random`` module; seeding an instance with ``s`` gives exactly the draws EvoGym makes after
