@@ -87,10 +87,9 @@ def run_group(requests: list[RealRequest], arch: str = "cpu", threads: int = 1) 
 train_ppo_group = ray.remote(num_cpus=1, max_retries=DEFAULT_MAX_RETRIES, retry_exceptions=False)(run_group)
 
 
-def submit(request: RealRequest, *, num_cpus: float = 1, num_gpus: float = 0, resources: dict | None = None,
-           memory: int | None = None, max_retries: int = DEFAULT_MAX_RETRIES, arch: str | None = None):
-    """Start one training; returns the ObjectRef of its RealResult."""
-    opts = dict(num_cpus=num_cpus, max_retries=max_retries, retry_exceptions=False, name="train_ppo")
+def _task_options(name: str, num_cpus: float, num_gpus: float, resources: dict | None, memory: int | None,
+                  max_retries: int) -> dict:
+    opts = dict(num_cpus=num_cpus, max_retries=max_retries, retry_exceptions=False, name=name)
     if num_gpus:
         opts["num_gpus"] = num_gpus
         opts["max_calls"] = 1  # a fresh process per GPU training: Taichi's arch is fixed per process
@@ -98,9 +97,15 @@ def submit(request: RealRequest, *, num_cpus: float = 1, num_gpus: float = 0, re
         opts["resources"] = dict(resources)
     if memory:
         opts["memory"] = int(memory)
+    return opts
+
+
+def submit(request: RealRequest, *, num_cpus: float = 1, num_gpus: float = 0, resources: dict | None = None,
+           memory: int | None = None, max_retries: int = DEFAULT_MAX_RETRIES, arch: str | None = None):
+    """Start one training; returns the ObjectRef of its RealResult."""
+    opts = _task_options("train_ppo", num_cpus, num_gpus, resources, memory, max_retries)
     arch = arch or ("cuda" if num_gpus else "cpu")
-    threads = max(1, int(num_cpus))
-    return train_ppo.options(**opts).remote(request, arch, threads)
+    return train_ppo.options(**opts).remote(request, arch, max(1, int(num_cpus)))
 
 
 def submit_group(requests: list[RealRequest], *, num_cpus: float = 1, num_gpus: float = 0,
@@ -108,13 +113,6 @@ def submit_group(requests: list[RealRequest], *, num_cpus: float = 1, num_gpus: 
                  max_retries: int = DEFAULT_MAX_RETRIES, arch: str | None = None):
     """Start one group task (the resources are the group's, not per body); returns the ObjectRef
     of its list of RealResults."""
-    opts = dict(num_cpus=num_cpus, max_retries=max_retries, retry_exceptions=False, name="train_ppo_group")
-    if num_gpus:
-        opts["num_gpus"] = num_gpus
-        opts["max_calls"] = 1  # a fresh process per GPU training: Taichi's arch is fixed per process
-    if resources:
-        opts["resources"] = dict(resources)
-    if memory:
-        opts["memory"] = int(memory)
+    opts = _task_options("train_ppo_group", num_cpus, num_gpus, resources, memory, max_retries)
     arch = arch or ("cuda" if num_gpus else "cpu")
     return train_ppo_group.options(**opts).remote(list(requests), arch, max(1, int(num_cpus)))
