@@ -16,8 +16,8 @@ def bench_sim(task: str = "Walker-v0", batch: int = 64, steps: int = 200, seed: 
     Instances that end (goal, instability) are reset so the batch stays full. ``layout``:
     the simulator layout (``packed``, ``simd`` or ``auto``; see BatchSimulator).
     """
+    from .body import ACTION_HIGH, ACTION_LOW, random_body
     from .sim import simulator
-    from .sim.voxels import random_body
     from .tasks.runner import TaskBatch
 
     rng = np.random.default_rng(seed)
@@ -30,7 +30,7 @@ def bench_sim(task: str = "Walker-v0", batch: int = 64, steps: int = 200, seed: 
         simulator.DEFAULT_LAYOUT = saved
     setup_s = time.perf_counter() - t0
     tb.reset()
-    acts = rng.uniform(0.6, 1.6, size=(steps + 1, batch, int(tb.n_actuators.max())))
+    acts = rng.uniform(ACTION_LOW, ACTION_HIGH, size=(steps + 1, batch, int(tb.n_actuators.max())))
     t0 = time.perf_counter()
     tb.sim.step(acts[0])
     compile_s = time.perf_counter() - t0

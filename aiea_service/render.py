@@ -7,7 +7,7 @@ from pathlib import Path
 
 import numpy as np
 
-from .sim.voxels import FIXED, H_ACT, RIGID, SOFT, V_ACT
+from .body import FIXED, H_ACT, RIGID, SOFT, V_ACT
 
 COLOURS = {
     RIGID: (38, 38, 38),

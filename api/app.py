@@ -40,8 +40,8 @@ from aiea_service.archive import (
     lease_live,
 )
 from aiea_service.archive.manifest import RUN_STATUSES, TERMINAL, code_version
+from aiea_service.body import ACTUATORS, BodyError, actuator_count, as_body
 from aiea_service.config import ALGORITHMS, RunConfig
-from aiea_service.sim.voxels import ACTUATORS, BodyError, actuator_count, as_body
 
 from . import events, queries
 from .models import (

@@ -12,7 +12,7 @@ from typing import Annotated, Any, Literal
 
 from pydantic import BaseModel, ConfigDict, Field, field_validator
 
-from aiea_service.sim.voxels import FIXED
+from aiea_service.body import FIXED
 
 # Bodies are 5x5 in every run; validation itself accepts what the simulator accepts (at most 16 a side),
 # and longer lists are refused by the schema before any code sees them.

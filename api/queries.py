@@ -29,9 +29,9 @@ import pyarrow.parquet as pq
 from aiea_service.archive import ArchiveError, Manifest, RunReader, check_name, lease_live, read_manifest
 from aiea_service.archive.names import MANIFEST
 from aiea_service.archive.writer import BATCH_NAME
+from aiea_service.body import actuator_count
 from aiea_service.config import RunConfig
 from aiea_service.evolution.accuracy import kendall_tau
-from aiea_service.sim.voxels import actuator_count
 
 EVALUATION_FIELDS = ("eval_id", "candidate_id", "generation", "kind", "origin", "parent_eval_id", "body", "status",
                      "real_reward", "surrogate_reward", "error_estimate", "score", "selected", "matched_eval_id",

@@ -23,9 +23,9 @@ import numpy as np
 
 
 def requests(k: int, updates: int, engine: str):
+    from aiea_service.body import random_body
     from aiea_service.control.ppo import PPOSettings
     from aiea_service.evolution.evaluator import RealRequest
-    from aiea_service.sim.voxels import random_body
 
     rng = np.random.default_rng(12)
     s = PPOSettings(updates=updates, eval_every=updates, engine=engine)

@@ -35,9 +35,9 @@ def main() -> None:
 
     from scipy import stats
 
+    from aiea_service.body import random_body
     from aiea_service.control.batched_ppo import train_bodies
     from aiea_service.control.ppo import PPOSettings, train_body
-    from aiea_service.sim.voxels import random_body
 
     rng = np.random.default_rng(args.body_seed)
     bodies = [random_body(rng) for _ in range(args.bodies)]

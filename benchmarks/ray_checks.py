@@ -232,7 +232,7 @@ def sec_poolkill() -> dict:
     import numpy as np
     import ray
 
-    from aiea_service.sim.voxels import actuator_count, random_body
+    from aiea_service.body import actuator_count, random_body
     from workers.sim_pool import SimPool
 
     ray.init(address="local", num_cpus=2, include_dashboard=False, log_to_driver=False)
@@ -411,9 +411,9 @@ def sec_scaling_one(cpus: int) -> dict:
     import numpy as np
     import ray
 
+    from aiea_service.body import random_body
     from aiea_service.control.ppo import PPOSettings
     from aiea_service.evolution.evaluator import RealRequest
-    from aiea_service.sim.voxels import random_body
     from workers.evaluator import RayEvaluator
 
     settings = PPOSettings(updates=4, n_steps=128, eval_every=4)
@@ -502,10 +502,10 @@ def sec_surrogate() -> dict:
     import numpy as np
     import ray
 
+    from aiea_service.body import actuator_count, random_body
     from aiea_service.evolution.designs import EvaluatedDesign
     from aiea_service.evolution.structures import mutate
     from aiea_service.evolution.surrogate import score_generation
-    from aiea_service.sim.voxels import actuator_count, random_body
     from workers.sim_pool import SimPool
 
     rng = np.random.default_rng(4)

@@ -22,8 +22,8 @@ def main() -> None:
     ap.add_argument("--rounds", type=int, default=7)
     ap.add_argument("--batches", type=int, nargs="+", default=[1, 16, 64, 256, 1024])
     args = ap.parse_args()
+    from aiea_service.body import random_body
     from aiea_service.sim import simulator
-    from aiea_service.sim.voxels import random_body
     from aiea_service.tasks.runner import TaskBatch
 
     rng = np.random.default_rng(0)

@@ -28,9 +28,9 @@ def main() -> None:
     K.init("cpu", threads=1)
     import taichi as ti
 
+    from aiea_service.body import random_body
     from aiea_service.sim import simd_kernels as SK
     from aiea_service.sim.simulator import BatchSimulator
-    from aiea_service.sim.voxels import random_body
     from aiea_service.sim.world import load_world, place_robot
 
     rng = np.random.default_rng(0)

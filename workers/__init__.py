@@ -7,7 +7,9 @@
 - :mod:`workers.job`       ``python -m workers.job run ...``: the ``ray job submit`` entrypoint
 
 This module imports nothing heavy: ``import workers`` does not import Ray. ``aiea_service`` never
-imports this package at module level (only the CLI does, lazily, to build the default evaluator).
+imports this package; only its command line (``aiea_service.cli``, the composition root) does, lazily,
+to build the default evaluator. This package never imports the command line (pyproject.toml's
+import-linter contracts).
 """
 
 __all__ = ["RayEvaluator"]

@@ -38,7 +38,7 @@ from collections.abc import Iterator
 from dataclasses import dataclass
 from pathlib import Path
 
-from aiea_service.cli import CliError
+from aiea_service.errors import SetupError
 
 LOCAL = "local"
 LOOPBACK = "127.0.0.1"
@@ -49,9 +49,9 @@ CONNECT_TIMEOUT_S = 60.0  # a head started beside us (same pod) is up well withi
 logger = logging.getLogger(__name__)
 
 
-class ClusterUnreachableError(ConnectionError, CliError):
+class ClusterUnreachableError(ConnectionError, SetupError):
     """``RAY_ADDRESS`` names a cluster that does not answer (Ray itself would retry for ever).
-    A CliError too: bad input from the environment, so ``aiea run`` says it in one line."""
+    A SetupError too: bad input from the environment, so ``aiea run`` says it in one line."""
 
 
 def in_ray_job(environ=None) -> bool:

@@ -90,7 +90,7 @@ class RunManager:
                  ray_options: dict | None = None, max_pending: int | None = None):
         self.root = Path(root)
         self.ray_options = dict(ray_options or {})
-        self.evaluator_factory = evaluator_factory or _ray_evaluator
+        self.evaluator_factory = evaluator_factory or ray_evaluator
         self.max_concurrent = max(1, int(max_concurrent))
         self.max_pending = None if max_pending is None else max(0, int(max_pending))
         self._queue: deque[RunHandle] = deque()
@@ -420,7 +420,9 @@ def _no_auto_connect() -> None:
         pass
 
 
-def _ray_evaluator(manager: RunManager):
+def ray_evaluator(manager: RunManager):
+    """A ``RayEvaluator`` on the manager's connection and shared simulator pool (the default
+    evaluator factory; a study's training broker wraps one too)."""
     from .evaluator import RayEvaluator
 
     opts = {k: v for k, v in manager.ray_options.items() if k in ("num_cpus", "num_gpus", "max_retries")}

@@ -42,7 +42,7 @@ class SimulatorActor:
         self.arch = kernels.init(arch, threads=threads)
         self.calls = 0
         if warm_task:  # compile (or load from the offline cache) before the first real batch
-            from aiea_service.sim.voxels import actuator_count
+            from aiea_service.body import actuator_count
             from aiea_service.tasks.rollout import rollout
 
             rollout(warm_task, [WARM_BODY], [np.ones((1, actuator_count(WARM_BODY)))], arch=self.arch)

@@ -32,7 +32,7 @@ from typing import Any
 import numpy as np
 import pyarrow as pa
 
-from ..sim.voxels import BodyError, actuator_count, as_body
+from ..body import BodyError, actuator_count, as_body
 from .errors import ArchiveCorruptError, InvalidNameError, SchemaError
 from .names import check_name
 

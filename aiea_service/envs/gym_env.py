@@ -36,7 +36,7 @@ import gymnasium
 import numpy as np
 from gymnasium import spaces
 
-from ..sim.voxels import ACTION_HIGH, ACTION_LOW
+from ..body import ACTION_HIGH, ACTION_LOW
 from ..tasks import TaskSpec, get_task
 
 OBS_LIMIT = 100.0

@@ -1,6 +1,7 @@
 """The evolutionary search over bodies: structure operators and the action-inheritance surrogate.
 
-- ``structures``: EvoGym's sampling, mutation, uniform crossover, validity, body hash, dedupe registry
+- ``structures``: EvoGym's mutation, uniform crossover, body hash, dedupe registry (sampling and
+  validity: ``aiea_service.body``)
 - ``designs``: a really evaluated design (body, a*, fitness) as the surrogate sees it
 - ``matching``: nearest evaluated design by Hamming distance (Eq. 4)
 - ``noise``: random fill / perturbation actions per variant (paper, code)
@@ -23,15 +24,12 @@ from .structures import (
     SearchExhaustedError,
     body_hash,
     crossover,
-    is_valid,
     mutate,
-    random_body,
 )
 from .surrogate import GenerationScores, SurrogateScore, score_generation
 
 __all__ = [
     "CODE", "PAPER", "VARIANTS", "CrossoverResult", "ErrorEstimate", "EvaluatedDesign", "GenerationScores",
     "Inheritance", "Match", "Registry", "SearchExhaustedError", "SurrogateScore", "body_hash", "crossover",
-    "estimate_errors", "hamming", "inherit_actions", "is_valid", "match", "match_all", "mutate", "random_body",
-    "score_generation",
+    "estimate_errors", "hamming", "inherit_actions", "match", "match_all", "mutate", "score_generation",
 ]

@@ -13,7 +13,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from ..sim.voxels import ACTUATORS, BODY_CODES
+from ..body import ACTUATORS, actuator_count, as_grid
 from .noise import PAPER, check_variant, random_actions
 
 
@@ -31,17 +31,10 @@ class Inheritance:
     filled: np.ndarray  # child column indices filled with random actions
 
 
-def _grid(body: object, name: str) -> np.ndarray:
-    arr = np.asarray(body)
-    if arr.ndim != 2 or arr.size == 0 or not np.all(np.isin(arr, BODY_CODES)):
-        raise ValueError(f"{name} must be a non-empty 2-D array of voxel codes 0-4, got {arr.shape} {arr.dtype}")
-    return arr.astype(np.int8)
-
-
 def column_sources(child_body: object, matched_body: object) -> np.ndarray:
     """For each child actuator column, the matched design's column at the same cell with the same
     actuator type, or -1 (the extract rule of Alg. 2)."""
-    c, m = _grid(child_body, "child body"), _grid(matched_body, "matched body")
+    c, m = as_grid(child_body, "child body"), as_grid(matched_body, "matched body")
     if c.shape != m.shape:
         raise ValueError(f"child and matched bodies must have the same shape, got {c.shape} and {m.shape}")
     cf, mf = c.reshape(-1), m.reshape(-1)
@@ -62,7 +55,7 @@ def inherit_actions(child_body: object, matched_body: object, matched_actions: n
     check_variant(variant)
     source = column_sources(child_body, matched_body)
     a = np.asarray(matched_actions, dtype=np.float64)
-    n_m = int(np.isin(np.asarray(matched_body), ACTUATORS).sum())
+    n_m = actuator_count(matched_body)
     if a.ndim != 2 or a.shape[1] != n_m or len(a) == 0:
         raise ValueError(f"matched a* has shape {a.shape}, the matched body needs (T >= 1, {n_m})")
     if len(source) == 0:

@@ -14,7 +14,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from ..sim.voxels import BODY_CODES
+from ..body import as_grid
 from .designs import EvaluatedDesign
 
 
@@ -30,16 +30,9 @@ class Match:
         return self.design.eval_id
 
 
-def _grid(body: object, name: str) -> np.ndarray:
-    arr = np.asarray(body)
-    if arr.ndim != 2 or arr.size == 0 or not np.all(np.isin(arr, BODY_CODES)):
-        raise ValueError(f"{name} must be a non-empty 2-D array of voxel codes 0-4, got {arr.shape} {arr.dtype}")
-    return arr.astype(np.int8)
-
-
 def hamming(a: object, b: object) -> int:
     """Number of cells where two bodies of the same shape differ (h(s_a - s_b) in Eq. 4)."""
-    ga, gb = _grid(a, "body a"), _grid(b, "body b")
+    ga, gb = as_grid(a, "body a"), as_grid(b, "body b")
     if ga.shape != gb.shape:
         raise ValueError(f"bodies must have the same shape to be compared, got {ga.shape} and {gb.shape}")
     return int(np.count_nonzero(ga != gb))
@@ -59,7 +52,7 @@ def match_all(bodies: Sequence[object], designs: Sequence[EvaluatedDesign]) -> l
     stack = np.stack([designs[i].body.reshape(-1) for i in order])
     out = []
     for n, body in enumerate(bodies):
-        g = _grid(body, f"body {n}")
+        g = as_grid(body, f"body {n}")
         if g.shape != shape:
             raise ValueError(f"body {n} has shape {g.shape}, the evaluated designs have {shape}")
         dist = np.count_nonzero(stack != g.reshape(-1), axis=1)

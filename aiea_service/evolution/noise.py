@@ -11,7 +11,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from ..sim.voxels import ACTION_HIGH, ACTION_LOW
+from ..body import ACTION_HIGH, ACTION_LOW
 
 PAPER, CODE = "paper", "code"
 VARIANTS = (PAPER, CODE)

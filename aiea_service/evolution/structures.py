@@ -1,11 +1,11 @@
-"""Body operators of the evolutionary search: sampling, mutation, crossover, validity, hashing, dedupe.
+"""Body operators of the evolutionary search: mutation, crossover, hashing, dedupe.
 
 Everything follows EvoGym's GA (which AIEA reuses, docs/authors-code.md §1) unless marked otherwise,
 and every random draw comes from the numpy ``Generator`` passed in (never a global RNG), so a
 run is reproducible from its seed and resumable from its archive.
 
-Bodies are 2-D int8 arrays of voxel codes (0 empty, 1 rigid, 2 soft, 3 horizontal actuator,
-4 vertical actuator; row 0 is the top row), 5x5 in the paper.
+Bodies, their voxel distribution, validity and EvoGym's random body are the body vocabulary's
+(``aiea_service.body``); 5x5 in the paper.
 """
 
 from __future__ import annotations
@@ -16,53 +16,20 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from ..sim.voxels import BODY_CODES, is_valid_body
+from ..body import DEFAULT_SHAPE, VOXEL_PROBS, SearchExhaustedError, as_grid, is_valid, random_body
 
-#: EvoGym's voxel distribution: weights [0.6, 0.2, 0.2, 0.2, 0.2] normalised, i.e. empty 3/7 and
-#: each material 1/7 (evogym ``sample_robot`` and ``mutate``).
-VOXEL_PROBS = np.array([0.6, 0.2, 0.2, 0.2, 0.2]) / 1.4
-DEFAULT_SHAPE = (5, 5)
 MUTATION_RATE = 0.1
 MUTATION_ATTEMPTS = 50
 CROSSOVER_PROB = 0.9
 CROSSOVER_SWAP_PROB = 0.3
 CROSSOVER_ATTEMPTS = 20
-SAMPLE_DRAWS = 10_000  # a valid 5x5 sample takes ~3 draws on average; this bound is never hit in practice
 SEARCH_DRAWS = 1_000
 
 Validator = Callable[[np.ndarray], bool]
 
 
-class SearchExhaustedError(RuntimeError):
-    """A search for a new body gave up after its bounded number of draws (instead of looping forever).
-
-    Attributes say why every draw was refused, so a caller can tell an exhausted neighbourhood
-    (all duplicates) from an operator that keeps producing invalid bodies.
-    """
-
-    def __init__(self, what: str, draws: int, invalid: int, evaluated: int, generated: int):
-        self.what, self.draws = what, draws
-        self.invalid, self.evaluated, self.generated = invalid, evaluated, generated
-        super().__init__(
-            f"no new body found for {what} in {draws} draws: {invalid} proposals invalid (operator gave up), "
-            f"{evaluated} already really evaluated in this run, {generated} already generated in this generation"
-        )
-
-
 # ---------------------------------------------------------------------------------------------
 # validation helpers
-def _as_grid(body: object, name: str = "body") -> np.ndarray:
-    """A well-formed voxel grid (2-D, codes 0-4) as a fresh int8 array; validity is not required."""
-    arr = np.asarray(body)
-    if arr.ndim != 2 or arr.size == 0:
-        raise ValueError(f"{name} must be a non-empty 2-D array of voxel codes, got shape {arr.shape}")
-    if not (np.issubdtype(arr.dtype, np.integer) or np.issubdtype(arr.dtype, np.floating)):
-        raise ValueError(f"{name} must hold integer voxel codes 0-4, got dtype {arr.dtype}")
-    if not np.all(np.isin(arr, BODY_CODES)):
-        raise ValueError(f"{name} has voxel codes outside 0-4: {sorted(set(np.unique(arr).tolist()) - set(BODY_CODES))}")
-    return arr.astype(np.int8)
-
-
 def _check_prob(value: float, name: str) -> None:
     if not 0.0 <= value <= 1.0:
         raise ValueError(f"{name} must be a probability in [0, 1], got {value!r}")
@@ -73,42 +40,12 @@ def _check_count(value: int, name: str) -> None:
         raise ValueError(f"{name} must be a positive integer, got {value!r}")
 
 
-def _check_shape(shape: tuple[int, int]) -> tuple[int, int]:
-    if len(shape) != 2 or min(shape) < 1:
-        raise ValueError(f"shape must be two positive sides, got {shape!r}")
-    return int(shape[0]), int(shape[1])
-
-
 # ---------------------------------------------------------------------------------------------
-def is_valid(body: object) -> bool:
-    """EvoGym's constraint: voxel codes 0-4, 4-connected, at least one actuator."""
-    return is_valid_body(body)
-
-
-def sample_voxels(rng: np.random.Generator, shape: tuple[int, int] = DEFAULT_SHAPE) -> np.ndarray:
-    """One i.i.d. draw of every cell from EvoGym's voxel distribution (validity not checked)."""
-    return rng.choice(len(VOXEL_PROBS), size=_check_shape(shape), p=VOXEL_PROBS).astype(np.int8)
-
-
-def random_body(rng: np.random.Generator, shape: tuple[int, int] = DEFAULT_SHAPE,
-                max_draws: int = SAMPLE_DRAWS) -> np.ndarray:
-    """EvoGym's ``sample_robot``: redraw the whole grid until it is connected and has an actuator.
-
-    Makes the same draws as ``aiea_service.sim.voxels.random_body`` but is bounded.
-    """
-    _check_count(max_draws, "max_draws")
-    for _ in range(int(max_draws)):
-        body = sample_voxels(rng, shape)
-        if is_valid_body(body):
-            return body
-    raise SearchExhaustedError(f"a random {shape[0]}x{shape[1]} body", int(max_draws), int(max_draws), 0, 0)
-
-
 def perturb_voxels(body: object, rng: np.random.Generator, rate: float = MUTATION_RATE) -> np.ndarray:
     """One mutation pass: each cell, with probability ``rate``, is redrawn from EvoGym's voxel
     distribution (which may give the same code again). Returns a new array; validity not checked."""
     _check_prob(rate, "rate")
-    grid = _as_grid(body)
+    grid = as_grid(body)
     redraw = rng.random(grid.shape) < rate
     fresh = rng.choice(len(VOXEL_PROBS), size=grid.shape, p=VOXEL_PROBS).astype(np.int8)
     grid[redraw] = fresh[redraw]
@@ -125,7 +62,7 @@ def mutate(parent: object, rng: np.random.Generator, rate: float = MUTATION_RATE
     The parent is never modified. A child equal to its parent is possible (dedupe rejects it later).
     """
     _check_count(max_attempts, "max_attempts")
-    child = _as_grid(parent, "parent")
+    child = as_grid(parent, "parent")
     for _ in range(int(max_attempts)):
         child = perturb_voxels(child, rng, rate)
         if validator(child):
@@ -163,7 +100,7 @@ def crossover(parent_a: object, parent_b: object, rng: np.random.Generator, p_cr
     _check_prob(p_crossover, "p_crossover")
     _check_prob(p_swap, "p_swap")
     _check_count(max_attempts, "max_attempts")
-    a, b = _as_grid(parent_a, "parent_a"), _as_grid(parent_b, "parent_b")
+    a, b = as_grid(parent_a, "parent_a"), as_grid(parent_b, "parent_b")
     if a.shape != b.shape:
         raise ValueError(f"parents must have the same shape, got {a.shape} and {b.shape}")
     if not rng.random() < p_crossover:
@@ -196,7 +133,7 @@ def body_hash(body: object) -> str:
     Independent of the input's dtype, memory layout, process and numpy version (int8 bytes have
     no byte order), so it can key an archive and a resumed run.
     """
-    grid = np.ascontiguousarray(_as_grid(body))
+    grid = np.ascontiguousarray(as_grid(body))
     h, w = grid.shape
     return hashlib.sha1(f"aiea-body-v1:{h}x{w}:".encode() + grid.tobytes(order="C")).hexdigest()
 
@@ -230,30 +167,6 @@ class Registry:
     def start_generation(self) -> None:
         """Forget the bodies generated so far (a new generation may regenerate them)."""
         self._generation.clear()
-
-    def is_evaluated(self, item: object) -> bool:
-        return self._key(item) in self._evaluated
-
-    def is_new(self, item: object) -> bool:
-        """True when the body is neither evaluated in the run nor generated in this generation."""
-        key = self._key(item)
-        return key not in self._evaluated and key not in self._generation
-
-    def claim(self, body: object) -> bool:
-        """Add the body to this generation if it is new; say whether it was."""
-        key = self._key(body)
-        if key in self._evaluated or key in self._generation:
-            return False
-        self._generation.add(key)
-        return True
-
-    @property
-    def n_evaluated(self) -> int:
-        return len(self._evaluated)
-
-    @property
-    def n_generated(self) -> int:
-        return len(self._generation)
 
     def search(self, propose: Callable[[], np.ndarray | None], what: str = "a new body",
                max_draws: int = SEARCH_DRAWS) -> np.ndarray:
@@ -302,6 +215,6 @@ class Registry:
     def new_mutant(self, parent: object, rng: np.random.Generator, rate: float = MUTATION_RATE,
                    max_attempts: int = MUTATION_ATTEMPTS, max_draws: int = SEARCH_DRAWS) -> np.ndarray:
         """A new valid mutant of ``parent`` (each draw is one full ``mutate`` of the parent)."""
-        grid = _as_grid(parent, "parent")
+        grid = as_grid(parent, "parent")
         return self.search(lambda: mutate(grid, rng, rate, max_attempts),
                            what=f"a mutant of body {body_hash(grid)[:12]}", max_draws=max_draws)

@@ -17,7 +17,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from ..sim.voxels import as_body
+from ..body import as_body
 from .designs import EvaluatedDesign
 from .error_estimation import ErrorEstimate, estimate_errors
 from .inheritance import inherit_actions

@@ -13,8 +13,8 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from ..body import FIXED, RIGID, actuator_count
 from .mechanics import ObjectMechanics, actuated_edges, build_world
-from .voxels import FIXED, RIGID
 from .world import World
 
 COUNT_FIELDS = (
@@ -126,7 +126,7 @@ def build_instance(world: World) -> InstanceLayout:
         rigid_edges=np.array(rigid, dtype=np.int32),
         act_edges=act_ids,  # robot is the first dynamic object: its spring ids need no offset
         act_slots=act_slots,
-        n_actuators=int(np.isin(robot.voxel_type, (3, 4)).sum()),
+        n_actuators=actuator_count(robot.voxel_type),
         n_robot_points=robot.n_points,
         n_robot_surface=int(robot.is_surface.sum()),
         world_key=_world_key(world),

@@ -12,7 +12,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from .voxels import EMPTY, FIXED, H_ACT, RIGID, SOFT, V_ACT
+from ..body import EMPTY, FIXED, H_ACT, RIGID, SOFT, V_ACT
 from .world import World, WorldObject
 
 CELL = 0.1

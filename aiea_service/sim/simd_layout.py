@@ -29,8 +29,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from ..body import RIGID
 from .layout import InstanceLayout, Plan
-from .voxels import RIGID
 
 LANES = 8  # two AVX2 vectors per value: per-block overhead (indices, masks, branches) is shared by 8
 SIDE = 5  # voxels per side

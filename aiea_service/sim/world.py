@@ -14,7 +14,7 @@ from pathlib import Path
 
 import numpy as np
 
-from .voxels import ACTUATORS, EMPTY
+from ..body import ACTUATORS, EMPTY
 
 WORLDS_DIR = Path(__file__).parent / "worlds"
 

@@ -12,8 +12,8 @@ from pathlib import Path
 
 import numpy as np
 
+from ..body import BodyError, actuator_count, as_body
 from ..sim.mechanics import build_object
-from ..sim.voxels import BodyError, actuator_count, as_body
 from ..sim.world import WorldError, load_world, make_object, place_robot
 from .catalogue import get_task
 from .spec import TaskSpec

@@ -10,7 +10,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from ..sim.voxels import actuator_count, as_body
+from ..body import actuator_count, as_body
 
 SHORT_MODES = ("stop", "hold")
 

@@ -8,7 +8,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from ..sim.voxels import ACTION_HIGH, ACTION_LOW, as_body
+from ..body import ACTION_HIGH, ACTION_LOW, as_body
 from ..sim.world import place_robot
 from .catalogue import get_task
 from .observe import Observer

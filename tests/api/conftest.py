@@ -16,8 +16,8 @@ import zipfile
 import numpy as np
 import pytest
 
+from aiea_service.body import actuator_count
 from aiea_service.evolution.evaluator import RealResult, RunCancelled
-from aiea_service.sim.voxels import actuator_count
 from aiea_service.tasks.rollout import RolloutResult
 
 TOKEN = "test-token-0123456789"

@@ -6,7 +6,7 @@ from pathlib import Path
 
 import numpy as np
 
-from aiea_service.sim.voxels import actuator_count, random_body
+from aiea_service.body import actuator_count, random_body
 
 _rng = np.random.default_rng(0)
 BODIES = [random_body(_rng) for _ in range(8)]

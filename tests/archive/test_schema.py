@@ -8,7 +8,7 @@ import pyarrow.parquet as pq
 
 from aiea_service.archive import COLUMN_NAMES, EVALUATION_SCHEMA, SCHEMA_VERSION, as_matrix, build_table
 from aiea_service.archive.schema import matrices_from_arrow, matrices_to_arrow
-from aiea_service.sim.voxels import actuator_count
+from aiea_service.body import actuator_count
 from tests.archive.helpers import BODIES, actions_for, real_row, surrogate_row
 
 CONTRACT = ("run_id eval_id generation kind origin parent_eval_id body body_hash candidate_id matched_eval_id "

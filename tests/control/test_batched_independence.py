@@ -5,9 +5,9 @@ import numpy as np
 import pytest
 import torch
 
+from aiea_service.body import random_body
 from aiea_service.control.batched_ppo import train_bodies
 from aiea_service.control.ppo import PPOSettings, evaluate, load_policy
-from aiea_service.sim.voxels import random_body
 
 SETTINGS = PPOSettings(updates=2, eval_every=1, n_steps=32, n_minibatches=2)
 

@@ -5,10 +5,10 @@ import importlib.util
 import numpy as np
 import pytest
 
+from aiea_service.body import random_body
 from aiea_service.control import engine
 from aiea_service.control.engine import TrainingFailure, split_cost, train_group
 from aiea_service.control.ppo import PPOSettings, TrainingResult, train_body
-from aiea_service.sim.voxels import random_body
 
 TINY = PPOSettings(updates=2, n_steps=16, eval_every=2)
 NO_ACTUATOR = np.array([[1, 2], [2, 1]], dtype=np.int8)  # a valid-looking body PPO cannot train (no action)

@@ -6,8 +6,8 @@ from contextlib import contextmanager
 import numpy as np
 import pytest
 
+from aiea_service.body import random_body
 from aiea_service.demo import demo_body
-from aiea_service.sim.voxels import random_body
 
 # Advice that EvoGym's float64 action box [0.6, 1.6] triggers by design in gymnasium's and SB3's checkers.
 EXPECTED_WARNINGS = (

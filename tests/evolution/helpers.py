@@ -6,8 +6,8 @@ from types import SimpleNamespace
 
 import numpy as np
 
+from aiea_service.body import actuator_count
 from aiea_service.evolution.designs import EvaluatedDesign
-from aiea_service.sim.voxels import actuator_count
 
 # A hand-made matched design m and candidate c (the shape of the paper's Fig. 4b).
 # m's actuators, row-major = a*_m columns: (1,0)=3 c0, (1,2)=4 c1, (1,4)=3 c2, (3,0)=4 c3,

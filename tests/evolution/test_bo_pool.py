@@ -5,9 +5,9 @@ half mutants of the top designs."""
 import numpy as np
 import pytest
 
+from aiea_service.body import is_valid, random_body
 from aiea_service.evolution.bo import bo_generation
 from aiea_service.evolution.state import RealDesign, SearchState
-from aiea_service.evolution.structures import is_valid, random_body
 
 
 def state_of_random_designs(n=6, seed=1) -> SearchState:

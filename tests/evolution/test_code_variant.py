@@ -4,9 +4,9 @@ the next local-search parent."""
 
 import numpy as np
 
+from aiea_service.body import random_body
 from aiea_service.evolution.aiea import aiea_generation, beats_matched, code_k
 from aiea_service.evolution.state import RealDesign, SearchState, n_selected
-from aiea_service.evolution.structures import random_body
 
 from .helpers import FakeRollout
 

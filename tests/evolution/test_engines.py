@@ -107,9 +107,9 @@ def test_local_cancel_stops_a_group_at_its_next_checkpoint(engine):
     import threading
     import time
 
+    from aiea_service.body import random_body
     from aiea_service.control.ppo import PPOSettings
     from aiea_service.evolution.evaluator import RunCancelled
-    from aiea_service.sim.voxels import random_body
 
     long = PPOSettings(updates=400, n_steps=16, eval_every=1, engine=engine)  # minutes for the whole group
     rng = np.random.default_rng(1)

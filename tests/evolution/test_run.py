@@ -5,12 +5,12 @@ import hashlib
 import numpy as np
 import pytest
 
+from aiea_service.body import actuator_count
 from aiea_service.config import RunConfig
 from aiea_service.evolution.evaluator import LocalEvaluator, RealResult
 from aiea_service.evolution.memory_store import MemoryStore
 from aiea_service.evolution.run import run_search
 from aiea_service.evolution.state import n_selected, survival_rate
-from aiea_service.sim.voxels import actuator_count
 
 
 class Crash(Exception):
@@ -137,7 +137,7 @@ def test_rfea_trains_the_forests_picks_of_twice_the_offspring():
 
 
 def test_bo_proposes_distinct_new_valid_bodies():
-    from aiea_service.evolution.structures import is_valid
+    from aiea_service.body import is_valid
 
     store = MemoryStore()
     run_search(config(algorithm="bo"), store, FakePPO(), "r")

@@ -5,19 +5,8 @@ import sys
 import numpy as np
 import pytest
 
-from aiea_service.evolution.structures import (
-    VOXEL_PROBS,
-    Registry,
-    SearchExhaustedError,
-    body_hash,
-    crossover,
-    is_valid,
-    mutate,
-    perturb_voxels,
-    random_body,
-    sample_voxels,
-)
-from aiea_service.sim import voxels
+from aiea_service.body import VOXEL_PROBS, SearchExhaustedError, is_valid, random_body, sample_voxels
+from aiea_service.evolution.structures import Registry, body_hash, crossover, mutate, perturb_voxels
 
 from .helpers import BODY_C, BODY_M
 
@@ -43,15 +32,21 @@ def test_cells_are_independent():
     assert within_sigmas(int((a & b).sum()), len(grids), (3 / 7) ** 2)
 
 
-def test_random_bodies_are_valid_and_match_voxels_module():
+def test_random_bodies_are_valid_and_keep_their_stream():
     rng = np.random.default_rng(3)
     bodies = [random_body(rng) for _ in range(200)]
     assert all(is_valid(b) and b.shape == (5, 5) and b.dtype == np.int8 for b in bodies)
     assert len({body_hash(b) for b in bodies}) > 190
-    # same draws as the simulator package's (unbounded) sampler
+    # the draws of EvoGym's sampler as the search made them before the body module existed: an
+    # unbounded loop of rng.choice(5, p=weights / sum) until valid (runs reproduce bit for bit)
     a, b = np.random.default_rng(7), np.random.default_rng(7)
+    p = np.array([0.6, 0.2, 0.2, 0.2, 0.2])
     for _ in range(20):
-        assert np.array_equal(random_body(a), voxels.random_body(b))
+        while True:
+            ref = b.choice(5, size=(5, 5), p=p / p.sum()).astype(np.int8)
+            if is_valid(ref):
+                break
+        assert np.array_equal(random_body(a), ref)
 
 
 def test_random_body_is_bounded_and_checks_input():
@@ -145,7 +140,7 @@ def test_mutate_default_is_valid_and_reproducible():
 def test_mutate_bad_input(kwargs, msg):
     with pytest.raises(ValueError, match=msg):
         mutate(BODY_M, np.random.default_rng(0), **kwargs)
-    with pytest.raises(ValueError, match="codes"):
+    with pytest.raises(ValueError, match="invalid voxel code"):
         mutate(np.full((5, 5), 9), np.random.default_rng(0))
 
 
@@ -220,22 +215,28 @@ def test_hash_is_canonical_and_stable():
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True,
                          env={"PYTHONHASHSEED": "123", "PATH": ""})
     assert out.stdout.strip() == h
-    with pytest.raises(ValueError, match="codes"):
+    with pytest.raises(ValueError, match="invalid voxel code"):
         body_hash(np.full((5, 5), 6))
 
 
 # ------------------------------------------------------------------ dedupe
 def test_registry_rejects_evaluated_and_same_generation():
+    def refusal(reg, body):  # (evaluated, generated) counts of a search that only proposes ``body``
+        try:
+            reg.search(lambda: body, max_draws=1)
+        except SearchExhaustedError as exc:
+            return exc.evaluated, exc.generated
+        return None
+
     reg = Registry(evaluated=[BODY_M])
-    assert reg.is_evaluated(BODY_M) and not reg.is_new(BODY_M)
-    assert not reg.claim(BODY_M)
-    assert reg.claim(BODY_C) and not reg.claim(BODY_C.copy())  # already generated this generation
+    assert refusal(reg, BODY_M) == (1, 0)
+    assert refusal(reg, BODY_C) is None and refusal(reg, BODY_C.copy()) == (0, 1)  # already generated
     reg.start_generation()
-    assert reg.claim(BODY_C)  # a surrogate-only body may come back in a later generation
-    assert not reg.claim(BODY_M)  # an evaluated one never does
+    assert refusal(reg, BODY_C) is None  # a surrogate-only body may come back in a later generation
+    assert refusal(reg, BODY_M) == (1, 0)  # an evaluated one never does
     reg.add_evaluated(body_hash(BODY_C))
     reg.start_generation()
-    assert not reg.is_new(BODY_C) and reg.n_evaluated == 2
+    assert refusal(reg, BODY_C) == (1, 0)
     with pytest.raises(ValueError, match="body_hash"):
         reg.add_evaluated("not-a-hash")
 

@@ -1,7 +1,8 @@
 import numpy as np
 import pytest
 
-from aiea_service.evolution.structures import Registry, random_body
+from aiea_service.body import random_body
+from aiea_service.evolution.structures import Registry
 from aiea_service.evolution.surrogate import score_generation
 
 from .helpers import BODY_C, BODY_M, FakeRollout, design

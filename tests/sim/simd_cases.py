@@ -4,10 +4,10 @@ kernel: the same bits on every world it holds, and the packed kernel for worlds 
 import numpy as np
 import pytest
 
+from aiea_service.body import random_body
 from aiea_service.sim import simd_layout as SL
 from aiea_service.sim.layout import build_instance, make_plan
 from aiea_service.sim.simulator import BatchSimulator
-from aiea_service.sim.voxels import random_body
 from aiea_service.sim.world import load_world, place_robot
 from aiea_service.tasks.catalogue import get_task
 from aiea_service.tasks.runner import TaskBatch

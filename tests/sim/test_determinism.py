@@ -7,7 +7,7 @@ import sys
 
 import numpy as np
 
-from aiea_service.sim.voxels import random_body
+from aiea_service.body import random_body
 from aiea_service.tasks.runner import TaskBatch
 
 STEPS = 60

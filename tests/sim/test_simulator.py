@@ -2,9 +2,9 @@
 
 import numpy as np
 
+from aiea_service.body import random_body
 from aiea_service.sim import kernels as K
 from aiea_service.sim.simulator import BatchSimulator
-from aiea_service.sim.voxels import random_body
 from aiea_service.sim.world import load_world, place_robot
 from aiea_service.tasks.replay import make_case, replay
 from aiea_service.tasks.runner import TaskBatch

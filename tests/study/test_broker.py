@@ -12,7 +12,7 @@ from aiea_service.study.broker import TrainingBroker
 
 
 def member_requests(first_body: int, n: int, settings) -> list[RealRequest]:
-    from aiea_service.sim.voxels import random_body
+    from aiea_service.body import random_body
 
     rng = np.random.default_rng(first_body)
     return [RealRequest(i, "Walker-v0", random_body(rng), 100 * first_body + i, settings) for i in range(n)]

@@ -18,7 +18,7 @@ def tiny_settings():
 @pytest.fixture(scope="session")
 def rollout_case():
     """16 random bodies with action matrices of mixed lengths (some beyond the episode)."""
-    from aiea_service.sim.voxels import actuator_count, random_body
+    from aiea_service.body import actuator_count, random_body
 
     rng = np.random.default_rng(5)
     bodies = [random_body(rng) for _ in range(16)]

@@ -84,8 +84,8 @@ def test_deadline_allows_for_items_queued_ahead():
 def test_evaluator_resubmits_a_hung_training_and_stores_it_once(ray_session, tiny_settings, monkeypatch, tmp_path):
     """RayEvaluator: a training whose first attempt never answers is resubmitted after its
     deadline; the run gets every result once (the real training's), none lost."""
+    from aiea_service.body import random_body
     from aiea_service.evolution.evaluator import RealRequest
-    from aiea_service.sim.voxels import random_body
     from workers import ppo_task
     from workers.evaluator import RayEvaluator
 

@@ -10,7 +10,7 @@ from aiea_service.evolution.evaluator import RealRequest, RealResult
 
 @pytest.fixture(scope="module")
 def evaluated(ray_session, tiny_settings):
-    from aiea_service.sim.voxels import random_body
+    from aiea_service.body import random_body
     from workers.evaluator import RayEvaluator
 
     rng = np.random.default_rng(3)
@@ -73,8 +73,8 @@ def test_cancel_stops_trainings_in_flight(ray_session, tiny_settings):
     """Setting ``cancel`` makes evaluate raise RunCancelled and force-cancels the Ray tasks still running."""
     import threading
 
+    from aiea_service.body import random_body
     from aiea_service.evolution.evaluator import RunCancelled
-    from aiea_service.sim.voxels import random_body
     from workers.evaluator import RayEvaluator
 
     rng = np.random.default_rng(9)

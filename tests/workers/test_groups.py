@@ -31,7 +31,7 @@ def by_value(ray_session):
 
 
 def requests(settings, n=3, first=40):
-    from aiea_service.sim.voxels import random_body
+    from aiea_service.body import random_body
 
     rng = np.random.default_rng(first)
     return [RealRequest(first + i, "Walker-v0", random_body(rng), first + i, settings) for i in range(n)]

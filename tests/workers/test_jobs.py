@@ -7,8 +7,9 @@ from pathlib import Path
 
 import pytest
 
+from aiea_service.archive.location import archive_problem
 from workers.cluster import in_ray_job, job_submission_id, resolve_address
-from workers.job import archive_problem, main
+from workers.job import main
 
 JOB = {"RAY_JOB_CONFIG_JSON_ENV_VAR": json.dumps({"runtime_env": {}, "metadata": {"job_submission_id": "raysubmit_1"}})}
 
@@ -25,10 +26,10 @@ def test_connection_policy():
 
 
 def test_archive_rules(tmp_path):
-    assert archive_problem("aiea-runs", environ={}) is None  # outside a job anything goes
-    assert "relative" in archive_problem("aiea-runs", environ=JOB, cwd=tmp_path)
-    assert "temporary working directory" in archive_problem(str(tmp_path / "runs"), environ=JOB, cwd=tmp_path)
-    assert archive_problem(str(tmp_path / "runs"), environ=JOB, cwd=tmp_path / "job") is None
+    assert archive_problem("aiea-runs", in_ray_job({})) is None  # outside a job anything goes
+    assert "relative" in archive_problem("aiea-runs", in_ray_job(JOB), cwd=tmp_path)
+    assert "temporary working directory" in archive_problem(str(tmp_path / "runs"), in_ray_job(JOB), cwd=tmp_path)
+    assert archive_problem(str(tmp_path / "runs"), in_ray_job(JOB), cwd=tmp_path / "job") is None
 
 
 @pytest.mark.parametrize("archive", [[], ["--archive", "runs"]])
@@ -55,3 +56,13 @@ def test_domain_does_not_import_ray():
     code = ("import sys; import aiea_service.cli, aiea_service.runs, aiea_service.evolution.run, workers, workers.job; "
             "assert 'ray' not in sys.modules, 'ray imported'; assert 'taichi' not in sys.modules")
     subprocess.run([sys.executable, "-c", code], check=True, cwd=Path(__file__).resolve().parents[2])
+
+
+def test_job_entrypoint_hands_over_to_the_command_line(tmp_path):
+    """workers.job does not import the CLI (the layer above it): it becomes `python -m aiea_service`
+    with the same flags, so its errors are the CLI's own."""
+    r = subprocess.run([sys.executable, "-m", "workers.job", "run", "--task", "Nope-v0", "--local",
+                        "--archive", str(tmp_path)], capture_output=True, text=True,
+                       cwd=Path(__file__).resolve().parents[2])
+    assert r.returncode == 2 and r.stderr.startswith("aiea: error: task") and "Nope-v0" in r.stderr, r.stderr
+    assert r.stderr.count("\n") == 1 and not any(tmp_path.iterdir())

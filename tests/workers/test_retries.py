@@ -35,7 +35,7 @@ def by_value(ray_session):
 
 
 def request(eval_id, settings):
-    from aiea_service.sim.voxels import random_body
+    from aiea_service.body import random_body
 
     return RealRequest(eval_id, "Walker-v0", random_body(np.random.default_rng(eval_id)), eval_id, settings)
 

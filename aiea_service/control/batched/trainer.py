@@ -62,7 +62,7 @@ class GroupTrainer:
                  device: str = "cpu", sim_arch: str | None = None):
         import torch
 
-        from ...sim.voxels import as_body
+        from ...body import as_body
         from ...tasks import get_task
 
         settings.validate()

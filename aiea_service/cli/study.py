@@ -2,20 +2,17 @@
 
 from __future__ import annotations
 
-import argparse
 import json
 import sys
 import time
 
-
-class StudyCliError(Exception):
-    pass
+from .common import CliError, check_archive
 
 
 def _spec(args):
     from pydantic import ValidationError
 
-    from .study.spec import load_study
+    from ..study.spec import load_study
 
     try:
         return load_study(args.study, concurrent=getattr(args, "concurrent", None))
@@ -23,17 +20,17 @@ def _spec(args):
         if isinstance(exc, ValidationError):
             err = exc.errors()[0]
             where = ".".join(str(x) for x in err.get("loc", ())) or "study"
-            raise StudyCliError(f"{args.study}: {where}: {err['msg'].removeprefix('Value error, ')}") from None
-        raise StudyCliError(str(exc)) from None
+            raise CliError(f"{args.study}: {where}: {err['msg'].removeprefix('Value error, ')}") from None
+        raise CliError(str(exc)) from None
 
 
 def _status(spec, archive):
-    from .study.runner import StudyConfigMismatch, study_status
+    from ..study.runner import StudyConfigMismatch, study_status
 
     try:
         return study_status(spec, archive)
     except StudyConfigMismatch as exc:
-        raise StudyCliError(str(exc)) from None
+        raise CliError(str(exc)) from None
 
 
 def _line(st) -> str:
@@ -43,7 +40,7 @@ def _line(st) -> str:
 
 def measured_seconds_per_update(task: str = "Walker-v0", updates: int = 4) -> float:
     """One PPO update of 128 steps at 1 env on this machine, learning included (a short bench)."""
-    from .bench import bench_ppo
+    from ..bench import bench_ppo
 
     out = bench_ppo(task, envs=1, updates=updates)
     return 128 / out["env_steps_per_s"]
@@ -51,8 +48,8 @@ def measured_seconds_per_update(task: str = "Walker-v0", updates: int = 4) -> fl
 
 def measured_update_cost(task: str = "Walker-v0", groups: tuple[int, ...] = (1, 12), updates: int = 3):
     """The batched engine's cost per body per update at a few group sizes, fitted to a + b / G."""
-    from .bench import bench_ppo_batched
-    from .study.estimate import UpdateCost
+    from ..bench import bench_ppo_batched
+    from ..study.estimate import UpdateCost
 
     points = {}
     for g in groups:
@@ -63,25 +60,25 @@ def measured_update_cost(task: str = "Walker-v0", groups: tuple[int, ...] = (1, 
 
 def _update_cost(args, spec):
     """--update-cost A,B, else --seconds-per-update S (flat), else a short measurement for the engine."""
-    from .study.estimate import UpdateCost
+    from ..study.estimate import UpdateCost
 
     if getattr(args, "update_cost", None):
         try:
             a, b = (float(x) for x in args.update_cost.split(","))
         except ValueError:
-            raise StudyCliError(f"--update-cost takes PER_BODY_S,PER_GROUP_S (two numbers), not {args.update_cost!r}") from None
+            raise CliError(f"--update-cost takes PER_BODY_S,PER_GROUP_S (two numbers), not {args.update_cost!r}") from None
         if a < 0 or b < 0 or a + b <= 0:
-            raise StudyCliError("--update-cost: seconds are >= 0 and not both 0")
+            raise CliError("--update-cost: seconds are >= 0 and not both 0")
         return UpdateCost(a, b)
     if args.seconds_per_update is not None:
         if args.seconds_per_update <= 0:
-            raise StudyCliError("--seconds-per-update must be positive")
+            raise CliError("--seconds-per-update must be positive")
         return args.seconds_per_update
     return measured_update_cost() if _engine(spec) == "batched" else measured_seconds_per_update()
 
 
 def _engine(spec) -> str:
-    from .config import RunConfig
+    from ..config import RunConfig
 
     return spec.ppo_engine or RunConfig.model_fields["ppo_engine"].default
 
@@ -89,16 +86,16 @@ def _engine(spec) -> str:
 def _estimate(args, spec) -> dict:
     import os
 
-    from .study.runner import estimate_cpu_hours
+    from ..study.runner import estimate_cpu_hours
 
     cores, slots = getattr(args, "cores", None), getattr(args, "slots", None)
     cores = (os.cpu_count() or 1) if cores is None else cores
     slots = 1 if slots is None else slots
     if cores < 1 or slots < 1:
-        raise StudyCliError("--cores and --slots must be positive")
+        raise CliError("--cores and --slots must be positive")
     overhead = getattr(args, "overhead_s", None)
     if overhead is not None and overhead < 0:
-        raise StudyCliError("--overhead-s must be >= 0")
+        raise CliError("--overhead-s must be >= 0")
     if overhead is None:  # measured: a 12-body batched generation's fixed share ~0.2 s/body; sb3 ~2 s
         overhead = 0.25 if _engine(spec) == "batched" else 2.0
     return estimate_cpu_hours(spec, _update_cost(args, spec), overhead_s=overhead, cores=cores, slots=slots)
@@ -133,15 +130,12 @@ def _print_estimate(spec, est) -> None:
 
 
 def cmd_run(args) -> int:
-    from workers.job import archive_problem
     from workers.manager import RunManager
 
-    from .study.runner import run_study
+    from ..study.runner import run_study
 
     spec = _spec(args)
-    problem = archive_problem(args.archive)
-    if problem:
-        raise StudyCliError(problem)
+    check_archive(args.archive)
     statuses = _status(spec, args.archive)
     todo = [s for s in statuses if s.status != "completed"]
     _print_estimate(spec, _estimate(args, spec))
@@ -154,7 +148,7 @@ def cmd_run(args) -> int:
     options = {"local_cpus": args.ray_cpus, "num_cpus": args.ppo_cpus}
     factory, broker = None, None
     if args.local:
-        from .evolution.evaluator import LocalEvaluator
+        from ..evolution.evaluator import LocalEvaluator
 
         factory = lambda manager: LocalEvaluator()  # noqa: E731
     if args.broker:  # one evaluator for all members, their generations' trainings in shared batches
@@ -188,7 +182,7 @@ def _brokered(factory, local: bool):
     (the Ray evaluator needs the manager's connection); ``holder[0]`` is the broker once made."""
     import threading
 
-    from .study.broker import TrainingBroker
+    from ..study.broker import TrainingBroker
 
     holder: list = []
     lock = threading.Lock()
@@ -197,13 +191,13 @@ def _brokered(factory, local: bool):
         with lock:
             if not holder:
                 if local:
-                    from .evolution.evaluator import LocalEvaluator
+                    from ..evolution.evaluator import LocalEvaluator
 
                     holder.append(TrainingBroker(LocalEvaluator(), exclusive=True))
                 else:
-                    from workers.manager import _ray_evaluator
+                    from workers.manager import ray_evaluator
 
-                    holder.append(TrainingBroker(_ray_evaluator(manager)))
+                    holder.append(TrainingBroker(ray_evaluator(manager)))
             return holder[0].member()
 
     return member, holder
@@ -226,7 +220,7 @@ def cmd_status(args) -> int:
 def cmd_report(args) -> int:
     from pathlib import Path
 
-    from .study.report import write_report
+    from ..study.report import write_report
 
     spec = _spec(args)
     _status(spec, args.archive)  # refuses a changed study
@@ -285,16 +279,3 @@ def add_parser(sub) -> None:
     common(s, concurrent=True)
     cost_options(s)
     s.set_defaults(fn=cmd_estimate)
-
-
-def run(args: argparse.Namespace) -> int:
-    try:
-        return args.fn(args)
-    except StudyCliError as exc:
-        raise _cli_error(str(exc)) from None
-
-
-def _cli_error(msg: str):
-    from .cli import CliError
-
-    return CliError(msg)
