@@ -46,6 +46,15 @@ def _evaluator_flags(s) -> None:
                         "engine: a generation spread evenly over the PPO slots, sb3: 1")
 
 
+def _run_reader(sub, name: str, help: str, fn) -> None:
+    """A command that reads one stored run: RUN_ID [--archive DIR] [--json]."""
+    s = sub.add_parser(name, help=help)
+    s.add_argument("run_id")
+    s.add_argument("--archive", default="aiea-runs")
+    s.add_argument("--json", action="store_true")
+    s.set_defaults(fn=fn)
+
+
 def build_parser() -> argparse.ArgumentParser:
     p = argparse.ArgumentParser(prog="aiea", description="Evolve voxel soft robots fast (AIEA over EvoGym tasks).")
     sub = p.add_subparsers(dest="command", required=True)
@@ -98,23 +107,10 @@ def build_parser() -> argparse.ArgumentParser:
     s.add_argument("--json", action="store_true")
     s.set_defaults(fn=cmd_resume)
 
-    s = sub.add_parser("verify", help="replay every stored a* of a run and check its reward")
-    s.add_argument("run_id")
-    s.add_argument("--archive", default="aiea-runs")
-    s.add_argument("--json", action="store_true")
-    s.set_defaults(fn=cmd_verify)
-
-    s = sub.add_parser("accuracy", help="surrogate accuracy (Kendall tau, survivors' ranks) of audited generations")
-    s.add_argument("run_id")
-    s.add_argument("--archive", default="aiea-runs")
-    s.add_argument("--json", action="store_true")
-    s.set_defaults(fn=cmd_accuracy)
-
-    s = sub.add_parser("report", help="a run's best-so-far and its CPU time by phase")
-    s.add_argument("run_id")
-    s.add_argument("--archive", default="aiea-runs")
-    s.add_argument("--json", action="store_true")
-    s.set_defaults(fn=cmd_report)
+    _run_reader(sub, "verify", "replay every stored a* of a run and check its reward", cmd_verify)
+    _run_reader(sub, "accuracy", "surrogate accuracy (Kendall tau, survivors' ranks) of audited generations",
+                cmd_accuracy)
+    _run_reader(sub, "report", "a run's best-so-far and its CPU time by phase", cmd_report)
 
     s = sub.add_parser("runs", help="list the runs in an archive")
     s.add_argument("--archive", default="aiea-runs")
