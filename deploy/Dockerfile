@@ -28,7 +28,7 @@ RUN pip install "ray[default]==${RAY_VERSION}" . \
 # Compile the simulator's Taichi kernels into the image's offline cache, so that every PPO
 # worker and simulator actor starts warm instead of paying the JIT.
 RUN python -c "import numpy as np; from aiea_service.tasks.rollout import rollout; \
-from aiea_service.sim.voxels import random_body, actuator_count; b = random_body(np.random.default_rng(0)); \
+from aiea_service.body import random_body, actuator_count; b = random_body(np.random.default_rng(0)); \
 rollout('Walker-v0', [b], [np.ones((2, actuator_count(b)))])"
 
 # Non-root, as KubeRay's samples run Ray; the archive volume is mounted at /data (deploy/README.md).

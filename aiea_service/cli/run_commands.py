@@ -6,6 +6,7 @@ process's (``--local``); this is where the domain meets the Ray layer (see ``aie
 
 from __future__ import annotations
 
+import argparse
 from pathlib import Path
 
 from .common import CliError, archive_errors, check_archive, print_json
@@ -80,7 +81,7 @@ def _close(evaluator) -> None:
         evaluator.close()
 
 
-def cmd_run(args) -> int:
+def cmd_run(args: argparse.Namespace) -> int:
     from ..runs import start_run
 
     config = _config_from_args(args)
@@ -94,7 +95,7 @@ def cmd_run(args) -> int:
     return _summary_out(summary, args)
 
 
-def cmd_resume(args) -> int:
+def cmd_resume(args: argparse.Namespace) -> int:
     from ..runs import resume_run
 
     evaluator = _evaluator(args)
@@ -108,7 +109,7 @@ def cmd_resume(args) -> int:
     return _summary_out(summary, args)
 
 
-def cmd_verify(args) -> int:
+def cmd_verify(args: argparse.Namespace) -> int:
     from ..runs import verify_run
 
     rows = archive_errors(lambda: verify_run(args.run_id, args.archive))
@@ -122,7 +123,7 @@ def cmd_verify(args) -> int:
     return 0 if not bad else 1
 
 
-def cmd_accuracy(args) -> int:
+def cmd_accuracy(args: argparse.Namespace) -> int:
     from ..archive import RunReader
     from ..evolution.accuracy import accuracy_from_rows
 
@@ -147,7 +148,7 @@ def cmd_accuracy(args) -> int:
     return 0
 
 
-def cmd_report(args) -> int:
+def cmd_report(args: argparse.Namespace) -> int:
     from ..runs import run_report
 
     rep = archive_errors(lambda: run_report(args.run_id, args.archive))
@@ -161,7 +162,7 @@ def cmd_report(args) -> int:
     return 0
 
 
-def cmd_runs(args) -> int:
+def cmd_runs(args: argparse.Namespace) -> int:
     from ..archive import list_runs
 
     runs = archive_errors(lambda: list_runs(args.archive))

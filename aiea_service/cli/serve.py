@@ -2,10 +2,12 @@
 
 from __future__ import annotations
 
+import argparse
+
 from .common import CliError
 
 
-def cmd_serve(args) -> int:
+def cmd_serve(args: argparse.Namespace) -> int:
     if not (0 <= args.port <= 65535) or args.max_concurrent < 1:
         raise CliError("--port must be 0-65535 and --max-concurrent >= 1")
     try:

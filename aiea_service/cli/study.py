@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import argparse
 import json
 import sys
 import time
@@ -101,7 +102,7 @@ def _estimate(args, spec) -> dict:
     return estimate_cpu_hours(spec, _update_cost(args, spec), overhead_s=overhead, cores=cores, slots=slots)
 
 
-def cmd_estimate(args) -> int:
+def cmd_estimate(args: argparse.Namespace) -> int:
     spec = _spec(args)
     est = _estimate(args, spec)
     if args.json:
@@ -129,7 +130,7 @@ def _print_estimate(spec, est) -> None:
                                         for a, v in est["per_algorithm"].items()), file=sys.stderr)
 
 
-def cmd_run(args) -> int:
+def cmd_run(args: argparse.Namespace) -> int:
     from workers.manager import RunManager
 
     from ..study.runner import run_study
@@ -203,7 +204,7 @@ def _brokered(factory, local: bool):
     return member, holder
 
 
-def cmd_status(args) -> int:
+def cmd_status(args: argparse.Namespace) -> int:
     spec = _spec(args)
     statuses = _status(spec, args.archive)
     if args.json:
@@ -217,7 +218,7 @@ def cmd_status(args) -> int:
     return 0
 
 
-def cmd_report(args) -> int:
+def cmd_report(args: argparse.Namespace) -> int:
     from pathlib import Path
 
     from ..study.report import write_report

@@ -6,12 +6,13 @@ line and exit status 2 (docs/contracts.md).
 
 from __future__ import annotations
 
+import argparse
 from pathlib import Path
 
 from .common import CliError, print_json
 
 
-def cmd_tasks(args) -> int:
+def cmd_tasks(args: argparse.Namespace) -> int:
     from ..tasks import TASKS
 
     rows = [t.summary() for t in TASKS.values()]
@@ -24,7 +25,7 @@ def cmd_tasks(args) -> int:
     return 0
 
 
-def cmd_task_info(args) -> int:
+def cmd_task_info(args: argparse.Namespace) -> int:
     from ..body import actuator_count
     from ..tasks import get_task
     from ..tasks.replay import check_body_fits, load_body, robot_points
@@ -50,7 +51,7 @@ def _task(task_id, get_task):
         raise CliError(str(exc)) from None
 
 
-def cmd_replay(args) -> int:
+def cmd_replay(args: argparse.Namespace) -> int:
     from ..tasks.replay import load_manifest, make_case, replay
 
     if args.manifest:
@@ -72,7 +73,7 @@ def cmd_replay(args) -> int:
     return 0
 
 
-def cmd_render(args) -> int:
+def cmd_render(args: argparse.Namespace) -> int:
     from ..render import render_rollout
     from ..tasks.replay import make_case
 
@@ -87,7 +88,7 @@ def cmd_render(args) -> int:
     return 0
 
 
-def cmd_demo(args) -> int:
+def cmd_demo(args: argparse.Namespace) -> int:
     """The main job at this stage: replay EvoGym's speed_bot with a sinusoid gait and draw it."""
     from ..body import actuator_count
     from ..demo import demo_body, sine_gait
@@ -110,7 +111,7 @@ def cmd_demo(args) -> int:
     return 0
 
 
-def cmd_bench(args) -> int:
+def cmd_bench(args: argparse.Namespace) -> int:
     if args.what not in ("sim", "ppo"):
         raise CliError(f"unknown benchmark {args.what!r} (available: sim, ppo)")
     from ..tasks import get_task
