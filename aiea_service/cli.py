@@ -531,36 +531,23 @@ def build_parser() -> argparse.ArgumentParser:
     cli_study.add_parser(sub)
 
     s = sub.add_parser("serve", help="the coordinator: REST API, live event streams and the dashboard")
-    s.add_argument("--host", default="127.0.0.1", help="bind address (default loopback only)")
-    s.add_argument("--port", type=int, default=8000, help="TCP port (default 8000; 0: any free one)")
-    s.add_argument("--archive", default="aiea-runs", help="run archive folder (default ./aiea-runs)")
-    s.add_argument("--max-concurrent", type=int, default=2, help="runs driven at once (default 2; the rest wait, "
-                                                                  "pending)")
-    s.add_argument("--ray-cpus", type=int, default=None, help="CPUs of the private local Ray instance")
-    s.add_argument("--demo", action="store_true", help="launch a short demo run to watch at start")
     try:
-        from api.serve import add_safety_arguments
+        from api.settings import add_arguments  # the flags of api.settings.Settings, shared with python -m api.serve
     except ImportError:  # the coordinator's extras are missing: cmd_serve says so
         pass
     else:
-        add_safety_arguments(s)
+        add_arguments(s)
     s.set_defaults(fn=cmd_serve)
     return p
 
 
 def cmd_serve(args) -> int:
-    if not (0 <= args.port <= 65535) or args.max_concurrent < 1:
-        raise CliError("--port must be 0-65535 and --max-concurrent >= 1")
     try:
-        from api.serve import ServeError, serve
+        from api.serve import ServeError, serve_from_args
     except ImportError as exc:
-        raise CliError(f"the coordinator needs fastapi and uvicorn ({exc})") from None
-    if args.max_pending is not None and args.max_pending < 0:
-        raise CliError("--max-pending must be >= 0")
+        raise CliError(f"the coordinator needs fastapi, uvicorn and pydantic-settings ({exc})") from None
     try:
-        serve(args.host, args.port, args.archive, max_concurrent=args.max_concurrent, ray_cpus=args.ray_cpus,
-              demo=args.demo, allowed_host=args.allowed_host, access_log=args.access_log,
-              max_pending=args.max_pending)
+        serve_from_args(args)  # checks the settings (bounds: one line naming the flag)
     except ServeError as exc:
         raise CliError(str(exc)) from None
     return 0

@@ -389,3 +389,32 @@ async def runs_stream(root: Path, managed: Callable[[], set[str]], notifier: Not
             chunk, quiet_since = _chunk(out, quiet_since, keepalive)
             if chunk:
                 yield chunk
+
+
+# --------------------------------------------------------------------------- one app's event machinery
+
+@dataclass
+class EventHub:
+    """What an app's streams share: the notifier the run manager wakes, the feeds (one poller per run and one
+    for the runs list) and the stream limits (:class:`api.settings.Settings` gives the numbers)."""
+
+    notifier: Notifier
+    feeds: FeedHub
+    streams: StreamLimits
+    poll: float = POLL_S
+    keepalive: float = KEEPALIVE_S
+
+    @classmethod
+    def create(cls, *, poll: float = POLL_S, keepalive: float = KEEPALIVE_S, max_streams: int = MAX_STREAMS,
+               max_streams_per_client: int = MAX_STREAMS_PER_CLIENT) -> EventHub:
+        notifier = Notifier()
+        return cls(notifier, FeedHub(notifier, poll), StreamLimits(max_streams, max_streams_per_client), poll,
+                   keepalive)
+
+    def run(self, reader: RunReader, after: int) -> AsyncIterator[str]:
+        """:func:`run_stream` of one run over this hub."""
+        return run_stream(reader, after, self.notifier, poll=self.poll, keepalive=self.keepalive, hub=self.feeds)
+
+    def runs(self, root: Path, managed: Callable[[], set[str]]) -> AsyncIterator[str]:
+        """:func:`runs_stream` of the archive over this hub."""
+        return runs_stream(root, managed, self.notifier, poll=self.poll, keepalive=self.keepalive, hub=self.feeds)

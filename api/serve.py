@@ -1,4 +1,6 @@
-"""``aiea serve``: the coordinator and its dashboard on uvicorn.
+"""``aiea serve`` and ``python -m api.serve``: the coordinator and its dashboard on uvicorn.
+
+Both take the same flags, those of :class:`api.settings.Settings` (each also an ``AIEA_*`` variable).
 
 Binds 127.0.0.1 by default (the API can launch CPU-hours of work: exposing it is a decision to
 make explicitly with ``host``: it warns that reads are then open to the network and traffic is
@@ -13,6 +15,7 @@ from __future__ import annotations
 import argparse
 import errno
 import logging
+import os
 import socket
 import sys
 from pathlib import Path
@@ -20,10 +23,10 @@ from typing import TextIO
 
 import uvicorn
 
-from aiea_service.archive import default_root
 from aiea_service.config import RunConfig
 
-from .app import create_app
+from .main import create_app
+from .settings import Settings, SettingsError, add_arguments, from_args
 
 DEMO_CONFIG = dict(task="Walker-v0", algorithm="aiea", pop_size=4, max_evals=8, ppo_updates=10)
 
@@ -119,24 +122,19 @@ def _is_loopback(host: str) -> bool:
         return False
 
 
-def make_server(host: str = "127.0.0.1", port: int = 8000, archive: str | Path | None = None,
-                token: str | None = None, max_concurrent: int = 2, ray_cpus: int | None = None, demo: bool = False,
-                *, manager=None, out: TextIO | None = None, log_level: str = "info", allowed_host=(),
-                access_log: bool = False, max_pending: int | None = None) -> tuple[uvicorn.Server, socket.socket]:
+def make_server(settings: Settings, *, manager=None, out: TextIO | None = None,
+                log_level: str = "info") -> tuple[uvicorn.Server, socket.socket]:
     """The uvicorn server of :func:`serve` and its bound socket (``server.run(sockets=[sock])`` serves)."""
-    import os
-
-    from .security import TOKEN_ENV
-
-    root = Path(archive) if archive is not None else default_root()
+    root = settings.archive
     root.mkdir(parents=True, exist_ok=True)
-    sock = bind(host, port)
+    host = settings.host
+    sock = bind(host, settings.port)
     real_port = sock.getsockname()[1]
     out = out or sys.stdout
-    generated = not (token or os.environ.get(TOKEN_ENV, "").strip())
+    generated = settings.token is None
     bound = sock.getsockname()[0]
     # the address clients use is allowed as a Host too, when it is a specific name
-    names = (*allowed_host, *((host,) if host not in WILDCARDS else ()))
+    names = (*settings.allowed_hosts, *((host,) if host not in WILDCARDS else ()))
 
     def started(app) -> None:
         token_ = app.state.token
@@ -145,29 +143,26 @@ def make_server(host: str = "127.0.0.1", port: int = 8000, archive: str | Path |
         ray_conn = getattr(app.state.manager, "_connection", None)  # the default manager's (tests inject others)
         if ray_conn is not None and hasattr(ray_conn, "describe"):  # joined a cluster or private: say which
             print(f"aiea serve: Ray: {ray_conn.describe()}", file=out, flush=True)
-        if demo:
+        if settings.demo:
             run_id = app.state.manager.launch(RunConfig(**DEMO_CONFIG))
             print(f"aiea serve: demo run {run_id}: {dashboard_url(host, real_port, token_, run_id)}", file=out,
                   flush=True)
 
-    ray_options = {"local_cpus": ray_cpus} if ray_cpus else None
-    app = create_app(root, manager=manager, token=token, max_concurrent=max_concurrent, ray_options=ray_options,
-                     on_startup=started, allowed_host=names, max_pending=max_pending)
+    app = create_app(settings.model_copy(update={"allowed_hosts": names}), manager=manager, on_startup=started)
     # access_log off by default (--access-log turns it on): event-stream URLs may carry ?token=. Open event
     # streams would hold a graceful shutdown for ever: they get a few seconds, then are cut (clients
     # reconnect with Last-Event-ID).
-    config = uvicorn.Config(app, log_level=log_level, access_log=access_log, lifespan="on",
+    config = uvicorn.Config(app, log_level=log_level, access_log=settings.access_log, lifespan="on",
                             timeout_graceful_shutdown=3)
     return uvicorn.Server(config), sock
 
 
-def serve(host: str = "127.0.0.1", port: int = 8000, archive: str | Path | None = None, token: str | None = None,
-          max_concurrent: int = 2, ray_cpus: int | None = None, demo: bool = False, *, allowed_host=(),
-          access_log: bool = False, max_pending: int | None = None) -> None:
+def serve(settings: Settings) -> None:
     """Run the coordinator until interrupted (Ctrl-C): REST + SSE under /api, the dashboard at /."""
     configure_logging()
-    server, sock = make_server(host, port, archive, token, max_concurrent, ray_cpus, demo, allowed_host=allowed_host,
-                               access_log=access_log, max_pending=max_pending)
+    if settings.ray_address:  # where workers.cluster (and Ray itself) look for the cluster to join
+        os.environ["RAY_ADDRESS"] = settings.ray_address
+    server, sock = make_server(settings)
     try:
         server.run(sockets=[sock])
     except KeyboardInterrupt:  # uvicorn re-raises the Ctrl-C it already handled (graceful shutdown done)
@@ -176,27 +171,13 @@ def serve(host: str = "127.0.0.1", port: int = 8000, archive: str | Path | None 
         sock.close()
 
 
-def add_arguments(parser: argparse.ArgumentParser) -> None:
-    """The flags of ``aiea serve`` (and ``python -m api.serve``)."""
-    parser.add_argument("--host", default="127.0.0.1", help="interface to bind (default 127.0.0.1: this machine only)")
-    parser.add_argument("--port", type=int, default=8000, help="TCP port (0: any free one; the URL printed says which)")
-    parser.add_argument("--archive", default=None, help="run archive folder (default $AIEA_ARCHIVE or ./aiea-runs)")
-    parser.add_argument("--token", default=None, help="API token of POSTs (default $AIEA_API_TOKEN, else generated)")
-    parser.add_argument("--max-concurrent", type=int, default=2, help="runs driven at once (the rest wait, pending)")
-    parser.add_argument("--ray-cpus", type=int, default=None, help="CPUs of the private local Ray (default: all)")
-    parser.add_argument("--demo", action="store_true", help="launch a short demo run (Walker-v0, 8 evaluations)")
-    add_safety_arguments(parser)
-
-
-def add_safety_arguments(parser: argparse.ArgumentParser) -> None:
-    """The flags ``aiea serve`` and ``python -m api.serve`` share beyond the basics."""
-    parser.add_argument("--allowed-host", action="append", default=[], metavar="NAME",
-                        help="a Host name clients use besides loopback and IP addresses (repeatable; also "
-                             "$AIEA_ALLOWED_HOSTS, comma-separated; '*.example.org' for subdomains)")
-    parser.add_argument("--max-pending", type=int, default=None,
-                        help="runs that may wait for a slot (default 32; more: 429)")
-    parser.add_argument("--access-log", action="store_true",
-                        help="log every request (off by default: event-stream URLs may carry ?token=)")
+def serve_from_args(args: argparse.Namespace) -> None:
+    """:func:`serve` with the settings of a command line parsed with :func:`api.settings.add_arguments`."""
+    try:
+        settings = from_args(args)
+    except SettingsError as exc:
+        raise ServeError(str(exc)) from None
+    serve(settings)
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -205,8 +186,7 @@ def main(argv: list[str] | None = None) -> int:
     args = parser.parse_args(argv)
     logging.basicConfig(level=logging.WARNING, format="%(levelname)s: %(name)s: %(message)s")
     try:
-        serve(args.host, args.port, args.archive, args.token, args.max_concurrent, args.ray_cpus, args.demo,
-              allowed_host=args.allowed_host, access_log=args.access_log, max_pending=args.max_pending)
+        serve_from_args(args)
     except ServeError as exc:
         print(f"aiea: error: {exc}", file=sys.stderr)
         return 2

@@ -113,9 +113,9 @@ def manager(archive, factory):
 def client(archive, manager):
     from fastapi.testclient import TestClient
 
-    from api import create_app
+    from api import Settings, create_app
 
-    with TestClient(create_app(archive, manager=manager, token=TOKEN, poll_s=0.05)) as c:
+    with TestClient(create_app(Settings(archive=archive, token=TOKEN, poll_s=0.05), manager=manager)) as c:
         yield c
 
 

@@ -223,18 +223,18 @@ def test_best_404_and_frames_404_before_any_real_row(client, archive, factory):
     assert {e["status"] for e in failed} == {"failed"} and "fake failure" in failed[0]["error"]
 
 
-def test_frames_send_the_static_world_once(client, manager, factory, monkeypatch):
+def test_frames_send_the_static_world_once(client, manager, factory):
     """The all-FIXED world (Carrier-v0's ground) comes once in ``world``; frames hold only what moves (the robot
     and the package), and together they are the full per-frame geometry of rollout_geometry."""
     from aiea_service.render import rollout_geometry
-    from api import app as app_module
+    from api.deps import get_frame_source
     from workers.frames import rollout_frames
 
     factory.kwargs["steps"] = 40
-    async def frames_here(manager, task, body, actions, every):  # the Ray task's body, without Ray
+    async def frames_here(task, body, actions, every):  # the Ray task's body, without Ray
         return await anyio.to_thread.run_sync(rollout_frames, task, body, actions, every)
 
-    monkeypatch.setattr(app_module, "_ray_frames", frames_here)
+    client.app.dependency_overrides[get_frame_source] = lambda: frames_here
     run_id = completed_run(client, manager, task="Carrier-v0", max_evals=2)
     best = client.get(f"/api/runs/{run_id}/best").json()
     r = client.get(f"/api/runs/{run_id}/designs/{best['eval_id']}/frames", params={"every": 8})
@@ -295,13 +295,13 @@ def test_cancel_mid_run_then_resume(client, manager, factory, archive):
 def test_cancel_while_queued(archive, factory):
     from fastapi.testclient import TestClient
 
-    from api import create_app
+    from api import Settings, create_app
     from workers.manager import RunManager
 
     factory.delay = 0.2
     manager = RunManager(archive, evaluator_factory=factory, max_concurrent=1)
     try:
-        with TestClient(create_app(archive, manager=manager, token=TOKEN)) as client:
+        with TestClient(create_app(Settings(archive=archive, token=TOKEN), manager=manager)) as client:
             first, second = launch(client, max_evals=20), launch(client)
             assert client.get(f"/api/runs/{second}").json()["status"] == "pending"
             assert client.post(f"/api/runs/{second}/cancel", headers=AUTH).status_code == 202
@@ -340,10 +340,10 @@ def test_orphans_are_resumed_on_startup(archive, manager):
     from fastapi.testclient import TestClient
 
     from aiea_service.config import RunConfig
-    from api import create_app
+    from api import Settings, create_app
 
     RunWriter.create("orphan", RunConfig(**TINY).model_dump(), root=archive).close()  # its writer died: pending
-    with TestClient(create_app(archive, manager=manager, token=TOKEN)) as client:
+    with TestClient(create_app(Settings(archive=archive, token=TOKEN), manager=manager)) as client:
         assert manager.handle("orphan") is not None
         assert manager.wait(timeout=60)
         assert client.get("/api/runs/orphan").json()["status"] == "completed"
@@ -392,10 +392,12 @@ def test_reports_and_dashboard(client, archive):
 
 def test_serve_on_a_real_socket(archive, manager, capsys):
     """make_server (what serve() runs): bound before start, URL with ?token=, REST and both streams over TCP."""
+    from api import Settings
     from api.serve import dashboard_url, make_server
 
     out = io.StringIO()
-    server, sock = make_server("127.0.0.1", 0, archive, token=TOKEN, manager=manager, out=out, log_level="warning")
+    server, sock = make_server(Settings(host="127.0.0.1", port=0, archive=archive, token=TOKEN), manager=manager,
+                               out=out, log_level="warning")
     port = sock.getsockname()[1]
     thread = threading.Thread(target=server.run, kwargs={"sockets": [sock]}, daemon=True)
     thread.start()
@@ -424,11 +426,11 @@ def test_serve_on_a_real_socket(archive, manager, capsys):
 
 
 def test_token_from_the_environment(monkeypatch, archive):
-    from api import create_app
+    from api import Settings, create_app
     from api.security import resolve_token
 
     monkeypatch.setenv("AIEA_API_TOKEN", "from-env")
-    assert create_app(archive, manager=object()).state.token == "from-env"
+    assert create_app(Settings(archive=archive), manager=object()).state.token == "from-env"
     monkeypatch.delenv("AIEA_API_TOKEN")
     a, b = resolve_token(), resolve_token()
     assert a != b and len(a) >= 32
@@ -441,12 +443,12 @@ def test_end_to_end_on_ray_with_frames(ray_session, archive):
     """The default evaluator (PPO as Ray tasks, the simulator pool) and frames from a Ray task."""
     from fastapi.testclient import TestClient
 
-    from api import create_app
+    from api import Settings, create_app
     from workers.manager import RunManager
 
     manager = RunManager(archive, max_concurrent=1)  # default factory: RayEvaluator on the session's Ray
     try:
-        with TestClient(create_app(archive, manager=manager, token=TOKEN)) as client:
+        with TestClient(create_app(Settings(archive=archive, token=TOKEN), manager=manager)) as client:
             cfg = {"task": "Walker-v0", "pop_size": 2, "max_evals": 2, "ppo_updates": 1, "ppo_steps": 16,
                    "eval_every": 1}
             run_id = launch(client, **cfg)

@@ -87,7 +87,7 @@ def test_last_event_id_resumes_exactly_after_it(client, manager):
 def test_ids_survive_a_coordinator_restart(client, manager, archive, factory):
     from fastapi.testclient import TestClient
 
-    from api import create_app
+    from api import Settings, create_app
     from workers.manager import RunManager
 
     run_id = launch(client, max_evals=8)
@@ -95,7 +95,7 @@ def test_ids_survive_a_coordinator_restart(client, manager, archive, factory):
     before = stream(client, run_id)
     fresh = RunManager(archive, evaluator_factory=factory)
     try:
-        with TestClient(create_app(archive, manager=fresh, token="other")) as again:
+        with TestClient(create_app(Settings(archive=archive, token="other"), manager=fresh)) as again:
             assert stream(again, run_id) == before
             assert numbered(stream(again, run_id, headers={"Last-Event-ID": "5"})) == numbered(before)[5:]
     finally:
@@ -207,9 +207,9 @@ def test_the_manager_wakes_streams_early(manager, archive):
     """With a 30 s poll the stream still follows the run: the manager's listener wakes it."""
     from fastapi.testclient import TestClient
 
-    from api import create_app
+    from api import Settings, create_app
 
-    with TestClient(create_app(archive, manager=manager, token=TOKEN, poll_s=30.0)) as slow:
+    with TestClient(create_app(Settings(archive=archive, token=TOKEN, poll_s=30.0), manager=manager)) as slow:
         run_id = slow.post("/api/runs", json=TINY, headers=AUTH).json()["run_id"]
         live = stream(slow, run_id)
     assert live[-1]["data"]["status"] == "completed"

@@ -29,23 +29,23 @@ def completed(client, manager, **overrides) -> str:
 
 
 def make_client(archive, manager, **kwargs) -> TestClient:
-    from api import create_app
+    from api import Settings, create_app
 
-    return TestClient(create_app(archive, manager=manager, token=TOKEN, poll_s=0.05, **kwargs))
+    return TestClient(create_app(Settings(archive=archive, token=TOKEN, poll_s=0.05, **kwargs), manager=manager))
 
 
 # --------------------------------------------------------------------------- 1 frames
 
-def test_frames_are_bounded_and_other_routes_stay_responsive(archive, manager, monkeypatch):
+def test_frames_are_bounded_and_other_routes_stay_responsive(archive, manager):
     """Item 1: at most ``frame_jobs`` designs compute at once, up to ``frame_queue`` wait (no thread held),
     more distinct requests get 429 + Retry-After at once; requests for a design already computing share its
     job; /api/tasks answers meanwhile; results are cached."""
-    from api import app as app_module
+    from api.deps import get_frame_source
 
     release = threading.Event()
     running, calls = [0, 0], []  # now, most at once
 
-    async def slow_frames(manager, task, body, actions, every):
+    async def slow_frames(task, body, actions, every):
         calls.append(every)
         running[0] += 1
         running[1] = max(running[1], running[0])
@@ -54,9 +54,9 @@ def test_frames_are_bounded_and_other_routes_stay_responsive(archive, manager, m
         running[0] -= 1
         return {"world": [], "frames": [{"step": 0, "robot_com": [0.0, 0.0], "polygons": []}]}
 
-    monkeypatch.setattr(app_module, "_ray_frames", slow_frames)
     results: list = []
     with make_client(archive, manager, frame_jobs=2, frame_queue=6) as client:
+        client.app.dependency_overrides[get_frame_source] = lambda: slow_frames
         run_id = completed(client, manager)
 
         def get(every):
@@ -84,9 +84,9 @@ def test_frames_are_bounded_and_other_routes_stay_responsive(archive, manager, m
 
 def test_frame_cache_is_bounded_in_bytes():
     """Item 1: the cache holds at most its byte budget."""
-    from api.app import _FrameCache
+    from api.frames import FrameCache
 
-    cache = _FrameCache(size=100, max_bytes=1000)
+    cache = FrameCache(size=100, max_bytes=1000)
     for i in range(10):
         cache.put(("run", "t", i, 4), b"x" * 300)
     assert cache.bytes <= 1000 and len(cache) == 3 and cache.get(("run", "t", 9, 4)) is not None
@@ -308,7 +308,7 @@ def test_unreachable_ray_address_keeps_serving_reads(archive, monkeypatch, caplo
     queues launches and keeps retrying; it never starts a private Ray instead."""
     import ray
 
-    from api import create_app
+    from api import Settings, create_app
 
     with socket.socket() as s:
         s.bind(("127.0.0.1", 0))
@@ -317,7 +317,7 @@ def test_unreachable_ray_address_keeps_serving_reads(archive, monkeypatch, caplo
     was_up = ray.is_initialized()
     caplog.set_level(logging.WARNING, logger="workers.ray_keeper")
     t0 = time.monotonic()
-    with TestClient(create_app(archive, token=TOKEN)) as c:
+    with TestClient(create_app(Settings(archive=archive, token=TOKEN))) as c:
         assert time.monotonic() - t0 < 30
         wait_for(lambda: c.get("/api/health").json()["ray"] == "unreachable", timeout=20)
         assert c.get("/api/runs").status_code == 200
@@ -413,10 +413,10 @@ def test_a_killed_coordinators_ray_leftovers_are_ended(tmp_path):
 # --------------------------------------------------------------------------- 7 Host header
 
 def test_host_header_is_checked(archive, manager, monkeypatch):
-    from api import create_app
+    from api import Settings, create_app
 
     monkeypatch.delenv("AIEA_ALLOWED_HOSTS")
-    app = create_app(archive, manager=manager, token=TOKEN, allowed_host=["coord.example.org"])
+    app = create_app(Settings(archive=archive, token=TOKEN, allowed_hosts=["coord.example.org"]), manager=manager)
     with TestClient(app, base_url="http://127.0.0.1:8000") as c:
         for host, code in [("evil.example", 400), ("localhost:8000", 200), ("127.0.0.1:8000", 200),
                            ("[::1]:8000", 200), ("10.1.2.3", 200), ("coord.example.org", 200),
@@ -425,7 +425,7 @@ def test_host_header_is_checked(archive, manager, monkeypatch):
         assert c.get("/api/health", headers={"Host": "evil.example"}).status_code == 200  # probes
         assert c.post("/api/runs", json=TINY, headers={**AUTH, "Host": "evil.example"}).status_code == 400
     monkeypatch.setenv("AIEA_ALLOWED_HOSTS", "a.example, *.b.example")
-    with TestClient(create_app(archive, manager=manager, token=TOKEN), base_url="http://127.0.0.1") as c:
+    with TestClient(create_app(Settings(archive=archive, token=TOKEN), manager=manager), base_url="http://127.0.0.1") as c:
         assert c.get("/api/tasks", headers={"Host": "a.example"}).status_code == 200
         assert c.get("/api/tasks", headers={"Host": "x.b.example:80"}).status_code == 200
         assert c.get("/api/tasks", headers={"Host": "c.example"}).status_code == 400
@@ -507,7 +507,7 @@ def test_serve_configures_logging(tmp_path, capsys, monkeypatch, restore_loggers
     from api import serve as serve_module
 
     def fake_make_server(*a, **kw):
-        logging.getLogger("api.app").info("resumed 2 orphaned run(s): a, b")
+        logging.getLogger("api.main").info("resumed 2 orphaned run(s): a, b")
         logging.getLogger("workers.manager").warning("cannot resume c: damaged")
         raise serve_module.ServeError("stopped by the test")
 

@@ -9,7 +9,8 @@ operation was exercised and none answered 5xx.
 The event streams are left out (they end only with their run). Run launches are harmless: the manager's
 evaluator cancels every run at its first training, so a generated config costs a folder and a thread.
 The archive holds one finished run with the shortest valid id, "0" (where generated ids tend to start),
-so some generated requests reach real rows; frames come from a stand-in for the Ray task.
+so some generated requests reach real rows; frames come from a stand-in for the Ray task
+(``app.dependency_overrides``).
 """
 
 from __future__ import annotations
@@ -34,7 +35,7 @@ from schemathesis.specs.openapi.checks import (
 
 from aiea_service.config import RunConfig
 from aiea_service.evolution.evaluator import RunCancelled
-from api import create_app
+from api import Settings, create_app
 from workers.manager import RunManager
 
 from .conftest import AUTH, TINY, TOKEN, Factory
@@ -58,7 +59,7 @@ class CancelsAtOnce:
         pass
 
 
-async def fake_frames(manager, task, body, actions, every):
+async def fake_frames(task, body, actions, every):
     """Stand-in for the Ray task (this test starts no Ray): rollout_geometry's shape."""
     quad = [[0.0, 0.1], [0.1, 0.1], [0.1, 0.0], [0.0, 0.0]]
     ground = [[-1.0, 0.0], [1.0, 0.0], [1.0, -0.1], [-1.0, -0.1]]
@@ -73,7 +74,7 @@ async def fake_frames(manager, task, body, actions, every):
 ROOT = Path(tempfile.mkdtemp(prefix="aiea-schemathesis-")) / "archive"
 ROOT.mkdir()
 MANAGER = RunManager(ROOT, evaluator_factory=lambda m: CancelsAtOnce(), max_concurrent=1)
-APP = create_app(ROOT, manager=MANAGER, token=TOKEN, allowed_host=["testserver", "localhost"])
+APP = create_app(Settings(archive=ROOT, token=TOKEN, allowed_hosts=["testserver", "localhost"]), manager=MANAGER)
 schema = schemathesis.openapi.from_asgi("/openapi.json", APP).exclude(operation_id=["run_events", "all_events"])
 
 
@@ -81,18 +82,18 @@ schema = schemathesis.openapi.from_asgi("/openapi.json", APP).exclude(operation_
 def archive_with_a_run():
     from schemathesis.python import asgi
 
-    from api import app as app_module
+    from api.deps import get_frame_source
 
     seeded = RunManager(ROOT, evaluator_factory=Factory())
     seeded.launch(RunConfig(**TINY, run_id="0"))
     assert seeded.wait(timeout=60)
     seeded.close()
-    with pytest.MonkeyPatch.context() as mp:
-        mp.setattr(app_module, "_ray_frames", fake_frames)
-        yield
+    APP.dependency_overrides[get_frame_source] = lambda: fake_frames  # the frames' Ray task
+    yield
     try:
         asgi.shutdown_lifespans()  # the app's lifespan, which schemathesis started and keeps
     finally:
+        APP.dependency_overrides.clear()
         MANAGER.close(cancel=True, timeout=30)
         shutil.rmtree(ROOT.parent, ignore_errors=True)
 

@@ -2,7 +2,6 @@
 coordinator's container (command, env, ports, probes), the image's default command and health
 check, and the `ray up` head commands agree with `aiea serve`'s real parser and the real app."""
 
-import inspect
 import io
 import os
 import re
@@ -98,9 +97,10 @@ def allowed_hosts(coordinator: dict, namespace: str = "team-a") -> list[str]:
 
 
 def get_routes() -> set[str]:
-    from api.app import create_app
+    from api.main import create_app
+    from api.settings import Settings
 
-    app = create_app(ROOT / "no-archive-needed", manager=object())
+    app = create_app(Settings(archive=ROOT / "no-archive-needed"), manager=object())
     return {path for path, ops in app.openapi()["paths"].items() if "get" in ops}
 
 
@@ -118,17 +118,18 @@ class _Manager:
 
 
 def serve_app(coordinator: dict, tmp_path: Path, monkeypatch):
-    """The app `aiea serve` builds (api.serve.make_server), configured as the container is:
-    AIEA_ALLOWED_HOSTS from the manifest (also passed as a keyword if make_server takes one)."""
+    """The app `aiea serve` builds (api.serve.make_server), configured as the container is: its command's
+    settings, AIEA_ALLOWED_HOSTS from the manifest (on a free loopback port, with a fresh archive)."""
     from api.serve import make_server
+    from api.settings import from_args
 
     hosts = allowed_hosts(coordinator)
     monkeypatch.setenv("AIEA_ALLOWED_HOSTS", ",".join(hosts))
-    params = inspect.signature(make_server).parameters
-    kwargs = {k: hosts for k in ("allowed_hosts", "allowed_host") if k in params}
-    args = parse_serve(coordinator["command"])
-    server, sock = make_server("127.0.0.1", 0, tmp_path / "archive", "t", args.max_concurrent, manager=_Manager(),
-                               out=io.StringIO(), **kwargs)
+    settings = from_args(parse_serve(coordinator["command"]))
+    assert settings.allowed_hosts == tuple(hosts)
+    settings = settings.model_copy(update={"host": "127.0.0.1", "port": 0, "archive": tmp_path / "archive",
+                                           "token": "t"})
+    server, sock = make_server(settings, manager=_Manager(), out=io.StringIO())
     sock.close()
     return server.config.app
 
@@ -230,12 +231,12 @@ def test_coordinator_joins_the_head_and_never_a_private_ray(coordinator, cluster
 
 
 def test_api_token_comes_from_a_secret(coordinator, monkeypatch):
-    from api.security import TOKEN_ENV, resolve_token
+    from api.settings import TOKEN_ENV, from_args
 
     token = env_of(coordinator)[TOKEN_ENV]
     assert "value" not in token and token["valueFrom"]["secretKeyRef"]["name"]
     monkeypatch.setenv(TOKEN_ENV, "from-the-secret")
-    assert resolve_token(None) == "from-the-secret"  # what `aiea serve` does without --token
+    assert from_args(parse_serve(coordinator["command"])).token == "from-the-secret"  # `aiea serve` without --token
     readme = (ROOT / "deploy" / "README.md").read_text()
     ref = token["valueFrom"]["secretKeyRef"]
     assert f"kubectl create secret generic {ref['name']} --from-literal={ref['key']}=" in readme
