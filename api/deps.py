@@ -1,7 +1,8 @@
 """What a route can ask for, as ``Annotated`` dependencies (the FastAPI template's ``deps.py``).
 
 Each is a function of the request, so a test swaps it for a fake with ``app.dependency_overrides``
-(e.g. ``app.dependency_overrides[get_frame_source] = lambda: fake``). What they hand out lives on
+(``app.dependency_overrides[get_optional_manager] = lambda: fake`` gives every route that manager;
+``[get_frame_source]`` computes frames without Ray). What they hand out lives on
 ``app.state``, put there by :func:`api.main.create_app`: the settings, the token, the run manager
 (None until startup has finished and again after shutdown), the event hub and the frame jobs.
 """
@@ -41,9 +42,16 @@ def get_archive_root(settings: SettingsDep) -> Path:
 ArchiveRoot = Annotated[Path, Depends(get_archive_root)]
 
 
-def get_manager(request: Request) -> RunManager:
+def get_optional_manager(request: Request) -> RunManager | None:
+    """The run manager, None while the coordinator starts or shuts down (reads go on without one)."""
+    return request.app.state.manager
+
+
+OptionalManager = Annotated[RunManager | None, Depends(get_optional_manager)]
+
+
+def get_manager(m: OptionalManager) -> RunManager:
     """The run manager; 503 while the coordinator starts or shuts down."""
-    m = request.app.state.manager
     if m is None:
         raise HTTPException(503, "the coordinator is not running (startup has not finished or it is shutting down)")
     return m
@@ -52,9 +60,8 @@ def get_manager(request: Request) -> RunManager:
 ManagerDep = Annotated[RunManager, Depends(get_manager)]
 
 
-def get_active(request: Request) -> set[str]:
+def get_active(m: OptionalManager) -> set[str]:
     """The runs this coordinator drives now (a RunSummary's ``managed``); none without a manager."""
-    m = request.app.state.manager
     return set(m.active()) if m is not None else set()
 
 

@@ -180,10 +180,15 @@ def serve_from_args(args: argparse.Namespace) -> None:
     serve(settings)
 
 
-def main(argv: list[str] | None = None) -> int:
+def build_parser() -> argparse.ArgumentParser:
+    """``python -m api.serve``'s parser: the flags of ``aiea serve`` (api.settings.add_arguments)."""
     parser = argparse.ArgumentParser(prog="python -m api.serve", description="The aiea coordinator and dashboard.")
     add_arguments(parser)
-    args = parser.parse_args(argv)
+    return parser
+
+
+def main(argv: list[str] | None = None) -> int:
+    args = build_parser().parse_args(argv)
     logging.basicConfig(level=logging.WARNING, format="%(levelname)s: %(name)s: %(message)s")
     try:
         serve_from_args(args)

@@ -11,7 +11,7 @@ from fastapi.responses import StreamingResponse
 from starlette.background import BackgroundTask
 
 from .. import events
-from ..deps import ArchiveRoot, EventHubDep, RunId, get_active, run_reader
+from ..deps import ArchiveRoot, EventHubDep, RunId, get_active, get_optional_manager, run_reader
 from ..errors import responses
 
 router = APIRouter(tags=["events"])
@@ -64,4 +64,4 @@ async def run_events(request: Request, run_id: RunId, root: ArchiveRoot, hub: Ev
 async def all_events(request: Request, root: ArchiveRoot, hub: EventHubDep,
                      token: str | None = Query(None, description="accepted, not required")) -> Response:
     """``run`` events (a RunSummary) whenever a run changes; on connect, every unfinished run."""
-    return limited_stream(request, hub, hub.runs(root, lambda: get_active(request)))  # asked at every poll
+    return limited_stream(request, hub, hub.runs(root, lambda: get_active(get_optional_manager(request))))  # each poll
