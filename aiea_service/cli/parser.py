@@ -146,19 +146,12 @@ def build_parser() -> argparse.ArgumentParser:
     study.add_parser(sub)
 
     s = sub.add_parser("serve", help="the coordinator: REST API, live event streams and the dashboard")
-    s.add_argument("--host", default="127.0.0.1", help="bind address (default loopback only)")
-    s.add_argument("--port", type=int, default=8000, help="TCP port (default 8000; 0: any free one)")
-    s.add_argument("--archive", default="aiea-runs", help="run archive folder (default ./aiea-runs)")
-    s.add_argument("--max-concurrent", type=int, default=2, help="runs driven at once (default 2; the rest wait, "
-                                                                  "pending)")
-    s.add_argument("--ray-cpus", type=int, default=None, help="CPUs of the private local Ray instance")
-    s.add_argument("--demo", action="store_true", help="launch a short demo run to watch at start")
     try:
-        from api.serve import add_safety_arguments
+        from api.settings import add_arguments  # the flags of api.settings.Settings, shared with python -m api.serve
     except ImportError:  # the coordinator's extras are missing: cmd_serve says so
         pass
     else:
-        add_safety_arguments(s)
+        add_arguments(s)
     s.set_defaults(fn=cmd_serve)
     return p
 
