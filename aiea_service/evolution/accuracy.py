@@ -16,23 +16,17 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 import numpy as np
+from scipy.stats import kendalltau
 
 INHERITANCE_ALGORITHMS = ("aiea", "aiea-noe", "aieac")
 
 
 def kendall_tau(x, y) -> float:
-    """Kendall's tau-b (ties handled), O(n^2): generations are small."""
+    """Kendall's tau-b (ties handled), scipy's; NaN under 2 pairs or when a side is constant."""
     x, y = np.asarray(x, float), np.asarray(y, float)
-    n = len(x)
-    if n < 2:
+    if len(x) < 2:  # scipy warns there and answers NaN anyway
         return float("nan")
-    dx = np.sign(x[:, None] - x[None, :])
-    dy = np.sign(y[:, None] - y[None, :])
-    iu = np.triu_indices(n, 1)
-    s = float((dx[iu] * dy[iu]).sum())
-    tx = float((dx[iu] != 0).sum())
-    ty = float((dy[iu] != 0).sum())
-    return s / np.sqrt(tx * ty) if tx and ty else float("nan")
+    return float(kendalltau(x, y, variant="b").statistic)
 
 
 @dataclass

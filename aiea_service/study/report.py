@@ -22,7 +22,7 @@ from matplotlib.ticker import MaxNLocator
 
 from .markdown_html import html_page
 from .spec import StudySpec
-from .stats import ALPHA, SIGNS, min_attainable_p, study_stats
+from .stats import ALPHA, SIGNS, WILCOXON_METHODS, min_attainable_p, study_stats
 
 NAMES = {"aiea": "AIEA", "aiea-noe": "AIEA-noE", "aieac": "AIEAC", "ga": "GA", "gac": "GAC", "bo": "BO",
          "rfea": "RFEA"}
@@ -449,7 +449,18 @@ def _wilcoxon_section(st: dict) -> list[str]:
               "6 pairs. Zero differences are dropped (ties with identical finals count as ≈ with p = 1); the "
               "pooled test pairs every (task, seed) on finals min-max normalised per task over all its members.",
               ""]
-    return lines
+    return lines + _methods_sentence([*w["per_task"].values(), *w["pooled"].values()])
+
+
+def _methods_sentence(tests: list[dict]) -> list[str]:
+    """Where the p-values came from: each test's recorded method, the one scipy was told to use."""
+    used: dict[str, int] = {}
+    for r in tests:
+        used[r["method"]] = used.get(r["method"], 0) + 1
+    if not used:
+        return []
+    parts = [f"{WILCOXON_METHODS[m]} ({k} test{'s' if k > 1 else ''})" for m, k in sorted(used.items())]
+    return ["p-values from: " + "; ".join(parts) + ".", ""]
 
 
 def _target_section(st: dict) -> list[str]:

@@ -164,12 +164,32 @@ class SignedRank:
         return asdict(self)
 
 
-def _pvalue_method(d: np.ndarray) -> str:
-    """Which null distribution scipy's ``method='auto'`` uses for these differences (its documented rule)."""
-    ties = len(np.unique(np.abs(d))) < len(d)
-    if not ties:
+WILCOXON_METHODS = {
+    "exact": "exact null distribution",
+    "permutation": "all sign flips enumerated (tied |differences|)",
+    "asymptotic": "normal approximation",
+    "none": "no non-zero difference (p = 1)",
+}
+"""The null distribution a test's p comes from, as :func:`signed_rank_test` records it and the report names it."""
+
+
+def wilcoxon_method(d: np.ndarray) -> str:
+    """The null distribution for these non-zero differences, chosen here and passed to scipy.
+
+    Exact when the absolute differences have no ties (the exact distribution assumes distinct
+    ranks) and n <= 50; with ties, all 2^n sign flips when n <= 13 (as exact, for tied ranks);
+    else the normal approximation. The label is what was run, not a guess at scipy's ``auto``.
+    """
+    if len(d) == 0:
+        return "none"
+    if len(np.unique(np.abs(d))) == len(d):
         return "exact" if len(d) <= 50 else "asymptotic"
     return "permutation" if len(d) <= 13 else "asymptotic"
+
+
+def _scipy_method(method: str) -> str | sps.PermutationMethod:
+    # n_resamples=inf: every one of the 2^n sign assignments, so the p is deterministic
+    return sps.PermutationMethod(n_resamples=np.inf) if method == "permutation" else method
 
 
 def signed_rank_test(baseline: Sequence[float], other: Sequence[float], alpha: float = ALPHA) -> SignedRank:
@@ -186,13 +206,14 @@ def signed_rank_test(baseline: Sequence[float], other: Sequence[float], alpha: f
     nz = d[d != 0]
     med_b = float(np.median(b)) if len(b) else None
     med_o = float(np.median(o)) if len(o) else None
-    if len(nz) == 0:
-        return SignedRank(len(d), 0, None, 1.0, "≈", "none", 1.0, med_b, med_o)
-    res = sps.wilcoxon(nz, zero_method="wilcox", alternative="two-sided", method="auto")
+    method = wilcoxon_method(nz)
+    if method == "none":
+        return SignedRank(len(d), 0, None, 1.0, "≈", method, 1.0, med_b, med_o)
+    res = sps.wilcoxon(nz, zero_method="wilcox", alternative="two-sided", method=_scipy_method(method))
     p = float(res.pvalue)
     direction = np.sign(med_b - med_o) or np.sign(np.median(d))
     sign = "≈" if not p < alpha or direction == 0 else ("+" if direction > 0 else "−")
-    return SignedRank(len(d), len(nz), float(res.statistic), p, sign, _pvalue_method(nz), min_attainable_p(len(nz)),
+    return SignedRank(len(d), len(nz), float(res.statistic), p, sign, method, min_attainable_p(len(nz)),
                       med_b, med_o)
 
 
