@@ -1,10 +1,12 @@
-"""The report's Markdown to HTML renderer: the subset report.py writes, everything else escaped text."""
+"""The report's Markdown to HTML (markdown-it-py): CommonMark + tables, raw HTML shown as text, unsafe links refused."""
 
 from __future__ import annotations
 
 from html.parser import HTMLParser
 
-from aiea_service.study.markdown_html import html_page, render_html, render_inline
+import pytest
+
+from aiea_service.study.markdown_html import html_page, render_html
 
 
 class Tree(HTMLParser):
@@ -89,6 +91,29 @@ def test_dangerous_urls_stay_text():
     assert "<a" not in html and "<img" not in html and "javascript:alert" in html
 
 
+@pytest.mark.parametrize("url", [
+    "javascript:alert(1)", "JaVaScRiPt:alert(1)", "vbscript:msgbox(1)", "data:text/html;base64,PHNjcmlwdD4=",
+    "data:image/png;base64,AAAA", "file:///etc/passwd", "&#106;avascript:alert(1)", "javascript&colon;alert(1)",
+    "%20javascript:alert(1)".replace("%20", " "), "<javascript:alert(1)>", "blob:https://x/1", "intent://x",
+])
+def test_every_unsafe_scheme_is_refused(url):
+    for md in (f"[link]({url})", f"![img]({url})", f"[ref link][r]\n\n[r]: {url}", f"<{url.strip('<>')}>"):
+        html = render_html(md + "\n")
+        assert "<a" not in html and "<img" not in html, (md, html)
+
+
+@pytest.mark.parametrize("url", ["https://example.org/x", "http://example.org", "mailto:a@example.org",
+                                 "curves-Walker-v0.png", "sub/page.html", "#settings", "?q=1"])
+def test_safe_addresses_are_kept(url):
+    assert f'<a href="{url}">t</a>' in render_html(f"[t]({url})\n")
+    assert '<img src="' in render_html(f"![i]({url})\n")
+
+
+def test_an_encoded_control_character_cannot_hide_a_scheme():
+    html = render_html("[q](jav&#x09;ascript:alert(1))\n")
+    assert 'href="jav%09ascript:alert(1)"' in html  # a relative path to a browser (no scheme), never javascript:
+
+
 def test_html_in_the_markdown_is_escaped():
     md = ("# <script>alert(1)</script>\n\nNotes: <script>alert('x')</script> & <b>bold</b>\n\n"
           "| <img src=x onerror=alert(1)> | b |\n|---|---|\n| `<script>` | \"q\" |\n\n- <iframe>\n\n"
@@ -105,26 +130,37 @@ def test_html_in_the_markdown_is_escaped():
                                                   "code", "ul", "li", "img")] == []
 
 
+def _inline(text: str) -> str:
+    html = render_html(text)
+    assert html.startswith("<p>") and html.endswith("</p>\n")
+    return html[3:-5]
+
+
 def test_inline_bold_code_italic_and_lone_stars():
-    assert render_inline("**bold** and `a*b*c` and *it*") == \
+    assert _inline("**bold** and `a*b*c` and *it*") == \
         "<strong>bold</strong> and <code>a*b*c</code> and <em>it</em>"
-    assert render_inline("in bold; * = includes unfinished; 2 * 3 * 4") == \
+    assert _inline("in bold; * = includes unfinished; 2 * 3 * 4") == \
         "in bold; * = includes unfinished; 2 * 3 * 4"
-    assert render_inline("**a `<b>` c**") == "<strong>a <code>&lt;b&gt;</code> c</strong>"
-    assert render_inline("``a `b` c``") == "<code>a `b` c</code>"
-    assert render_inline(r"\*not italic\* and a\_b") == "*not italic* and a_b"
-    assert render_inline("snake_case_name x_y") == "snake_case_name x_y"  # no underscore emphasis
-    assert render_inline("unclosed `code and **bold") == "unclosed `code and **bold"
+    assert _inline("**a `<b>` c**") == "<strong>a <code>&lt;b&gt;</code> c</strong>"
+    assert _inline("``a `b` c``") == "<code>a `b` c</code>"
+    assert _inline(r"\*not italic\* and a\_b") == "*not italic* and a_b"
+    assert _inline("snake_case_name x_y") == "snake_case_name x_y"  # no intraword underscore emphasis
+    assert _inline("unclosed `code and **bold") == "unclosed `code and **bold"
 
 
-def test_unknown_constructs_fall_back_to_text():
-    html = render_html("> a quote <x>\n\nTerm\n: definition\n\n[^1]: footnote\n")
-    assert html.count("<p>") == 3 and "&gt; a quote &lt;x&gt;" in html and "<blockquote" not in html
+def test_commonmark_blocks_render_and_raw_html_is_text():
+    html = render_html("> a quote <x>\n\nTerm\n: definition\n\ntext[^1]\n\n<div onclick=\"x()\">block html</div>\n\n"
+                       "    indented code <b>\n\n1. one\n   - nested\n")
+    assert "<blockquote>\n<p>a quote &lt;x&gt;</p>\n</blockquote>" in html
+    assert "<p>Term\n: definition</p>" in html and "<p>text[^1]</p>" in html  # no definition lists or footnotes
+    assert "<p>&lt;div onclick=&quot;x()&quot;&gt;block html&lt;/div&gt;</p>" in html and "<div" not in html
+    assert "<pre><code>indented code &lt;b&gt;\n</code></pre>" in html
+    assert "<ol>\n<li>one\n<ul>\n<li>nested</li>\n</ul>\n</li>\n</ol>" in html
 
 
 def test_fenced_code_and_rule():
     html = render_html("```\n<b>x</b>\n| a |\n```\n\n---\n")
-    assert "<pre><code>&lt;b&gt;x&lt;/b&gt;\n| a |</code></pre>" in html and "<hr>" in html
+    assert "<pre><code>&lt;b&gt;x&lt;/b&gt;\n| a |\n</code></pre>" in html and "<hr>" in html
 
 
 def test_page_is_self_contained():
