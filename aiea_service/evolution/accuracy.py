@@ -13,6 +13,7 @@ from one candidate set. An RFEA run's own tau is over its own offspring, another
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 
 import numpy as np
@@ -26,7 +27,9 @@ def kendall_tau(x, y) -> float:
     x, y = np.asarray(x, float), np.asarray(y, float)
     if len(x) < 2:  # scipy warns there and answers NaN anyway
         return float("nan")
-    return float(kendalltau(x, y, variant="b").statistic)
+    tau = float(kendalltau(x, y, variant="b").statistic)
+    # scipy divides by two square roots: 12 places drop its last-bit noise (a perfect ranking is 1, not 0.99..9)
+    return round(tau, 12) if math.isfinite(tau) else tau
 
 
 @dataclass

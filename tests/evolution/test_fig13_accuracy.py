@@ -4,7 +4,6 @@ stores the RFEA forest's score of every candidate, and ``aiea accuracy --json`` 
 import json
 
 import numpy as np
-import pytest
 
 from aiea_service.cli import main
 from aiea_service.evolution.accuracy import accuracy_from_rows, kendall_tau
@@ -56,13 +55,13 @@ def test_accuracy_has_both_taus_and_both_survivor_ranks():
     acc = accuracy_from_rows(rows_of([1, 2, 3, 4, 5], [5, 4, 3, 1, 2], truth, [False, False, False, True, True]),
                              "aiea")
     (g,) = acc
-    assert g.tau_inheritance == pytest.approx(-1.0, abs=1e-12) and g.tau_rf == kendall_tau([5, 4, 3, 1, 2], truth)
+    assert g.tau_inheritance == -1.0 and g.tau_rf == kendall_tau([5, 4, 3, 1, 2], truth)
     assert g.survivor_rank_inheritance == [4, 5]  # AIEA chose the two truly worst
     assert g.survivor_rank_rf == [1, 2]  # the forest's top 2 (as many as were selected)
     assert set(g.as_json()) == {"generation", "candidates", "tau_inheritance", "tau_rf",
                                 "survivor_rank_inheritance", "survivor_rank_rf"}
     old = accuracy_from_rows(rows_of([1, 2, 3, 4, 5], [None] * 5, truth, [False] * 3 + [True] * 2), "aiea")
-    assert old[0].tau_rf is None and old[0].tau_inheritance == pytest.approx(-1.0, abs=1e-12)  # archives without rf_score
+    assert old[0].tau_rf is None and old[0].tau_inheritance == -1.0  # archives without rf_score
     rfea = accuracy_from_rows([{**r, "matched_eval_id": None} for r in rows_of([5, 4, 3, 2, 1], [None] * 5, truth,
                                                                                  [True] * 2 + [False] * 3)], "rfea")
     assert rfea[0].tau_rf == 1.0 and rfea[0].tau_inheritance is None and rfea[0].survivor_rank_rf == [1, 2]

@@ -1,4 +1,4 @@
-"""kendall_tau is scipy's tau-b: checked on ties against the pairwise definition and a hand-worked case."""
+"""kendall_tau is scipy's tau-b (to 12 places): checked on ties against the pairwise definition and by hand."""
 
 from __future__ import annotations
 
@@ -6,6 +6,7 @@ import math
 import warnings
 
 import numpy as np
+import pytest
 from scipy.stats import kendalltau
 
 from aiea_service.evolution.accuracy import kendall_tau
@@ -25,13 +26,14 @@ def _tau_b_by_pairs(x, y) -> float:
 
 def test_tau_b_on_ties_equals_scipy_and_the_definition():
     # pairs: 4 concordant, 1 tied in x only, 1 tied in y only -> 4 / sqrt(5 * 5)
-    assert math.isclose(kendall_tau([1, 2, 2, 3], [1, 1, 2, 3]), 0.8, rel_tol=1e-12)
+    assert kendall_tau([1, 2, 2, 3], [1, 1, 2, 3]) == 0.8
+    assert kendall_tau(range(5), range(5)) == 1.0 and kendall_tau(range(5), range(5, 0, -1)) == -1.0  # no 0.99..9
     rng = np.random.default_rng(0)
     for _ in range(20):
         x, y = rng.integers(0, 4, 12).astype(float), rng.integers(0, 3, 12).astype(float)  # many ties
         tau = kendall_tau(x, y)
-        assert tau == float(kendalltau(x, y, variant="b").statistic)
-        assert math.isclose(tau, _tau_b_by_pairs(x, y), rel_tol=1e-12)
+        assert tau == pytest.approx(float(kendalltau(x, y, variant="b").statistic), abs=1e-12)
+        assert math.isclose(tau, _tau_b_by_pairs(x, y), rel_tol=0, abs_tol=1e-12)
     x, y = [1, 1, 2, 3, 4], [1, 2, 3, 3, 3]
     assert kendall_tau(x, y) != float(kendalltau(x, y, variant="c").statistic)  # it is tau-b, not tau-c
 
