@@ -15,7 +15,7 @@ from pathlib import Path
 
 import numpy as np
 
-from .archive import RunReader, RunWriter
+from .archive import AuditRow, RealRow, RunReader, RunWriter, SurrogateRow
 from .archive.schema import actions_array, body_array
 from .config import RunConfig, stored_config
 from .evolution.run import RunSummary, run_search
@@ -38,8 +38,9 @@ class ArchiveStore:
         return generation in self.writer.written_generations("surrogate")
 
     def _base(self, c: Candidate) -> dict:
-        row = {"candidate_id": c.candidate_id, "generation": c.generation, "origin": c.origin,
-               "parent_eval_id": c.parent_eval_id, "parent2_eval_id": c.parent2_eval_id, "body": c.body,
+        """The candidate's columns (row model fields), shared by its surrogate, real and audit rows."""
+        row = {"run_id": self.writer.run_id, "candidate_id": c.candidate_id, "generation": c.generation,
+               "origin": c.origin, "parent_eval_id": c.parent_eval_id, "parent2_eval_id": c.parent2_eval_id, "body": c.body,
                "body_hash": body_hash(c.body), "selected": bool(c.selected)}
         s = c.score
         if s is not None:
@@ -57,26 +58,27 @@ class ArchiveStore:
         share = {k: v / len(scored) for k, v in costs.items()}
         rows = []
         for c in scored:
-            row = self._base(c) | {"kind": "surrogate", "status": "ok"}
+            row = self._base(c) | {"status": "ok"}
             for key in ("surrogate_env_steps", "error_env_steps"):
                 if key in share:
                     row[key] = int(round(share[key]))
             for key in ("surrogate_cpu_s", "error_cpu_s"):
                 if key in share:
                     row[key] = float(share[key])
-            rows.append(row)
+            rows.append(SurrogateRow.of(**row))
         self.writer.write_evaluations(rows)
 
     def write_real(self, c: Candidate, result, seconds: dict) -> None:
-        row = self._real_row(c, result)
+        row = RealRow.of(**self._trained(c, result))
         if result.status == "ok" and result.policy:
             self.writer.write_policy(result.eval_id, result.policy)  # before the row: a row implies its policy
         self.writer.write_evaluations([row])
 
-    def _real_row(self, c: Candidate, result) -> dict:
+    def _trained(self, c: Candidate, result) -> dict:
+        """The columns of a real or audit row: the candidate's and its training's."""
         t = result.timings or {}
         return self._base(c) | {
-            "kind": "real", "eval_id": result.eval_id, "status": result.status, "selected": True,
+            "eval_id": result.eval_id, "status": result.status, "selected": True,
             "real_reward": result.fitness if result.status == "ok" else None,
             "actions": result.actions if result.status == "ok" else None,
             "error": result.error, "ppo_timesteps": int(result.env_steps), "ppo_env_steps": int(result.env_steps),
@@ -87,7 +89,7 @@ class ArchiveStore:
         }
 
     def write_audit(self, c: Candidate, result) -> None:
-        row = self._real_row(c, result) | {"kind": "audit", "selected": bool(c.selected)}
+        row = AuditRow.of(**self._trained(c, result) | {"selected": bool(c.selected)})
         self.writer.write_evaluations([row])
 
     def audited(self) -> set[int]:

@@ -8,10 +8,12 @@ except :class:`BodyCheck` (the body of ``validate_body``).
 from __future__ import annotations
 
 from datetime import datetime
-from typing import Annotated, Any, Literal
+from typing import Annotated, Any, Literal, get_args, get_origin
 
-from pydantic import BaseModel, ConfigDict, Field, field_validator
+from pydantic import BaseModel, ConfigDict, Field, create_model, field_validator
 
+from aiea_service.archive.rows import EvaluationRow
+from aiea_service.archive.schema import ACTIONS_TYPE, BODY_TYPE, COLUMNS, EVAL_STATUSES, KINDS, ORIGINS
 from aiea_service.sim.voxels import FIXED
 
 # Bodies are 5x5 in every run; validation itself accepts what the simulator accepts (at most 16 a side),
@@ -105,26 +107,42 @@ class RunAction(BaseModel):
     status: str
 
 
-class Evaluation(BaseModel):
-    eval_id: int | None
-    candidate_id: int
-    generation: int
-    kind: Literal["real", "surrogate", "audit"]
-    origin: str
-    parent_eval_id: int | None
-    body: list[list[int]]
-    status: str
-    real_reward: float | None
-    surrogate_reward: float | None
-    error_estimate: float | None
-    score: float | None
-    selected: bool | None
-    matched_eval_id: int | None
-    ppo_timesteps: int | None
-    wall_s: float | None
-    worker: str | None
-    error: str | None = Field(description="message of a failed training")
-    created_at: datetime
+EVALUATION_FIELDS = ("eval_id", "candidate_id", "generation", "kind", "origin", "parent_eval_id", "body", "status",
+                     "real_reward", "surrogate_reward", "error_estimate", "score", "selected", "matched_eval_id",
+                     "ppo_timesteps", "wall_s", "worker", "error", "created_at")
+"""The archive columns an evaluation page serves, in JSON order (a* and the cost columns stay in the archive)."""
+
+
+def _json_type(name: str) -> Any:
+    """A column's JSON type: the row model's Python type, matrices as nested lists, null where the column is."""
+    col = _COLUMNS[name]
+    if col.type == BODY_TYPE:
+        base: Any = list[list[int]]
+    elif col.type == ACTIONS_TYPE:
+        base = list[list[float]]
+    elif name in _ENUMS:
+        base = Literal[_ENUMS[name]]
+    else:
+        base = _plain(EvaluationRow.model_fields[name].annotation)
+    return base | None if col.nullable else base
+
+
+def _plain(annotation: Any) -> Any:
+    """``int`` from ``Optional[Annotated[int, <archive check>]]``: the response states types, it re-checks nothing."""
+    args = [a for a in get_args(annotation) if a is not type(None)] or [annotation]
+    inner = args[0]
+    return get_args(inner)[0] if get_origin(inner) is Annotated else inner
+
+
+_COLUMNS = {c.name: c for c in COLUMNS}
+_ENUMS = {"kind": KINDS, "origin": ORIGINS, "status": EVAL_STATUSES}
+_DOCS = {"error": "message of a failed training"}  # where the API words a column its own way
+
+Evaluation = create_model(
+    "Evaluation",
+    __doc__="One archive row (docs/contracts.md); fields, types and descriptions come from the archive's row model.",
+    **{n: (_json_type(n), Field(description=_DOCS.get(n, _COLUMNS[n].doc))) for n in EVALUATION_FIELDS},
+)
 
 
 class EvaluationPage(BaseModel):

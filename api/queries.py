@@ -28,16 +28,17 @@ import pyarrow.parquet as pq
 
 from aiea_service.archive import ArchiveError, Manifest, RunReader, check_name, lease_live, read_manifest
 from aiea_service.archive.names import MANIFEST
+from aiea_service.archive.schema import columns
 from aiea_service.archive.writer import BATCH_NAME
 from aiea_service.config import RunConfig
 from aiea_service.evolution.accuracy import kendall_tau
 from aiea_service.sim.voxels import actuator_count
 
-EVALUATION_FIELDS = ("eval_id", "candidate_id", "generation", "kind", "origin", "parent_eval_id", "body", "status",
-                     "real_reward", "surrogate_reward", "error_estimate", "score", "selected", "matched_eval_id",
-                     "ppo_timesteps", "wall_s", "worker", "error", "created_at")
-SORT_KEYS = ("eval_id", "candidate_id", "generation", "real_reward", "surrogate_reward", "score")
-_REAL_COLUMNS = ["kind", "eval_id", "candidate_id", "generation", "status", "real_reward", "body"]
+from .models import Evaluation
+
+EVALUATION_FIELDS = tuple(Evaluation.model_fields)  # what models.Evaluation serves, from the archive's row model
+SORT_KEYS = tuple(columns("eval_id", "candidate_id", "generation", "real_reward", "surrogate_reward", "score"))
+_REAL_COLUMNS = columns("kind", "eval_id", "candidate_id", "generation", "status", "real_reward", "body")
 
 
 DAMAGED = "damaged"  # the listing status of a run whose folder cannot be read (manifest or a batch file)
@@ -330,7 +331,7 @@ def _sort_indices(t: pa.Table, keys: list[tuple[str, str]]) -> pa.Array:
 def generation_stats(reader: RunReader) -> list[dict[str, Any]]:
     """One entry per finished generation (the manifest's log) with statistics of its rows."""
     m = reader.manifest()
-    t = reader.table(columns=["candidate_id", "generation", "kind", "status", "real_reward", "score", "selected"])
+    t = reader.table(columns=columns("candidate_id", "generation", "kind", "status", "real_reward", "score", "selected"))
     by_gen: dict[int, list[dict]] = {}
     for r in t.to_pylist():
         by_gen.setdefault(r["generation"], []).append(r)
@@ -374,7 +375,7 @@ def best_design(reader: RunReader) -> dict[str, Any] | None:
 
 def design(reader: RunReader, eval_id: int) -> dict[str, Any] | None:
     """The real or audit row of ``eval_id`` with its body and a* (None if there is no such row)."""
-    t = reader.table(columns=["eval_id", "kind", "status", "body", "actions"],
+    t = reader.table(columns=columns("eval_id", "kind", "status", "body", "actions"),
                      filter=(ds.field("eval_id") == eval_id) & ds.field("kind").isin(["real", "audit"]))
     return t.slice(0, 1).to_pylist()[0] if t.num_rows else None
 

@@ -89,10 +89,6 @@ class RunPaths:
     def lease(self) -> Path:
         return self.run_dir / LEASE
 
-    @property
-    def lease_lock(self) -> Path:
-        return self.run_dir / LEASE_LOCK
-
     def policy(self, eval_id: int) -> Path:
         return self.policies / f"{check_eval_id(eval_id)}.zip"
 

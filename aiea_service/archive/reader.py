@@ -22,7 +22,7 @@ from .errors import ArchiveError, RunNotFoundError
 from .lease import LeaseInfo, read_lease
 from .manifest import Manifest, read_manifest
 from .names import TMP_PREFIX, RunPaths, check_name, committed_files, default_root
-from .schema import EVALUATION_SCHEMA, REAL_KINDS, check_file_schema, matrices_from_arrow, row_key
+from .schema import EVALUATION_SCHEMA, REAL_KINDS, check_file_schema, columns, matrices_from_arrow, row_key
 
 
 @dataclass
@@ -92,7 +92,7 @@ class RunReader:
 
     def eval_ids(self) -> set[int]:
         """Eval ids of the real and audit evaluations stored so far (the resume point)."""
-        return {e for e in self.table(["eval_id"]).column("eval_id").to_pylist() if e is not None}
+        return {e for e in self.table(columns("eval_id")).column("eval_id").to_pylist() if e is not None}
 
     def _real_ok(self, include_audit: bool) -> ds.Expression:
         kinds = list(REAL_KINDS) if include_audit else ["real"]
@@ -103,7 +103,7 @@ class RunReader:
 
         Failed trainings are left out: they have no reward and are never parents or matches.
         """
-        t = self.table(["eval_id", "generation", "body", "real_reward", "actions", "reset_seed"],
+        t = self.table(columns("eval_id", "generation", "body", "real_reward", "actions", "reset_seed"),
                        self._real_ok(include_audit))
         bodies = matrices_from_arrow(t.column("body"), np.int8)
         return RealEvaluations(
@@ -150,7 +150,7 @@ class RunReader:
             try:
                 pf = pq.ParquetFile(path)
                 check_file_schema(path, pf.schema_arrow)
-                t = pf.read(columns=["kind", "eval_id", "candidate_id"])
+                t = pf.read(columns=columns("kind", "eval_id", "candidate_id"))
                 keys = [row_key(*k) for k in zip(*(t.column(c).to_pylist() for c in t.column_names))]
             except ArchiveError as e:
                 problems.append(str(e))

@@ -45,11 +45,12 @@ from .errors import (
 from .lease import DEFAULT_DURATION_S, Lease
 from .manifest import Manifest, code_version, normalise_seeds, read_manifest, to_json_object, utc_now, write_manifest
 from .names import MANIFEST, RunPaths, committed_files, default_root
-from .schema import build_table, check_file_schema, row_key
+from .rows import EvaluationRow
+from .schema import build_table, check_file_schema, columns, row_key
 
 BATCH_NAME = re.compile(r"batch-(\d{6,})-g(\d+)\.parquet")
 PARQUET_COMPRESSION = "zstd"
-_KEY_COLUMNS = ("kind", "eval_id", "candidate_id", "generation", "body_hash")
+_KEY_COLUMNS = columns("kind", "eval_id", "candidate_id", "generation", "body_hash")
 Key = tuple[str, int]  # schema.row_key
 Fact = tuple  # the _KEY_COLUMNS values of a stored row
 
@@ -100,7 +101,7 @@ def _load_index(files: list[Path]) -> _Index:
         try:
             pf = pq.ParquetFile(path)
             check_file_schema(path, pf.schema_arrow)
-            facts = _facts(pf.read(columns=list(_KEY_COLUMNS)))
+            facts = _facts(pf.read(columns=_KEY_COLUMNS))
         except ArchiveCorruptError:
             raise
         except (OSError, pa.ArrowException) as e:
@@ -240,8 +241,9 @@ class RunWriter:
 
     # ------------------------------------------------------------------ writing
 
-    def write_evaluations(self, rows: Iterable[Mapping[str, Any]] | pa.Table) -> WriteResult:
-        """Commit one batch of rows as one new Parquet file (see the module docstring for dedupe)."""
+    def write_evaluations(self, rows: Iterable[EvaluationRow | Mapping[str, Any]] | pa.Table) -> WriteResult:
+        """Commit one batch of rows (row models, dicts of their fields, or a table) as one new Parquet file
+        (see the module docstring for dedupe)."""
         table = build_table(rows, self.run_id)  # every check before the folder is touched
         with self._lock:
             return self._commit(table)

@@ -34,14 +34,15 @@ from scipy import stats as sps
 from ..archive import RunReader
 from ..archive.errors import ArchiveError
 from ..archive.manifest import TERMINAL, Manifest
+from ..archive.schema import columns
 from ..evolution.accuracy import accuracy_from_rows
 from .spec import StudySpec, config_differences
 
 ALPHA = 0.05
 SIGNS = ("+", "≈", "−")  # baseline significantly better / no significant difference / significantly worse
 CPU_PHASES = ("ppo_cpu_s", "record_cpu_s", "surrogate_cpu_s", "error_cpu_s")
-_COLUMNS = ("kind", "eval_id", "candidate_id", "generation", "status", "real_reward", "surrogate_reward", "score",
-            "selected", "matched_eval_id", "rf_score", *CPU_PHASES, "wall_s", "created_at")
+_COLUMNS = columns("kind", "eval_id", "candidate_id", "generation", "status", "real_reward", "surrogate_reward",
+                   "score", "selected", "matched_eval_id", "rf_score", *CPU_PHASES, "wall_s", "created_at")
 
 Key = tuple[str, str]  # (task, algorithm)
 
@@ -327,7 +328,7 @@ def _read_member(spec: StudySpec, root: Path, task: str, algorithm: str, seed: i
     differs = config_differences(manifest.config, cfg)
     if differs:
         return f"its stored config differs from the study's ({', '.join(differs)})"
-    rows = reader.table(list(_COLUMNS)).to_pylist() if reader.files() else []
+    rows = reader.table(_COLUMNS).to_pylist() if reader.files() else []
     lease = reader.lease()
     live = lease is not None and lease.stale_reason() is None
     return Member(task, algorithm, seed, cfg.run_id, manifest.status, live, cfg.budget(), rows, manifest)
