@@ -1,7 +1,7 @@
 """A study's report: ``report.md`` with PNG figures beside it, ``report.html`` (the same page for a browser:
 self-contained, inline CSS, no script) and ``report.json`` with every number.
 
-Everything shown comes from :func:`.stats.study_stats` (the dict written as ``report.json``), so
+Everything shown comes from :func:`.tables.study_stats` (the dict written as ``report.json``), so
 the page, the JSON and the dashboard cannot disagree. The "Summary" section is generated from
 those numbers as plain factual sentences (counts, comparisons, what a test can and cannot show);
 it draws no conclusions of its own. Figures are drawn with matplotlib's object API on the Agg
@@ -22,7 +22,8 @@ from matplotlib.ticker import MaxNLocator
 
 from .markdown_html import html_page
 from .spec import StudySpec
-from .stats import ALPHA, SIGNS, min_attainable_p, study_stats
+from .stats import ALPHA, SIGNS, min_attainable_p
+from .tables import study_stats
 
 NAMES = {"aiea": "AIEA", "aiea-noe": "AIEA-noE", "aieac": "AIEAC", "ga": "GA", "gac": "GAC", "bo": "BO",
          "rfea": "RFEA"}

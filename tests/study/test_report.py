@@ -11,8 +11,9 @@ import pytest
 from PIL import Image
 
 from aiea_service.archive import RunWriter
+from aiea_service.study.members import study_curves
 from aiea_service.study.report import write_report
-from aiea_service.study.stats import final_table, study_curves, wilcoxon_table
+from aiea_service.study.tables import final_table, wilcoxon_table
 from tests.study.test_markdown_html import Tree
 from tests.study.test_stats import audit_rows, grid_rewards, make_member, make_study, real_rows, small_spec
 

@@ -1,8 +1,9 @@
 """The study report's accuracy section compares action inheritance and the RFEA forest on the SAME
 candidates, with per-seed counts in both directions (issue 11, items 6 and 7)."""
 
+from aiea_service.study.members import read_study
 from aiea_service.study.report import write_report
-from aiea_service.study.stats import read_study, surrogate_accuracy
+from aiea_service.study.tables import surrogate_accuracy
 from tests.study.test_stats import audit_rows, make_member, small_spec
 
 TRUTH = [40, 30, 20, 10]

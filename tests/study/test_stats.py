@@ -11,25 +11,25 @@ from scipy.stats import wilcoxon
 
 from aiea_service.archive import RunWriter
 from aiea_service.evolution.run import AUDIT_IDS
+from aiea_service.study.members import read_study, run_wall_seconds, study_curves
 from aiea_service.study.spec import StudySpec
 from aiea_service.study.stats import (
     average_ranks,
     best_so_far,
     confidence_band,
-    cost_table,
     evaluations_to_reach,
-    evaluations_to_target,
-    final_table,
     mean_curve,
     min_attainable_p,
     min_max_normalise,
-    read_study,
-    run_wall_seconds,
     signed_rank_test,
-    study_curves,
+    task_ranks,
+)
+from aiea_service.study.tables import (
+    cost_table,
+    evaluations_to_target,
+    final_table,
     study_stats,
     surrogate_accuracy,
-    task_ranks,
     wilcoxon_table,
 )
 
