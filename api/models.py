@@ -93,6 +93,8 @@ class RunDetail(RunSummary):
     attempts: int = Field(description="times the run entered 'running' (1 + resumes)")
     started_at: datetime | None
     finished_at: datetime | None
+    best_so_far: list[float | None] = Field(
+        description="best real reward after each real evaluation in eval-id order (null before the first success)")
 
 
 class RunList(BaseModel):

@@ -32,6 +32,7 @@ from aiea_service.archive.writer import BATCH_NAME
 from aiea_service.config import RunConfig
 from aiea_service.evolution.accuracy import kendall_tau
 from aiea_service.sim.voxels import actuator_count
+from aiea_service.study.stats import best_so_far
 
 EVALUATION_FIELDS = ("eval_id", "candidate_id", "generation", "kind", "origin", "parent_eval_id", "body", "status",
                      "real_reward", "surrogate_reward", "error_estimate", "score", "selected", "matched_eval_id",
@@ -114,6 +115,15 @@ def best_of(rows: Iterable[dict]) -> tuple[float | None, int | None]:
     return (best[0], best[1]) if best else (None, None)
 
 
+def best_so_far_curve(reader: RunReader) -> list[float | None]:
+    """Best real reward after each real evaluation in eval-id order, None before the first success
+    (the running best a study's curves use, study.stats.best_so_far): the run page's curve."""
+    rows = sorted((r for _, p in batch_files(reader) for r in real_rows(p) if r["kind"] == "real"),
+                  key=lambda r: r["eval_id"])
+    curve = best_so_far([r["real_reward"] if r["status"] == "ok" else None for r in rows], len(rows))
+    return [finite(v) for v in curve.tolist()]
+
+
 # --------------------------------------------------------------------------- run summaries
 
 def config_budget(config: dict[str, Any]) -> int | None:
@@ -167,7 +177,7 @@ def summarise(reader: RunReader, managed: set[str], manifest: Manifest | None = 
         history = [{**h, "error": client_error(h["error"], reader.paths.root)} if h.get("error") else h
                    for h in m.history]
         out.update(history=history, summary=m.summary, attempts=m.attempts, started_at=m.started_at,
-                   finished_at=m.finished_at)
+                   finished_at=m.finished_at, best_so_far=best_so_far_curve(reader))
     return out
 
 
@@ -208,7 +218,7 @@ def damaged_summary(run_dir: Path, reason: str, managed: set[str] = frozenset(),
            "created_at": at, "updated_at": at, "managed": run_dir.name in managed,
            "writer_live": lease_live(run_dir), "error": f"run {run_dir.name!r} is damaged: {reason}", "config": {}}
     if detail:
-        out.update(history=[], summary=None, attempts=0, started_at=None, finished_at=None)
+        out.update(history=[], summary=None, attempts=0, started_at=None, finished_at=None, best_so_far=[])
     return out
 
 

@@ -1,9 +1,8 @@
 // Compare view: best-so-far vs real evaluations of several runs; mean ± s.d. band per task+algorithm group.
 
-import { ACTIVE, allEvaluations, api, debounced, describeError, liveStream } from "../api.js";
+import { ACTIVE, api, debounced, describeError, liveStream } from "../api.js";
 import { algoColor, drawChart } from "../charts.js";
 import { fmt, h, statusBadge } from "../dom.js";
-import { bestSoFar } from "./run.js";
 import { liveBadge, setLive } from "./runs.js";
 
 /** Mean and s.d. over runs at each x = 1..max (runs that reached x). */
@@ -87,8 +86,8 @@ export function compareView(root, params) {
     const results = await Promise.all(
       ids.map(async (id) => {
         try {
-          const [run, real] = await Promise.all([api(`/api/runs/${encodeURIComponent(id)}`), allEvaluations(id, "real")]);
-          return { id, run, curve: bestSoFar(real) };
+          const run = await api(`/api/runs/${encodeURIComponent(id)}`);
+          return { id, run, curve: (run.best_so_far || []).map((y, i) => ({ x: i + 1, y })) };
         } catch (e) {
           return { id, error: describeError(e) };
         }
