@@ -1,17 +1,18 @@
-"""Taichi kernels of the batched EvoGym physics (the only module that knows Taichi).
+"""Taichi kernels of the batched EvoGym physics, packed layout (Taichi's runtime is set up here).
 
 One env step of every live instance is one kernel launch: the outer loop over instances is
-parallel, and each instance runs its 30 substeps serially inside one thread, in the order of
-docs/evogym-physics.md §3: contacts -> rest-length relaxation -> RK4 -> strain-limiting projection ->
-finite-difference velocity -> self-intersection check. Because an instance never shares a
-thread or an accumulator with another one, its trajectory is bit-identical whatever else is
-in the batch, its slot, the batch size and the thread count (no float atomics anywhere).
+parallel, and each instance runs its 30 substeps serially inside one thread, one function per
+phase in the order of docs/evogym-physics.md §3: ``contacts`` -> ``relax`` (rest lengths) ->
+``rk4`` -> ``strain_limit`` (4a) and ``rigid_limit`` (4b) -> ``physics.true_velocity`` ->
+``self_intersections``; ``actuate`` before the substeps and ``finish`` after them. The phases'
+arithmetic is physics.py's, shared with the lane layout (simd_kernels.py); this module only
+gathers and scatters one instance's packed rows. Because an instance never shares a thread or an
+accumulator with another one, its trajectory is bit-identical whatever else is in the batch,
+its slot, the batch size and the thread count (no float atomics anywhere).
 
 All arrays are Taichi ndarrays passed as arguments, so kernels compile once per process (and
 are kept in Taichi's offline cache) whatever the bodies, the batch size or the task.
 """
-
-
 
 import contextlib
 import os
@@ -21,20 +22,8 @@ import threading
 os.environ.setdefault("ENABLE_TAICHI_HEADER_PRINT", "0")  # keep stdout clean for --json output
 import taichi as ti  # noqa: E402
 
-# Physical constants (docs/evogym-physics.md §5).
-DT = 1e-4
-DRAG = 0.1
-GRAVITY = 110.0
-K_GROUND = 2000000.0 * 7
-K_OBJ = 300000.0 * 7
-C_DAMP = 140.0
-D_OFFSET = 0.005
-MU = 0.2
-FRICTION = 150.0 * 8
-RELAX = 0.006
-STRAIN = 0.25
-STRAIN_RIGID = 0.03
-PARALLEL_EPS = 0.0001
+from . import physics as P  # noqa: E402
+from .physics import ivec4, mat42, vec2  # noqa: E402
 
 # Instance status codes.
 OK, UNSTABLE, FAILED = 0, 1, 2
@@ -81,9 +70,6 @@ def init(arch: str = "cpu", threads: int | None = None) -> str:
         return _arch_name
 
 
-vec2 = ti.types.vector(2, ti.f64)
-ivec4 = ti.types.vector(4, ti.i32)
-
 # Per-instance packed arrays: every instance owns one row of F (float state and constants),
 # one row of I (topology, counts) and one row of IO (actions in; status and snapshot out).
 # Few kernel arguments keep the launch cheap (Taichi pays per array argument).
@@ -98,52 +84,14 @@ NP, NS, NV, NW, NR, NE, NACT, WLD, NRP, NPCAP = range(10)
 N_COUNTS = 10
 
 
-@ti.func
-def cross2(a: vec2, b: vec2) -> ti.f64:
-    return a[0] * b[1] - a[1] * b[0]
-
 
 @ti.func
-def segments_intersect(a1: vec2, b1: vec2, a2: vec2, b2: vec2) -> bool:
-    """EvoGym's get_intersecting: inclusive parameters, nearly parallel pairs rejected."""
-    d1 = b1 - a1
-    d2 = b2 - a2
-    det = -d1[0] * d2[1] + d2[0] * d1[1]
-    hit = False
-    if ti.abs(det) >= PARALLEL_EPS:
-        xd = a2[0] - a1[0]
-        yd = a2[1] - a1[1]
-        t = (-d2[1] * xd + d2[0] * yd) / det
-        s = (-d1[1] * xd + d1[0] * yd) / det
-        hit = 0.0 <= t and t <= 1.0 and 0.0 <= s and s <= 1.0
-    return hit
-
-
-@ti.func
-def dist_point_line(p: vec2, a: vec2, b: vec2) -> ti.f64:
-    base = b - a
-    length = ti.sqrt(base[0] * base[0] + base[1] * base[1])
-    out = 1000.0
-    if length >= 0.000001:
-        slant = p - a
-        out = ti.abs(base[0] * slant[1] - slant[0] * base[1]) / length
-    return out
-
-
-@ti.func
-def edge_ends(e: ti.i32, mask: ti.i32):
-    """Corner indices (TL0, TR1, BR2, BL3) of boundary edge e in EvoGym's stored orientation.
-
-    Edges are created as top TL->TR, right TR->BR, bottom BL->BR, left TL->BL; surface bottom
-    and left edges were swapped at load time so that their left normal points outwards.
-    """
-    ia = e
-    ib = (e + 1) % 4
-    if e == 2 and ((mask >> 2) & 1) == 0:
-        ia, ib = 3, 2
-    if e == 3 and ((mask >> 3) & 1) == 0:
-        ia, ib = 0, 3
-    return ia, ib
+def offsets(O: ti.template()):
+    """Every region's column offset, loaded once per instance and step (index with OFF[name])."""
+    o = ti.Vector([0] * N_OFF, ti.i32)
+    for r in ti.static(range(N_OFF)):
+        o[r] = O[r]
+    return o
 
 
 @ti.func
@@ -158,91 +106,300 @@ def add2(F: ti.template(), bi: ti.i32, o: ti.i32, i: ti.i32, v: vec2):
 
 
 @ti.func
+def corners(F: ti.template(), bi: ti.i32, o_pos: ti.i32, ids: ivec4) -> mat42:
+    out = mat42(0.0)
+    for c in ti.static(range(4)):
+        out[c, 0] = F[bi, o_pos + 2 * ids[c]]
+        out[c, 1] = F[bi, o_pos + 2 * ids[c] + 1]
+    return out
+
+
+@ti.func
+def spring(F: ti.template(), I: ti.template(), bi: ti.i32, o_x: ti.i32, o_sab: ti.i32, s: ti.i32):
+    """Spring s's ends a, b, its vector x_a - x_b in region o_x, and its length."""
+    a = I[bi, o_sab + 2 * s]
+    b = I[bi, o_sab + 2 * s + 1]
+    dx = F[bi, o_x + 2 * a] - F[bi, o_x + 2 * b]
+    dy = F[bi, o_x + 2 * a + 1] - F[bi, o_x + 2 * b + 1]
+    return a, b, dx, dy, P.length(dx, dy)
+
+
+# --------------------------------------------------------------------------- the phases
+
+
+@ti.func
+def actuate(F: ti.template(), I: ti.template(), IO: ti.template(), bi: ti.i32, o: ti.template()):
+    """Goal lengths of the actuated edges from this step's actions (docs/evogym-physics.md §8)."""
+    o_act = o[OFF["act"]]
+    o_actions = o[OFF["actions"]]
+    for e in range(I[bi, o[OFF["cnt"]] + NE]):
+        sid = I[bi, o_act + 3 * e]
+        a1 = I[bi, o_act + 3 * e + 1]
+        a2 = I[bi, o_act + 3 * e + 2]
+        second = 0.0
+        if a2 >= 0:
+            second = IO[bi, o_actions + a2]
+        F[bi, o[OFF["goal"]] + sid] = P.goal_length(F[bi, o[OFF["l0"]] + sid], IO[bi, o_actions + a1], second,
+                                                    a2 >= 0)
+
+
+@ti.func
+def cell_box(st_f: ti.template(), wid: ti.i32, cy: ti.i32, cx: ti.i32):
+    """Box of static-terrain cell (cy, cx) of world wid (layout.py's grid)."""
+    return st_f[wid, cy, cx, 0], st_f[wid, cy, cx, 1], st_f[wid, cy, cx, 2], st_f[wid, cy, cx, 3]
+
+
+@ti.func
 def resolve_pair(F: ti.template(), bi: ti.i32, o_pos: ti.i32, o_vt: ti.i32, o_fc: ti.i32, n_points: ti.i32,
                  mid: ivec4, rid: ivec4, mmask: ti.i32, rmask: ti.i32, w: ti.f64,
                  rx0: ti.f64, ry0: ti.f64, rx1: ti.f64, ry1: ti.f64):
-    """Penalty contact of the corners of voxel M against voxel R (spec §3.1).
+    """Penalty contact of the corners of voxel M against voxel R (docs/evogym-physics.md §3).
 
     A voxel is given by its corner point ids (TL, TR, BR, BL) into the position and true
     velocity regions; ids >= n_points are points of all-fixed objects (never moving, zero
     velocity, receiving no force). (rx0, ry0, rx1, ry1) is R's box: a corner outside it is
     not inside R.
     """
+    mc = corners(F, bi, o_pos, mid)
+    rc = corners(F, bi, o_pos, rid)
     for ci in range(4):
-        pid = mid[ci]
-        p = get2(F, bi, o_pos, pid)
-        inside = False
-        if rx0 <= p[0] and p[0] <= rx1 and ry0 <= p[1] and p[1] <= ry1:
-            shared = False
-            for cj in range(4):
-                if rid[cj] == pid:
-                    shared = True
-            if not shared:
-                # EvoGym's Boxel::point_in_boxel, in its sign-product form (boundaries count).
-                tl = get2(F, bi, o_pos, rid[0]) - p
-                tr = get2(F, bi, o_pos, rid[1]) - p
-                br = get2(F, bi, o_pos, rid[2]) - p
-                bl = get2(F, bi, o_pos, rid[3]) - p
-                ca = cross2(tl, tr)
-                cb = cross2(tr, br)
-                cc = cross2(br, tl)
-                inside = cc * ca >= 0.0 and cc * cb >= 0.0
-                if not inside:
-                    inside = cc * cross2(tl, bl) >= 0.0 and cc * cross2(bl, br) >= 0.0
-        if inside:
-            # Edges of M incident to corner ci: TL top+left, TR top+right, BR bottom+right, BL bottom+left.
-            e1 = 0
-            if ci >= 2:
-                e1 = 2
-            e2 = 1
-            if ci == 0 or ci == 3:
-                e2 = 3
-            m1a, m1b = edge_ends(e1, mmask)
-            m2a, m2b = edge_ends(e2, mmask)
-            a1 = get2(F, bi, o_pos, mid[m1a])
-            b1 = get2(F, bi, o_pos, mid[m1b])
-            a2 = get2(F, bi, o_pos, mid[m2a])
-            b2 = get2(F, bi, o_pos, mid[m2b])
-            best = -1
-            best_d = 0.0
-            for e in range(4):
-                if (rmask >> e) & 1:
-                    # A surface edge of R runs from corner e to corner e+1 (TL, TR, BR, BL order).
-                    ra = get2(F, bi, o_pos, rid[e])
-                    rb = get2(F, bi, o_pos, rid[(e + 1) % 4])
-                    if segments_intersect(a1, b1, ra, rb) or segments_intersect(a2, b2, ra, rb):
-                        d = dist_point_line(p, ra, rb)
-                        if best < 0 or d < best_d:
-                            best = e
-                            best_d = d
+        if P.corner_inside(mc, rc, mid, rid, ci, rx0, ry0, rx1, ry1):
+            best, best_d = P.crossed_edge(mc, rc, ci, mmask, rmask)
             if best >= 0:
+                pid = mid[ci]
                 pa = rid[best]
                 pb = rid[(best + 1) % 4]
-                ra = get2(F, bi, o_pos, pa)
-                rb = get2(F, bi, o_pos, pb)
-                slope = rb - ra
-                nraw = vec2(-slope[1], slope[0])
-                n = nraw / ti.sqrt(nraw[0] * nraw[0] + nraw[1] * nraw[1])
-                normal_force = n * K_OBJ * (D_OFFSET + best_d)
-                vp = get2(F, bi, o_vt, pid)
-                va = get2(F, bi, o_vt, pa)
-                vb = get2(F, bi, o_vt, pb)
-                damp_p = n * (-1.0) * (n[0] * vp[0] + n[1] * vp[1]) * C_DAMP
-                damp_a = n * (n[0] * va[0] + n[1] * va[1]) * C_DAMP
-                damp_b = n * (n[0] * vb[0] + n[1] * vb[1]) * C_DAMP
-                tangent = vec2(-n[1], n[0])
-                s = tangent[0] * vp[0] + tangent[1] * vp[1]
-                nmag = ti.sqrt(normal_force[0] * normal_force[0] + normal_force[1] * normal_force[1])
-                if s < 0:
-                    s = -s
-                    tangent = -tangent
-                friction = FRICTION * tangent * (-1.0) * MU * nmag * ti.tanh(s / (MU * nmag))
+                fp, fa, fb = P.contact_forces(P.corner(mc, ci), P.corner(rc, best), P.corner(rc, (best + 1) % 4),
+                                              get2(F, bi, o_vt, pid), get2(F, bi, o_vt, pa), get2(F, bi, o_vt, pb),
+                                              best_d, w)
                 if pid < n_points:
-                    add2(F, bi, o_fc, pid, w * (normal_force + damp_p + friction))
+                    add2(F, bi, o_fc, pid, fp)
                 if pa < n_points:
-                    add2(F, bi, o_fc, pa, -w * (normal_force / 2 + damp_a / 2 + friction / 2))
+                    add2(F, bi, o_fc, pa, fa)
                 if pb < n_points:
-                    add2(F, bi, o_fc, pb, -w * (normal_force / 2 + damp_b / 2 + friction / 2))
+                    add2(F, bi, o_fc, pb, fb)
+
+
+@ti.func
+def contacts(F: ti.template(), I: ti.template(), bi: ti.i32, o: ti.template(), st_i: ti.template(),
+             st_f: ti.template()):
+    """Phase 1: contact forces into fc from positions and true velocities at the start of the
+    substep; the voxels' boxes (bbox) stay for phase 6."""
+    o_pos = o[OFF["pos"]]
+    o_vt = o[OFF["vt"]]
+    o_fc = o[OFF["fc"]]
+    o_bb = o[OFF["bbox"]]
+    o_dv = o[OFF["dv"]]
+    o_cnt = o[OFF["cnt"]]
+    n_points = I[bi, o_cnt + NP]
+    n_dyn = I[bi, o_cnt + NV]
+    wid = I[bi, o_cnt + WLD]
+    rp_off = I[bi, o_cnt + NRP]
+    np_cap = I[bi, o_cnt + NPCAP]
+    gh = st_i.shape[1]
+    gw = st_i.shape[2]
+    for i in range(2 * n_points):
+        F[bi, o_fc + i] = 0.0
+    for i in range(n_dyn):
+        p0 = I[bi, o_dv + 8 * i]
+        x0 = F[bi, o_pos + 2 * p0]
+        y0 = F[bi, o_pos + 2 * p0 + 1]
+        x1, y1 = x0, y0
+        for c in range(1, 4):
+            pc = I[bi, o_dv + 8 * i + c]
+            px = F[bi, o_pos + 2 * pc]
+            py = F[bi, o_pos + 2 * pc + 1]
+            x0 = ti.min(x0, px)
+            x1 = ti.max(x1, px)
+            y0 = ti.min(y0, py)
+            y1 = ti.max(y1, py)
+        F[bi, o_bb + 4 * i] = x0
+        F[bi, o_bb + 4 * i + 1] = y0
+        F[bi, o_bb + 4 * i + 2] = x1
+        F[bi, o_bb + 4 * i + 3] = y1
+    for i in range(n_dyn):
+        ids_i = ivec4(I[bi, o_dv + 8 * i], I[bi, o_dv + 8 * i + 1], I[bi, o_dv + 8 * i + 2],
+                      I[bi, o_dv + 8 * i + 3])
+        mask_i = I[bi, o_dv + 8 * i + 4]
+        obj_i = I[bi, o_dv + 8 * i + 5]
+        bx0 = F[bi, o_bb + 4 * i]
+        by0 = F[bi, o_bb + 4 * i + 1]
+        bx1 = F[bi, o_bb + 4 * i + 2]
+        by1 = F[bi, o_bb + 4 * i + 3]
+        # Candidates: later dynamic voxels, then static grid cells near this box.
+        cx0, cy0, ncx, ncy = P.grid_window(bx0, by0, bx1, by1, gw, gh)
+        n_later = n_dyn - i - 1
+        for q in range(n_later + ncx * ncy):
+            hit = False
+            mask_j = 0
+            obj_j = -1
+            ids_j = ivec4(0)
+            sx0 = 0.0
+            sy0 = 0.0
+            sx1 = 0.0
+            sy1 = 0.0
+            if q < n_later:
+                j = i + 1 + q
+                sx0 = F[bi, o_bb + 4 * j]
+                sy0 = F[bi, o_bb + 4 * j + 1]
+                sx1 = F[bi, o_bb + 4 * j + 2]
+                sy1 = F[bi, o_bb + 4 * j + 3]
+                if not (bx0 > sx1 or bx1 < sx0 or by0 > sy1 or by1 < sy0):
+                    for c in ti.static(range(4)):
+                        ids_j[c] = I[bi, o_dv + 8 * j + c]
+                    mask_j = I[bi, o_dv + 8 * j + 4]
+                    obj_j = I[bi, o_dv + 8 * j + 5]
+                    hit = True
+            else:
+                cell = q - n_later
+                cy = cy0 + cell // ncx
+                cx = cx0 + cell % ncx
+                mask_j = st_i[wid, cy, cx, 0]
+                if mask_j != 0:
+                    sx0, sy0, sx1, sy1 = cell_box(st_f, wid, cy, cx)
+                    if not (bx0 > sx1 or bx1 < sx0 or by0 > sy1 or by1 < sy0):
+                        for c in ti.static(range(4)):
+                            ref = st_i[wid, cy, cx, 2 + c]
+                            ids_j[c] = np_cap + ref
+                            if ref <= -2:
+                                ids_j[c] = rp_off + (-2 - ref)
+                        obj_j = st_i[wid, cy, cx, 1]
+                        hit = True
+            if hit:
+                w = 1.0
+                if obj_i == obj_j:
+                    w = 2.0  # EvoGym's tree traversal visits same-object pairs twice
+                resolve_pair(F, bi, o_pos, o_vt, o_fc, n_points, ids_i, ids_j, mask_i, mask_j, w,
+                             sx0, sy0, sx1, sy1)
+                resolve_pair(F, bi, o_pos, o_vt, o_fc, n_points, ids_j, ids_i, mask_j, mask_i, w,
+                             bx0, by0, bx1, by1)
+
+
+@ti.func
+def relax(F: ti.template(), I: ti.template(), bi: ti.i32, o: ti.template()):
+    """Phase 2: rest lengths relax toward the actuation goal (this is how actuation acts)."""
+    for s in range(I[bi, o[OFF["cnt"]] + NS]):
+        _a, _b, _dx, _dy, dist = spring(F, I, bi, o[OFF["pos"]], o[OFF["sab"]], s)
+        F[bi, o[OFF["rest"]] + s] = P.relaxed_rest(dist, F[bi, o[OFF["goal"]] + s])
+
+
+@ti.func
+def stage_forces(F: ti.template(), I: ti.template(), bi: ti.i32, o: ti.template()):
+    """Force on every point at an RK4 stage state (ps, vs) into frc (docs/evogym-physics.md §3)."""
+    o_ps = o[OFF["ps"]]
+    o_vs = o[OFF["vs"]]
+    o_frc = o[OFF["frc"]]
+    o_fc = o[OFF["fc"]]
+    # Point terms first (drag, gravity, frozen contact forces, ground), then the springs'
+    # scatter-add: the same terms EvoGym sums, in one fewer pass over the points.
+    for i in range(I[bi, o[OFF["cnt"]] + NP]):
+        vx = F[bi, o_vs + 2 * i]
+        fx, fy = P.point_force(vx, F[bi, o_vs + 2 * i + 1], F[bi, o_fc + 2 * i], F[bi, o_fc + 2 * i + 1])
+        y = F[bi, o_ps + 2 * i + 1]
+        if y < 0:
+            ng = P.ground_normal(y)
+            fy += ng
+            fx += P.ground_friction(vx, ng)
+        F[bi, o_frc + 2 * i] = fx
+        F[bi, o_frc + 2 * i + 1] = fy
+    for s in range(I[bi, o[OFF["cnt"]] + NS]):
+        a, b, dx, dy, dist = spring(F, I, bi, o_ps, o[OFF["sab"]], s)
+        mag = P.spring_scale(dist, F[bi, o[OFF["rest"]] + s], F[bi, o[OFF["k"]] + s])
+        F[bi, o_frc + 2 * a] -= dx * mag
+        F[bi, o_frc + 2 * a + 1] -= dy * mag
+        F[bi, o_frc + 2 * b] += dx * mag
+        F[bi, o_frc + 2 * b + 1] += dy * mag
+
+
+@ti.func
+def rk4(F: ti.template(), I: ti.template(), bi: ti.i32, o: ti.template()):
+    """Phase 3: RK4 over dt with contact forces and rest lengths frozen; fixed points stay."""
+    o_pos = o[OFF["pos"]]
+    o_vel = o[OFF["vel"]]
+    o_accp = o[OFF["accp"]]
+    o_accv = o[OFF["accv"]]
+    n_points = I[bi, o[OFF["cnt"]] + NP]
+    for i in range(2 * n_points):
+        F[bi, o[OFF["ps"]] + i] = F[bi, o_pos + i]
+        F[bi, o[OFF["vs"]] + i] = F[bi, o_vel + i]
+    for stage in range(4):
+        stage_forces(F, I, bi, o)
+        P.rk4_stage(F, bi, o_pos, o_vel, o[OFF["ps"]], o[OFF["vs"]], o[OFF["frc"]], o_accp, o_accv, 2 * n_points,
+                    stage)
+    for i in range(n_points):
+        if I[bi, o[OFF["fixed"]] + i] == 0:
+            for k in ti.static(range(2)):
+                F[bi, o_pos + 2 * i + k] = P.rk4_advance(F[bi, o_pos + 2 * i + k], F[bi, o_accp + 2 * i + k])
+                F[bi, o[OFF["vel"]] + 2 * i + k] = P.rk4_advance(F[bi, o_vel + 2 * i + k], F[bi, o_accv + 2 * i + k])
+
+
+@ti.func
+def strain_limit(F: ti.template(), I: ti.template(), bi: ti.i32, o: ti.template()):
+    """Phase 4a: strain limiting of every spring (Jacobi: corrections from the same positions).
+
+    Violations are rare, so first look, then correct if needed.
+    """
+    o_pos = o[OFF["pos"]]
+    o_frc = o[OFF["frc"]]
+    o_sab = o[OFF["sab"]]
+    o_l0 = o[OFF["l0"]]
+    o_fixed = o[OFF["fixed"]]
+    n_springs = I[bi, o[OFF["cnt"]] + NS]
+    n2 = 2 * I[bi, o[OFF["cnt"]] + NP]
+    violated = False
+    for s in range(n_springs):
+        _a, _b, _dx, _dy, dist = spring(F, I, bi, o_pos, o_sab, s)
+        if P.strained(dist, F[bi, o_l0 + s]):
+            violated = True
+    if violated:
+        for i in range(n2):
+            F[bi, o_frc + i] = 0.0
+        for s in range(n_springs):
+            a, b, dx, dy, dist = spring(F, I, bi, o_pos, o_sab, s)
+            mag = P.soft_strain_magnitude(dist, F[bi, o_l0 + s])
+            if mag != 0.0:
+                cx = dx * mag * P.SOFT_STEP
+                cy = dy * mag * P.SOFT_STEP
+                if I[bi, o_fixed + a] == 0:
+                    F[bi, o_frc + 2 * a] -= cx
+                    F[bi, o_frc + 2 * a + 1] -= cy
+                if I[bi, o_fixed + b] == 0:
+                    F[bi, o_frc + 2 * b] += cx
+                    F[bi, o_frc + 2 * b + 1] += cy
+        for i in range(n2):
+            F[bi, o_pos + i] += F[bi, o_frc + i]
+
+
+@ti.func
+def rigid_limit(F: ti.template(), I: ti.template(), bi: ti.i32, o: ti.template()):
+    """Phase 4b: rigid voxels' edges, sequentially (ignores fixed flags, as EvoGym does)."""
+    o_pos = o[OFF["pos"]]
+    for r in range(I[bi, o[OFF["cnt"]] + NR]):
+        s = I[bi, o[OFF["rigid"]] + r]
+        a, b, dx, dy, dist = spring(F, I, bi, o_pos, o[OFF["sab"]], s)
+        mag = P.rigid_strain_magnitude(dist, F[bi, o[OFF["l0"]] + s])
+        if mag != 0.0:
+            F[bi, o_pos + 2 * a] -= dx * mag * P.RIGID_STEP
+            F[bi, o_pos + 2 * a + 1] -= dy * mag * P.RIGID_STEP
+            F[bi, o_pos + 2 * b] += dx * mag * P.RIGID_STEP
+            F[bi, o_pos + 2 * b + 1] += dy * mag * P.RIGID_STEP
+
+
+@ti.func
+def self_intersections(F: ti.template(), I: ti.template(), bi: ti.i32, o: ti.template()) -> ti.i32:
+    """Phase 6: twice the overlapping pairs of non-neighbouring robot surface voxels, on the
+    start-of-substep boxes (docs/evogym-physics.md §3)."""
+    o_bb = o[OFF["bbox"]]
+    o_dv = o[OFF["dv"]]
+    n_rsurf = I[bi, o[OFF["cnt"]] + NW]
+    hits = 0
+    for i in range(n_rsurf):
+        for j in range(i + 1, n_rsurf):
+            if boxes_overlap(F, bi, o_bb, i, j):
+                if P.apart(I[bi, o_dv + 8 * i + 6], I[bi, o_dv + 8 * i + 7], I[bi, o_dv + 8 * j + 6],
+                           I[bi, o_dv + 8 * j + 7]):
+                    hits += 2
+    return hits
 
 
 @ti.func
@@ -254,39 +411,29 @@ def boxes_overlap(F: ti.template(), bi: ti.i32, o_bb: ti.i32, i: ti.i32, j: ti.i
 
 
 @ti.func
-def stage_forces(F: ti.template(), I: ti.template(), bi: ti.i32, n_points: ti.i32, n_springs: ti.i32,
-                 O: ti.template()):
-    """Force on every point at an RK4 stage state (ps, vs) into frc (spec §3.3)."""
-    o_ps = O[OFF["ps"]]
-    o_vs = O[OFF["vs"]]
-    o_frc = O[OFF["frc"]]
-    o_fc = O[OFF["fc"]]
-    o_sab = O[OFF["sab"]]
-    o_rest = O[OFF["rest"]]
-    o_k = O[OFF["k"]]
-    # Point terms first (drag, gravity, frozen contact forces, ground), then the springs'
-    # scatter-add: the same terms EvoGym sums, in one fewer pass over the points.
-    for i in range(n_points):
-        fx = F[bi, o_vs + 2 * i] * (-DRAG) + F[bi, o_fc + 2 * i]
-        fy = F[bi, o_vs + 2 * i + 1] * (-DRAG) + (-GRAVITY) + F[bi, o_fc + 2 * i + 1]
-        y = F[bi, o_ps + 2 * i + 1]
-        if y < 0:
-            ng = y * (-K_GROUND)
-            fy += ng
-            fx += (-10.0 * MU) * (ng * ti.tanh(F[bi, o_vs + 2 * i] * ng * MU))
-        F[bi, o_frc + 2 * i] = fx
-        F[bi, o_frc + 2 * i + 1] = fy
-    for s in range(n_springs):
-        a = I[bi, o_sab + 2 * s]
-        b = I[bi, o_sab + 2 * s + 1]
-        dx = F[bi, o_ps + 2 * a] - F[bi, o_ps + 2 * b]
-        dy = F[bi, o_ps + 2 * a + 1] - F[bi, o_ps + 2 * b + 1]
-        dist = ti.sqrt(dx * dx + dy * dy)
-        mag = (dist - F[bi, o_rest + s]) * F[bi, o_k + s] / dist
-        F[bi, o_frc + 2 * a] -= dx * mag
-        F[bi, o_frc + 2 * a + 1] -= dy * mag
-        F[bi, o_frc + 2 * b] += dx * mag
-        F[bi, o_frc + 2 * b + 1] += dy * mag
+def finish(F: ti.template(), I: ti.template(), IO: ti.template(), bi: ti.i32, o: ti.template(), done: ti.i32,
+           unstable: bool):
+    """Substeps done and status out; the snapshot too, unless the instance became unstable or exploded."""
+    IO[bi, o[OFF["done"]]] = done
+    if unstable:
+        IO[bi, o[OFF["status"]]] = UNSTABLE
+    else:
+        o_pos = o[OFF["pos"]]
+        o_vel = o[OFF["vel"]]
+        n2 = 2 * I[bi, o[OFF["cnt"]] + NP]
+        finite = True
+        for i in range(n2):
+            if P.escaped(F[bi, o_pos + i], F[bi, o_vel + i]):
+                finite = False
+        if finite:
+            for i in range(n2):
+                IO[bi, o[OFF["snap_pos"]] + i] = F[bi, o_pos + i]
+                IO[bi, o[OFF["snap_vel"]] + i] = F[bi, o_vel + i]
+        else:
+            IO[bi, o[OFF["status"]]] = FAILED
+
+
+# --------------------------------------------------------------------------- kernels
 
 
 @ti.kernel
@@ -324,263 +471,22 @@ def set_rows_kernel(F: ti.types.ndarray(), I: ti.types.ndarray(), newF: ti.types
 def step_kernel(n_sub: ti.i32, F: ti.types.ndarray(), I: ti.types.ndarray(), O: ti.types.ndarray(),
                 IO: ti.types.ndarray(), st_i: ti.types.ndarray(), st_f: ti.types.ndarray()):
     for bi in range(F.shape[0]):
-        o_cnt = O[OFF["cnt"]]
-        o_status = O[OFF["status"]]
-        if IO[bi, O[OFF["live"]]] != 0.0 and IO[bi, o_status] == OK:
-            o_pos = O[OFF["pos"]]
-            o_vel = O[OFF["vel"]]
-            o_vt = O[OFF["vt"]]
-            o_plast = O[OFF["plast"]]
-            o_fc = O[OFF["fc"]]
-            o_frc = O[OFF["frc"]]
-            o_ps = O[OFF["ps"]]
-            o_vs = O[OFF["vs"]]
-            o_accp = O[OFF["accp"]]
-            o_accv = O[OFF["accv"]]
-            o_l0 = O[OFF["l0"]]
-            o_goal = O[OFF["goal"]]
-            o_rest = O[OFF["rest"]]
-            o_bb = O[OFF["bbox"]]
-            o_fixed = O[OFF["fixed"]]
-            o_sab = O[OFF["sab"]]
-            o_dv = O[OFF["dv"]]
-            o_rigid = O[OFF["rigid"]]
-            o_act = O[OFF["act"]]
-            o_actions = O[OFF["actions"]]
-            n_points = I[bi, o_cnt + NP]
-            n_springs = I[bi, o_cnt + NS]
-            n_dyn = I[bi, o_cnt + NV]
-            n_rsurf = I[bi, o_cnt + NW]
-            wid = I[bi, o_cnt + WLD]
-            rp_off = I[bi, o_cnt + NRP]
-            np_cap = I[bi, o_cnt + NPCAP]
-            gh = st_i.shape[1]
-            gw = st_i.shape[2]
-            # Actuation (spec §4): L_goal = L0 * mean of the (clipped) actions driving the edge.
-            for e in range(I[bi, o_cnt + NE]):
-                sid = I[bi, o_act + 3 * e]
-                a1 = I[bi, o_act + 3 * e + 1]
-                a2 = I[bi, o_act + 3 * e + 2]
-                total = 0.0 + ti.min(ti.max(IO[bi, o_actions + a1], 0.6), 1.6)
-                cnt = 1.0
-                if a2 >= 0:
-                    total += ti.min(ti.max(IO[bi, o_actions + a2], 0.6), 1.6)
-                    cnt = 2.0
-                F[bi, o_goal + sid] = total * (F[bi, o_l0 + sid] / cnt)
+        o = offsets(O)
+        if IO[bi, o[OFF["live"]]] != 0.0 and IO[bi, o[OFF["status"]]] == OK:
+            actuate(F, I, IO, bi, o)
+            n_rsurf = I[bi, o[OFF["cnt"]] + NW]
             done = 0
             unstable = False
             for _sub in range(n_sub):
                 if not unstable:
-                    # 1. contacts from positions and true velocities at the start of the substep
-                    for i in range(2 * n_points):
-                        F[bi, o_fc + i] = 0.0
-                    for i in range(n_dyn):
-                        p0 = I[bi, o_dv + 8 * i]
-                        x0 = F[bi, o_pos + 2 * p0]
-                        y0 = F[bi, o_pos + 2 * p0 + 1]
-                        x1, y1 = x0, y0
-                        for c in range(1, 4):
-                            pc = I[bi, o_dv + 8 * i + c]
-                            px = F[bi, o_pos + 2 * pc]
-                            py = F[bi, o_pos + 2 * pc + 1]
-                            x0 = ti.min(x0, px)
-                            x1 = ti.max(x1, px)
-                            y0 = ti.min(y0, py)
-                            y1 = ti.max(y1, py)
-                        F[bi, o_bb + 4 * i] = x0
-                        F[bi, o_bb + 4 * i + 1] = y0
-                        F[bi, o_bb + 4 * i + 2] = x1
-                        F[bi, o_bb + 4 * i + 3] = y1
-                    for i in range(n_dyn):
-                        ids_i = ivec4(I[bi, o_dv + 8 * i], I[bi, o_dv + 8 * i + 1], I[bi, o_dv + 8 * i + 2],
-                                      I[bi, o_dv + 8 * i + 3])
-                        mask_i = I[bi, o_dv + 8 * i + 4]
-                        obj_i = I[bi, o_dv + 8 * i + 5]
-                        bx0 = F[bi, o_bb + 4 * i]
-                        by0 = F[bi, o_bb + 4 * i + 1]
-                        bx1 = F[bi, o_bb + 4 * i + 2]
-                        by1 = F[bi, o_bb + 4 * i + 3]
-                        # Candidates: later dynamic voxels, then static grid cells near this box.
-                        cx0 = ti.max(ti.cast(ti.floor(bx0 * 10.0), ti.i32) - 1, 0)
-                        cx1 = ti.min(ti.cast(ti.floor(bx1 * 10.0), ti.i32) + 1, gw - 1)
-                        cy0 = ti.max(ti.cast(ti.floor(by0 * 10.0), ti.i32) - 1, 0)
-                        cy1 = ti.min(ti.cast(ti.floor(by1 * 10.0), ti.i32) + 1, gh - 1)
-                        ncx = ti.max(cx1 - cx0 + 1, 0)
-                        ncy = ti.max(cy1 - cy0 + 1, 0)
-                        if not (bx0 > -1e6 and bx1 < 1e6 and by0 > -1e6 and by1 < 1e6):
-                            ncx = 0  # NaN or runaway box: float->int casts are undefined; no grid window
-                            ncy = 0
-                        n_later = n_dyn - i - 1
-                        for q in range(n_later + ncx * ncy):
-                            hit = False
-                            mask_j = 0
-                            obj_j = -1
-                            ids_j = ivec4(0)
-                            sx0 = 0.0
-                            sy0 = 0.0
-                            sx1 = 0.0
-                            sy1 = 0.0
-                            if q < n_later:
-                                j = i + 1 + q
-                                sx0 = F[bi, o_bb + 4 * j]
-                                sy0 = F[bi, o_bb + 4 * j + 1]
-                                sx1 = F[bi, o_bb + 4 * j + 2]
-                                sy1 = F[bi, o_bb + 4 * j + 3]
-                                if not (bx0 > sx1 or bx1 < sx0 or by0 > sy1 or by1 < sy0):
-                                    for c in ti.static(range(4)):
-                                        ids_j[c] = I[bi, o_dv + 8 * j + c]
-                                    mask_j = I[bi, o_dv + 8 * j + 4]
-                                    obj_j = I[bi, o_dv + 8 * j + 5]
-                                    hit = True
-                            else:
-                                cell = q - n_later
-                                cy = cy0 + cell // ncx
-                                cx = cx0 + cell % ncx
-                                mask_j = st_i[wid, cy, cx, 0]
-                                if mask_j != 0:
-                                    sx0 = st_f[wid, cy, cx, 0]
-                                    sy0 = st_f[wid, cy, cx, 1]
-                                    sx1 = st_f[wid, cy, cx, 2]
-                                    sy1 = st_f[wid, cy, cx, 3]
-                                    if not (bx0 > sx1 or bx1 < sx0 or by0 > sy1 or by1 < sy0):
-                                        for c in ti.static(range(4)):
-                                            ref = st_i[wid, cy, cx, 2 + c]
-                                            ids_j[c] = np_cap + ref
-                                            if ref <= -2:
-                                                ids_j[c] = rp_off + (-2 - ref)
-                                        obj_j = st_i[wid, cy, cx, 1]
-                                        hit = True
-                            if hit:
-                                w = 1.0
-                                if obj_i == obj_j:
-                                    w = 2.0  # EvoGym's tree traversal visits same-object pairs twice
-                                resolve_pair(F, bi, o_pos, o_vt, o_fc, n_points, ids_i, ids_j, mask_i, mask_j, w,
-                                             sx0, sy0, sx1, sy1)
-                                resolve_pair(F, bi, o_pos, o_vt, o_fc, n_points, ids_j, ids_i, mask_j, mask_i, w,
-                                             bx0, by0, bx1, by1)
-                    # 2. rest-length relaxation (this is how actuation acts)
-                    for s in range(n_springs):
-                        a = I[bi, o_sab + 2 * s]
-                        b = I[bi, o_sab + 2 * s + 1]
-                        dx = F[bi, o_pos + 2 * a] - F[bi, o_pos + 2 * b]
-                        dy = F[bi, o_pos + 2 * a + 1] - F[bi, o_pos + 2 * b + 1]
-                        dist = ti.sqrt(dx * dx + dy * dy)
-                        F[bi, o_rest + s] = dist + (F[bi, o_goal + s] - dist) * RELAX
-                    # 3. RK4 over dt with contact forces and rest lengths frozen
-                    for i in range(2 * n_points):
-                        F[bi, o_ps + i] = F[bi, o_pos + i]
-                        F[bi, o_vs + i] = F[bi, o_vel + i]
-                    for stage in range(4):
-                        stage_forces(F, I, bi, n_points, n_springs, O)
-                        weight = 1.0
-                        if stage == 1 or stage == 2:
-                            weight = 2.0
-                        nxt = 0.5
-                        if stage >= 2:
-                            nxt = 1.0
-                        for i in range(2 * n_points):
-                            kp = F[bi, o_vs + i] * DT
-                            kv = F[bi, o_frc + i] * DT
-                            if stage == 0:
-                                F[bi, o_accp + i] = kp
-                                F[bi, o_accv + i] = kv
-                            else:
-                                F[bi, o_accp + i] = F[bi, o_accp + i] + weight * kp
-                                F[bi, o_accv + i] = F[bi, o_accv + i] + weight * kv
-                            F[bi, o_ps + i] = F[bi, o_pos + i] + kp * nxt
-                            F[bi, o_vs + i] = F[bi, o_vel + i] + kv * nxt
-                    for i in range(n_points):
-                        if I[bi, o_fixed + i] == 0:
-                            for k in ti.static(range(2)):
-                                F[bi, o_pos + 2 * i + k] += F[bi, o_accp + 2 * i + k] / 6
-                                F[bi, o_vel + 2 * i + k] += F[bi, o_accv + 2 * i + k] / 6
-                    # 4a. strain limiting of every spring (Jacobi: corrections from the same
-                    # positions). Violations are rare, so first look, then correct if needed.
-                    violated = False
-                    for s in range(n_springs):
-                        a = I[bi, o_sab + 2 * s]
-                        b = I[bi, o_sab + 2 * s + 1]
-                        dx = F[bi, o_pos + 2 * a] - F[bi, o_pos + 2 * b]
-                        dy = F[bi, o_pos + 2 * a + 1] - F[bi, o_pos + 2 * b + 1]
-                        stress = ti.sqrt(dx * dx + dy * dy) / F[bi, o_l0 + s]
-                        if stress > 1 + STRAIN or stress < 1 - STRAIN:
-                            violated = True
-                    if violated:
-                        for i in range(2 * n_points):
-                            F[bi, o_frc + i] = 0.0
-                        for s in range(n_springs):
-                            a = I[bi, o_sab + 2 * s]
-                            b = I[bi, o_sab + 2 * s + 1]
-                            l0 = F[bi, o_l0 + s]
-                            dx = F[bi, o_pos + 2 * a] - F[bi, o_pos + 2 * b]
-                            dy = F[bi, o_pos + 2 * a + 1] - F[bi, o_pos + 2 * b + 1]
-                            dist = ti.sqrt(dx * dx + dy * dy)
-                            stress = dist / l0
-                            mag = 0.0
-                            if stress > 1 + STRAIN:
-                                mag = (dist - l0 * (1 + STRAIN)) / (dist * 2)
-                            if stress < 1 - STRAIN:
-                                mag = (dist - l0 * (1 - STRAIN)) / (dist * 2)
-                            if mag != 0.0:
-                                cx = dx * mag * 0.8
-                                cy = dy * mag * 0.8
-                                if I[bi, o_fixed + a] == 0:
-                                    F[bi, o_frc + 2 * a] -= cx
-                                    F[bi, o_frc + 2 * a + 1] -= cy
-                                if I[bi, o_fixed + b] == 0:
-                                    F[bi, o_frc + 2 * b] += cx
-                                    F[bi, o_frc + 2 * b + 1] += cy
-                        for i in range(2 * n_points):
-                            F[bi, o_pos + i] += F[bi, o_frc + i]
-                    # 4b. rigid voxels' edges, sequentially (ignores fixed flags, as EvoGym does)
-                    for r in range(I[bi, o_cnt + NR]):
-                        s = I[bi, o_rigid + r]
-                        a = I[bi, o_sab + 2 * s]
-                        b = I[bi, o_sab + 2 * s + 1]
-                        l0 = F[bi, o_l0 + s]
-                        dx = F[bi, o_pos + 2 * a] - F[bi, o_pos + 2 * b]
-                        dy = F[bi, o_pos + 2 * a + 1] - F[bi, o_pos + 2 * b + 1]
-                        dist = ti.sqrt(dx * dx + dy * dy)
-                        stress = dist / l0
-                        mag = 0.0
-                        if not stress < 1 + STRAIN_RIGID:
-                            mag = (dist - l0 * (1 + STRAIN_RIGID)) / (dist * 2)
-                        if not stress > 1 - STRAIN_RIGID:
-                            mag = mag + (dist - l0 * (1 - STRAIN_RIGID)) / (dist * 2)
-                        if mag != 0.0:
-                            F[bi, o_pos + 2 * a] -= dx * mag * 0.5
-                            F[bi, o_pos + 2 * a + 1] -= dy * mag * 0.5
-                            F[bi, o_pos + 2 * b] += dx * mag * 0.5
-                            F[bi, o_pos + 2 * b + 1] += dy * mag * 0.5
-                    # 5. finite-difference ("true") velocity, used only by contacts
-                    for i in range(2 * n_points):
-                        F[bi, o_vt + i] = (F[bi, o_pos + i] - F[bi, o_plast + i]) / DT
-                        F[bi, o_plast + i] = F[bi, o_pos + i]
-                    # 6. robot self-intersection check on the start-of-substep boxes (spec §3.6)
-                    hits = 0
-                    for i in range(n_rsurf):
-                        for j in range(i + 1, n_rsurf):
-                            if boxes_overlap(F, bi, o_bb, i, j):
-                                if (ti.abs(I[bi, o_dv + 8 * i + 6] - I[bi, o_dv + 8 * j + 6]) > 1
-                                        or ti.abs(I[bi, o_dv + 8 * i + 7] - I[bi, o_dv + 8 * j + 7]) > 1):
-                                    hits += 2
-                    if hits > n_rsurf:
+                    contacts(F, I, bi, o, st_i, st_f)
+                    relax(F, I, bi, o)
+                    rk4(F, I, bi, o)
+                    strain_limit(F, I, bi, o)
+                    rigid_limit(F, I, bi, o)
+                    P.true_velocity(F, bi, o[OFF["pos"]], o[OFF["plast"]], o[OFF["vt"]], 2 * I[bi, o[OFF["cnt"]] + NP])
+                    if self_intersections(F, I, bi, o) > n_rsurf:
                         unstable = True
                     else:
                         done += 1
-            IO[bi, O[OFF["done"]]] = done
-            if unstable:
-                IO[bi, o_status] = UNSTABLE
-            else:
-                finite = True
-                for i in range(2 * n_points):
-                    if not (ti.abs(F[bi, o_pos + i]) < 1e6) or not (ti.abs(F[bi, o_vel + i]) < 1e9):
-                        finite = False
-                if finite:
-                    o_sp = O[OFF["snap_pos"]]
-                    o_sv = O[OFF["snap_vel"]]
-                    for i in range(2 * n_points):
-                        IO[bi, o_sp + i] = F[bi, o_pos + i]
-                        IO[bi, o_sv + i] = F[bi, o_vel + i]
-                else:
-                    IO[bi, o_status] = FAILED
+            finish(F, I, IO, bi, o, done, unstable)

@@ -6,7 +6,8 @@ element-wise math on ``ti.Vector`` values into ``<4 x double>`` instructions, tw
 value; it does not vectorise across loop iterations). Where lanes differ, masks and ``ti.select`` keep each
 lane's own result; nothing ever combines two lanes' values, so a lane's trajectory is the same
 whatever its companions, and it is bit-for-bit the packed kernel's (same operations, same
-order: see simd_layout for the spring order).
+order: every phase's arithmetic is physics.py's, called here on lane vectors; see simd_layout for
+the spring order).
 
 What stays scalar per lane, inside the block: the contact resolution once a corner is found
 inside another voxel (a rare, data-dependent edge search), the static-terrain cells near each
@@ -17,25 +18,9 @@ voxel (a data-dependent grid window), actuation and the output copies (once per 
 import taichi as ti
 
 from . import kernels as K
-from .kernels import (
-    C_DAMP,
-    D_OFFSET,
-    DRAG,
-    DT,
-    FRICTION,
-    GRAVITY,
-    K_GROUND,
-    K_OBJ,
-    MU,
-    OK,
-    RELAX,
-    STRAIN,
-    STRAIN_RIGID,
-    UNSTABLE,
-    dist_point_line,
-    edge_ends,
-    segments_intersect,
-)
+from . import physics as P
+from .kernels import OK, UNSTABLE
+from .physics import mat42
 from .simd_layout import (
     CNT_NACT,
     CNT_NP,
@@ -108,89 +93,44 @@ def ladd(F: ti.template(), b: ti.i32, ln: ti.i32, pid: ti.i32, v: vec2):
 
 
 @ti.func
-def corner_force(F: ti.template(), S: ti.template(), b: ti.i32, sb: ti.i32, ln: ti.i32, ci: ti.i32, p: vec2,
-                 mid: ivec4, rid: ivec4, mmask: ti.i32, rmask: ti.i32, w: ti.f64):
-    """The packed kernel's resolve_pair after 'corner ci of M is inside R', for one lane."""
-    pid = mid[ci]
-    e1 = 0
-    if ci >= 2:
-        e1 = 2
-    e2 = 1
-    if ci == 0 or ci == 3:
-        e2 = 3
-    m1a, m1b = edge_ends(e1, mmask)
-    m2a, m2b = edge_ends(e2, mmask)
-    a1 = lpos(F, S, b, sb, ln, mid[m1a])
-    b1 = lpos(F, S, b, sb, ln, mid[m1b])
-    a2 = lpos(F, S, b, sb, ln, mid[m2a])
-    b2 = lpos(F, S, b, sb, ln, mid[m2b])
-    best = -1
-    best_d = 0.0
-    for e in range(4):
-        if (rmask >> e) & 1:
-            ra = lpos(F, S, b, sb, ln, rid[e])
-            rb = lpos(F, S, b, sb, ln, rid[(e + 1) % 4])
-            if segments_intersect(a1, b1, ra, rb) or segments_intersect(a2, b2, ra, rb):
-                d = dist_point_line(p, ra, rb)
-                if best < 0 or d < best_d:
-                    best = e
-                    best_d = d
+def lane_corners(F: ti.template(), S: ti.template(), b: ti.i32, sb: ti.i32, ln: ti.i32, ids: ivec4) -> mat42:
+    out = mat42(0.0)
+    for c in ti.static(range(4)):
+        q = lpos(F, S, b, sb, ln, ids[c])
+        out[c, 0] = q[0]
+        out[c, 1] = q[1]
+    return out
+
+
+@ti.func
+def corner_force(F: ti.template(), b: ti.i32, ln: ti.i32, ci: ti.i32, mc: mat42, rc: mat42, mid: ivec4, rid: ivec4,
+                 mmask: ti.i32, rmask: ti.i32, w: ti.f64):
+    """The packed kernel's resolve_pair after 'corner ci of M is inside R', for one lane (mc, rc:
+    the voxels' corner positions in that lane)."""
+    best, best_d = P.crossed_edge(mc, rc, ci, mmask, rmask)
     if best >= 0:
+        pid = mid[ci]
         pa = rid[best]
         pb = rid[(best + 1) % 4]
-        ra = lpos(F, S, b, sb, ln, pa)
-        rb = lpos(F, S, b, sb, ln, pb)
-        slope = rb - ra
-        nraw = vec2(-slope[1], slope[0])
-        n = nraw / ti.sqrt(nraw[0] * nraw[0] + nraw[1] * nraw[1])
-        normal_force = n * K_OBJ * (D_OFFSET + best_d)
-        vp = lvt(F, b, ln, pid)
-        va = lvt(F, b, ln, pa)
-        vb = lvt(F, b, ln, pb)
-        damp_p = n * (-1.0) * (n[0] * vp[0] + n[1] * vp[1]) * C_DAMP
-        damp_a = n * (n[0] * va[0] + n[1] * va[1]) * C_DAMP
-        damp_b = n * (n[0] * vb[0] + n[1] * vb[1]) * C_DAMP
-        tangent = vec2(-n[1], n[0])
-        s = tangent[0] * vp[0] + tangent[1] * vp[1]
-        nmag = ti.sqrt(normal_force[0] * normal_force[0] + normal_force[1] * normal_force[1])
-        if s < 0:
-            s = -s
-            tangent = -tangent
-        friction = FRICTION * tangent * (-1.0) * MU * nmag * ti.tanh(s / (MU * nmag))
+        fp, fa, fb = P.contact_forces(P.corner(mc, ci), P.corner(rc, best), P.corner(rc, (best + 1) % 4),
+                                      lvt(F, b, ln, pid), lvt(F, b, ln, pa), lvt(F, b, ln, pb), best_d, w)
         if pid < NPTS:
-            ladd(F, b, ln, pid, w * (normal_force + damp_p + friction))
+            ladd(F, b, ln, pid, fp)
         if pa < NPTS:
-            ladd(F, b, ln, pa, -w * (normal_force / 2 + damp_a / 2 + friction / 2))
+            ladd(F, b, ln, pa, fa)
         if pb < NPTS:
-            ladd(F, b, ln, pb, -w * (normal_force / 2 + damp_b / 2 + friction / 2))
+            ladd(F, b, ln, pb, fb)
 
 
 @ti.func
 def resolve_lane(F: ti.template(), S: ti.template(), b: ti.i32, sb: ti.i32, ln: ti.i32, mid: ivec4, rid: ivec4,
                  mmask: ti.i32, rmask: ti.i32, w: ti.f64, rx0: ti.f64, ry0: ti.f64, rx1: ti.f64, ry1: ti.f64):
     """The packed kernel's resolve_pair for one lane (robot voxel against a terrain cell)."""
+    mc = lane_corners(F, S, b, sb, ln, mid)
+    rc = lane_corners(F, S, b, sb, ln, rid)
     for ci in range(4):
-        pid = mid[ci]
-        p = lpos(F, S, b, sb, ln, pid)
-        inside = False
-        if rx0 <= p[0] and p[0] <= rx1 and ry0 <= p[1] and p[1] <= ry1:
-            shared = False
-            for cj in range(4):
-                if rid[cj] == pid:
-                    shared = True
-            if not shared:
-                tl = lpos(F, S, b, sb, ln, rid[0]) - p
-                tr = lpos(F, S, b, sb, ln, rid[1]) - p
-                br = lpos(F, S, b, sb, ln, rid[2]) - p
-                bl = lpos(F, S, b, sb, ln, rid[3]) - p
-                ca = K.cross2(tl, tr)
-                cb = K.cross2(tr, br)
-                cc = K.cross2(br, tl)
-                inside = cc * ca >= 0.0 and cc * cb >= 0.0
-                if not inside:
-                    inside = cc * K.cross2(tl, bl) >= 0.0 and cc * K.cross2(bl, br) >= 0.0
-        if inside:
-            corner_force(F, S, b, sb, ln, ci, p, mid, rid, mmask, rmask, w)
+        if P.corner_inside(mc, rc, mid, rid, ci, rx0, ry0, rx1, ry1):
+            corner_force(F, b, ln, ci, mc, rc, mid, rid, mmask, rmask, w)
 
 
 @ti.func
@@ -290,23 +230,18 @@ def resolve_vec(F: ti.template(), S: ti.template(), I: ti.template(), T: ti.temp
                 cand = lanes & (I[b, Q_CTW + 4 * mv + ci] != I[b, Q_CTW + 4 * rv + cj])
         if cand.any():
             px, py = corner_xy(F, I, T, b, mv, ci)
-            inbox = cand & (rx0 <= px) & (px <= rx1) & (ry0 <= py) & (py <= ry1)
+            inbox = cand & P.in_box(px, py, rx0, ry0, rx1, ry1)
             if inbox.any():
-                ax, ay = tlx - px, tly - py
-                bx, by = trx - px, try_ - py
-                cx, cy = brx - px, bry - py
-                dx, dy = blx - px, bly - py
-                ca = ax * by - ay * bx
-                cb = bx * cy - by * cx
-                cc = cx * ay - cy * ax
-                first = (cc * ca >= 0.0) & (cc * cb >= 0.0)
-                second = (cc * (ax * dy - ay * dx) >= 0.0) & (cc * (dx * cy - dy * cx) >= 0.0)
-                inside = inbox & (first | second)
+                inside = inbox & P.inside_quad(tlx - px, tly - py, trx - px, try_ - py, brx - px, bry - py,
+                                               blx - px, bly - py)
                 if inside.any():
                     for ln in range(LANES):
                         if inside[ln]:
-                            corner_force(F, S, b, sb, ln, ci, vec2(px[ln], py[ln]), lane_ids(I, T, b, mv, ln),
-                                         lane_ids(I, T, b, rv, ln), I[b, Q_VSM + mv][ln], I[b, Q_VSM + rv][ln], 2.0)
+                            mid = lane_ids(I, T, b, mv, ln)
+                            rid = lane_ids(I, T, b, rv, ln)
+                            corner_force(F, b, ln, ci, lane_corners(F, S, b, sb, ln, mid),
+                                         lane_corners(F, S, b, sb, ln, rid), mid, rid, I[b, Q_VSM + mv][ln],
+                                         I[b, Q_VSM + rv][ln], 2.0)
 
 
 @ti.func
@@ -342,31 +277,36 @@ def node_sum(F: ti.template(), I: ti.template(), T: ti.template(), b: ti.i32, i:
 
 
 @ti.func
+def spring(F: ti.template(), I: ti.template(), T: ti.template(), b: ti.i32, o: ti.i32, s: ti.i32):
+    """Spring s's ends (x, y vectors in region o), its vector end 0 - end 1, and its length."""
+    ax, ay = end_xy(F, I, T, b, o, s, 0)
+    cx, cy = end_xy(F, I, T, b, o, s, 1)
+    dx = ax - cx
+    dy = ay - cy
+    return ax, ay, cx, cy, dx, dy, P.length(dx, dy)
+
+
+@ti.func
 def stage_forces(F: ti.template(), I: ti.template(), T: ti.template(), b: ti.i32):
     for s in range(NSPR):
-        ax, ay = end_xy(F, I, T, b, P_PS, s, 0)
-        cx, cy = end_xy(F, I, T, b, P_PS, s, 1)
-        dx = ax - cx
-        dy = ay - cy
-        dist = ti.sqrt(dx * dx + dy * dy)
-        mag = (dist - F[b, P_REST + s]) * F[b, P_K + s] / dist
+        _ax, _ay, _cx, _cy, dx, dy, dist = spring(F, I, T, b, P_PS, s)
+        mag = P.spring_scale(dist, F[b, P_REST + s], F[b, P_K + s])
         F[b, P_SF + 2 * s] = dx * mag
         F[b, P_SF + 2 * s + 1] = dy * mag
     for i in range(NPTS):
         if i >= NPTS - 16 and not (I[b, Q_PM + i] != 0).any():
             continue  # a twin no lane of the block uses: its force is never read
         vx = F[b, P_VS + 2 * i]
-        fx = vx * (-DRAG) + F[b, P_FC + 2 * i]
-        fy = F[b, P_VS + 2 * i + 1] * (-DRAG) + (-GRAVITY) + F[b, P_FC + 2 * i + 1]
+        fx, fy = P.point_force(vx, F[b, P_VS + 2 * i + 1], F[b, P_FC + 2 * i], F[b, P_FC + 2 * i + 1])
         y = F[b, P_PS + 2 * i + 1]
         under = y < 0
         if under.any():  # rare: tanh has no vector form, so only then
-            ng = y * (-K_GROUND)
+            ng = P.ground_normal(y)
             fy = ti.select(under, fy + ng, fy)
             g = vec(0.0)
             for ln in ti.static(range(LANES)):
                 if under[ln]:
-                    g[ln] = (-10.0 * MU) * (ng[ln] * ti.tanh(vx[ln] * ng[ln] * MU))
+                    g[ln] = P.ground_friction(vx[ln], ng[ln])
             fx = ti.select(under, fx + g, fx)
         fx, fy = node_sum(F, I, T, b, i, fx, fy)
         F[b, P_FRC + 2 * i] = fx
@@ -447,24 +387,16 @@ def contacts_phase(F: ti.template(), I: ti.template(), S: ti.template(), T: ti.t
                     if ti.static(part != 4):
                         for d in range(2):  # one call site: the contact code is most of the compile time
                             resolve_vec(F, S, I, T, b, sb, i + d * (j - i), j - d * (j - i), ov)
-                    # self-intersection (spec 3.6): overlapping boxes of voxels
+                    # self-intersection (docs/evogym-physics.md §3): overlapping boxes of voxels
                     # that are not neighbours
-                    if ti.abs(ri - j // SIDE) > 1 or ti.abs(ci - j % SIDE) > 1:
+                    if P.apart(ri, ci, j // SIDE, j % SIDE):
                         hits += ti.select(ov, ivec(2), ivec(0))
             # static terrain cells near this voxel, lane by lane
             for ln in range(LANES if ti.static(part in (0, 3)) else 0):
                 if on_i[ln]:
                     lx0, ly0, lx1, ly1 = bx0[ln], by0[ln], bx1[ln], by1[ln]
                     wid = world[ln]
-                    cx0 = ti.max(ti.cast(ti.floor(lx0 * 10.0), ti.i32) - 1, 0)
-                    cx1 = ti.min(ti.cast(ti.floor(lx1 * 10.0), ti.i32) + 1, gw - 1)
-                    cy0 = ti.max(ti.cast(ti.floor(ly0 * 10.0), ti.i32) - 1, 0)
-                    cy1 = ti.min(ti.cast(ti.floor(ly1 * 10.0), ti.i32) + 1, gh - 1)
-                    ncx = ti.max(cx1 - cx0 + 1, 0)
-                    ncy = ti.max(cy1 - cy0 + 1, 0)
-                    if not (lx0 > -1e6 and lx1 < 1e6 and ly0 > -1e6 and ly1 < 1e6):
-                        ncx = 0
-                        ncy = 0
+                    cx0, cy0, ncx, ncy = P.grid_window(lx0, ly0, lx1, ly1, gw, gh)
                     mid = lane_ids(I, T, b, i, ln)
                     mask_i = I[b, Q_VSM + i][ln]
                     for cell in range(ncx * ncy):
@@ -475,10 +407,7 @@ def contacts_phase(F: ti.template(), I: ti.template(), S: ti.template(), T: ti.t
                         if st_r[wid, cy, 0] <= cx and cx <= st_r[wid, cy, 1]:
                             mask_j = st_i[wid, cy, cx, 0]
                         if mask_j != 0:
-                            sx0 = st_f[wid, cy, cx, 0]
-                            sy0 = st_f[wid, cy, cx, 1]
-                            sx1 = st_f[wid, cy, cx, 2]
-                            sy1 = st_f[wid, cy, cx, 3]
+                            sx0, sy0, sx1, sy1 = K.cell_box(st_f, wid, cy, cx)
                             if not (lx0 > sx1 or lx1 < sx0 or ly0 > sy1 or ly1 < sy0):
                                 rid = ivec4(0)
                                 for c in ti.static(range(4)):
@@ -500,12 +429,8 @@ def contacts_phase(F: ti.template(), I: ti.template(), S: ti.template(), T: ti.t
 def relax_phase(F: ti.template(), I: ti.template(), S: ti.template(), T: ti.template(), b: ti.i32, run: ivec):
     # 2. rest-length relaxation (this is how actuation acts)
     for s in range(NSPR):
-        ax, ay = end_xy(F, I, T, b, P_POS, s, 0)
-        cx, cy = end_xy(F, I, T, b, P_POS, s, 1)
-        dx = ax - cx
-        dy = ay - cy
-        dist = ti.sqrt(dx * dx + dy * dy)
-        F[b, P_REST + s] = dist + (F[b, P_GOAL + s] - dist) * RELAX
+        _ax, _ay, _cx, _cy, _dx, _dy, dist = spring(F, I, T, b, P_POS, s)
+        F[b, P_REST + s] = P.relaxed_rest(dist, F[b, P_GOAL + s])
 
 
 @ti.func
@@ -516,30 +441,14 @@ def rk4_phase(F: ti.template(), I: ti.template(), S: ti.template(), T: ti.templa
         F[b, P_VS + i] = F[b, P_VEL + i]
     for stage in range(4):
         stage_forces(F, I, T, b)
-        weight = 1.0
-        if stage == 1 or stage == 2:
-            weight = 2.0
-        nxt = 0.5
-        if stage >= 2:
-            nxt = 1.0
-        for i in range(2 * NPTS):
-            kp = F[b, P_VS + i] * DT
-            kv = F[b, P_FRC + i] * DT
-            if stage == 0:
-                F[b, P_ACCP + i] = kp
-                F[b, P_ACCV + i] = kv
-            else:
-                F[b, P_ACCP + i] = F[b, P_ACCP + i] + weight * kp
-                F[b, P_ACCV + i] = F[b, P_ACCV + i] + weight * kv
-            F[b, P_PS + i] = F[b, P_POS + i] + kp * nxt
-            F[b, P_VS + i] = F[b, P_VEL + i] + kv * nxt
+        P.rk4_stage(F, b, P_POS, P_VEL, P_PS, P_VS, P_FRC, P_ACCP, P_ACCV, 2 * NPTS, stage)
     for i in range(NPTS):
         here = I[b, Q_PM + i] != 0
         for k in ti.static(range(2)):
             F[b, P_POS + 2 * i + k] = ti.select(
-                here, F[b, P_POS + 2 * i + k] + F[b, P_ACCP + 2 * i + k] / 6, F[b, P_POS + 2 * i + k])
+                here, P.rk4_advance(F[b, P_POS + 2 * i + k], F[b, P_ACCP + 2 * i + k]), F[b, P_POS + 2 * i + k])
             F[b, P_VEL + 2 * i + k] = ti.select(
-                here, F[b, P_VEL + 2 * i + k] + F[b, P_ACCV + 2 * i + k] / 6, F[b, P_VEL + 2 * i + k])
+                here, P.rk4_advance(F[b, P_VEL + 2 * i + k], F[b, P_ACCV + 2 * i + k]), F[b, P_VEL + 2 * i + k])
 
 
 @ti.func
@@ -547,30 +456,18 @@ def strain_phase(F: ti.template(), I: ti.template(), S: ti.template(), T: ti.tem
     # 4a. strain limiting (Jacobi), only in lanes where some spring is violated
     violated = ivec(0)
     for s in range(NSPR):
-        ax, ay = end_xy(F, I, T, b, P_POS, s, 0)
-        cx, cy = end_xy(F, I, T, b, P_POS, s, 1)
-        dx = ax - cx
-        dy = ay - cy
-        stress = ti.sqrt(dx * dx + dy * dy) / F[b, P_L0 + s]
-        bad = (I[b, Q_SM + s] != 0) & ((stress > 1 + STRAIN) | (stress < 1 - STRAIN))
+        _ax, _ay, _cx, _cy, _dx, _dy, dist = spring(F, I, T, b, P_POS, s)
+        bad = (I[b, Q_SM + s] != 0) & P.strained(dist, F[b, P_L0 + s])
         violated = violated | ti.select(bad, ivec(1), ivec(0))
     violated = violated & run
     if violated.any():
         for s in range(NSPR):
-            l0 = F[b, P_L0 + s]
-            ax, ay = end_xy(F, I, T, b, P_POS, s, 0)
-            cx, cy = end_xy(F, I, T, b, P_POS, s, 1)
-            dx = ax - cx
-            dy = ay - cy
-            dist = ti.sqrt(dx * dx + dy * dy)
-            stress = dist / l0
-            mag = vec(0.0)
-            mag = ti.select(stress > 1 + STRAIN, (dist - l0 * (1 + STRAIN)) / (dist * 2), mag)
-            mag = ti.select(stress < 1 - STRAIN, (dist - l0 * (1 - STRAIN)) / (dist * 2), mag)
+            _ax, _ay, _cx, _cy, dx, dy, dist = spring(F, I, T, b, P_POS, s)
+            mag = P.soft_strain_magnitude(dist, F[b, P_L0 + s])
             # a spring with no correction adds +-0.0: exact no-op on a sum that starts at +0
             nz = mag != 0.0
-            F[b, P_SF + 2 * s] = ti.select(nz, dx * mag * 0.8, vec(0.0))
-            F[b, P_SF + 2 * s + 1] = ti.select(nz, dy * mag * 0.8, vec(0.0))
+            F[b, P_SF + 2 * s] = ti.select(nz, dx * mag * P.SOFT_STEP, vec(0.0))
+            F[b, P_SF + 2 * s + 1] = ti.select(nz, dy * mag * P.SOFT_STEP, vec(0.0))
         on = violated != 0
         for i in range(NPTS):
             cx, cy = node_sum(F, I, T, b, i, vec(0.0), vec(0.0))
@@ -587,30 +484,18 @@ def rigid_phase(F: ti.template(), I: ti.template(), S: ti.template(), T: ti.temp
         if rig.any():
             for e in range(4):
                 s = T[T_VE + 4 * v + e]
-                l0 = F[b, P_L0 + s]
-                ax, ay = end_xy(F, I, T, b, P_POS, s, 0)
-                cx, cy = end_xy(F, I, T, b, P_POS, s, 1)
-                dx = ax - cx
-                dy = ay - cy
-                dist = ti.sqrt(dx * dx + dy * dy)
-                stress = dist / l0
-                mag = vec(0.0)
-                mag = ti.select((stress < 1 + STRAIN_RIGID) == 0,
-                                (dist - l0 * (1 + STRAIN_RIGID)) / (dist * 2), mag)
-                mag = ti.select((stress > 1 - STRAIN_RIGID) == 0,
-                                mag + (dist - l0 * (1 - STRAIN_RIGID)) / (dist * 2), mag)
+                ax, ay, cx, cy, dx, dy, dist = spring(F, I, T, b, P_POS, s)
+                mag = P.rigid_strain_magnitude(dist, F[b, P_L0 + s])
                 do = rig & (mag != 0.0)
                 if do.any():
-                    put_end(F, I, T, b, s, 0, do, ax - dx * mag * 0.5, ay - dy * mag * 0.5)
-                    put_end(F, I, T, b, s, 1, do, cx + dx * mag * 0.5, cy + dy * mag * 0.5)
+                    put_end(F, I, T, b, s, 0, do, ax - dx * mag * P.RIGID_STEP, ay - dy * mag * P.RIGID_STEP)
+                    put_end(F, I, T, b, s, 1, do, cx + dx * mag * P.RIGID_STEP, cy + dy * mag * P.RIGID_STEP)
 
 
 @ti.func
 def velocity_phase(F: ti.template(), I: ti.template(), S: ti.template(), T: ti.template(), b: ti.i32, run: ivec):
     # 5. finite-difference ("true") velocity, used only by contacts
-    for i in range(2 * NPTS):
-        F[b, P_VT + i] = (F[b, P_POS + i] - F[b, P_PLAST + i]) / DT
-        F[b, P_PLAST + i] = F[b, P_POS + i]
+    P.true_velocity(F, b, P_POS, P_PLAST, P_VT, 2 * NPTS)
 
 
 @ti.kernel
@@ -642,12 +527,11 @@ def step_kernel(n_sub: ti.i32, F: ti.types.ndarray(dtype=vec, ndim=2), I: ti.typ
                         sid = SI[bl, Q_ACT + 3 * e][ln]
                         a1 = SI[bl, Q_ACT + 3 * e + 1][ln]
                         a2 = SI[bl, Q_ACT + 3 * e + 2][ln]
-                        total = 0.0 + ti.min(ti.max(IO[inst, o_act + a1], 0.6), 1.6)
-                        cnt = 1.0
+                        second = 0.0
                         if a2 >= 0:
-                            total += ti.min(ti.max(IO[inst, o_act + a2], 0.6), 1.6)
-                            cnt = 2.0
-                        SF[bl, P_GOAL + sid][ln] = total * (SF[bl, P_L0 + sid][ln] / cnt)
+                            second = IO[inst, o_act + a2]
+                        SF[bl, P_GOAL + sid][ln] = P.goal_length(SF[bl, P_L0 + sid][ln], IO[inst, o_act + a1], second,
+                                                                 a2 >= 0)
             nrs = SI[bl, Q_CNT + CNT_NRS]
             done = ivec(0)
             unstable = ivec(0)
@@ -676,8 +560,7 @@ def step_kernel(n_sub: ti.i32, F: ti.types.ndarray(dtype=vec, ndim=2), I: ti.typ
                         for k in range(n_pts):
                             nd = SI[bl, Q_BN + k][ln]
                             for c in ti.static(range(2)):
-                                if not (ti.abs(SF[bl, P_POS + 2 * nd + c][ln]) < 1e6) or not (
-                                        ti.abs(SF[bl, P_VEL + 2 * nd + c][ln]) < 1e9):
+                                if P.escaped(SF[bl, P_POS + 2 * nd + c][ln], SF[bl, P_VEL + 2 * nd + c][ln]):
                                     finite = False
                         if finite:
                             for k in range(n_pts):
