@@ -202,12 +202,29 @@ def test_create_list_and_read_a_run(client, manager, archive):
     assert t.num_rows == len(rows) and t.schema.names == RunReader("my-run", archive).table().schema.names
 
 
-def test_tau_when_a_generation_has_three_scored_reals(client, manager):
-    run_id = completed_run(client, manager, pop_size=4, max_evals=12)
+def test_tau_when_a_generation_has_three_scored_reals(client, manager, archive):
+    """Generation 1 of an 8-body AIEA run over 24 evaluations selects ceil(0.6 * (1 - 8/24) * 8) = 4 scored
+    candidates, so it has a tau: Kendall's tau-b (scipy's, an independent oracle) of score vs real reward over
+    them; a generation with fewer than 3 such pairs has none, and says why."""
+    from scipy.stats import kendalltau
+
+    run_id = completed_run(client, manager, pop_size=8, max_evals=24)
     gens = client.get(f"/api/runs/{run_id}/generations").json()
-    assert any(g["n_selected"] >= 3 for g in gens)
+    rows = RunReader(run_id, archive).table().to_pylist()
+    with_tau = []
     for g in gens:
-        assert g["tau"] is None or -1.0 <= g["tau"] <= 1.0
+        mine = [r for r in rows if r["generation"] == g["generation"]]
+        score = {r["candidate_id"]: r["score"] for r in mine if r["kind"] == "surrogate"}
+        reward = {r["candidate_id"]: r["real_reward"] for r in mine if r["kind"] == "real" and r["status"] == "ok"}
+        chosen = sorted({r["candidate_id"] for r in mine if r["kind"] in ("surrogate", "real") and r["selected"]})
+        pairs = [(score[c], reward[c]) for c in chosen if c in score and c in reward]
+        if len(pairs) < 3:
+            assert g["tau"] is None and g["tau_note"], g
+            continue
+        expected = kendalltau(*zip(*pairs)).statistic
+        assert np.isfinite(expected) and g["tau"] == pytest.approx(expected, abs=1e-12) and g["tau_note"] is None, g
+        with_tau.append((g["generation"], g["tau"]))
+    assert 1 in dict(with_tau) and any(abs(t) < 1 for _, t in with_tau), gens  # not only the all-or-nothing +-1
 
 
 def test_best_404_and_frames_404_before_any_real_row(client, archive, factory):

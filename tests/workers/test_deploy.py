@@ -95,11 +95,14 @@ def test_ray_up_config_against_rays_schema():
 
     cfg = yaml.safe_load((DEPLOY / "ray-up/cluster.yaml").read_text())
     jsonschema.validate(cfg, schema)
-    try:  # Ray's own (private) check after filling in the provider's defaults, as `ray up` does
-        from ray.autoscaler._private.util import prepare_config, validate_config
-    except ImportError:
-        return
-    validate_config(prepare_config(cfg))
+
+
+def test_ray_up_config_passes_rays_own_check():
+    """Ray's own check after filling in the provider's defaults, as `ray up` does. The functions are private: under
+    the exact Ray that pyproject.toml pins they exist, so their absence fails here (a Ray bump must look again)."""
+    from ray.autoscaler._private.util import prepare_config, validate_config
+
+    validate_config(prepare_config(yaml.safe_load((DEPLOY / "ray-up/cluster.yaml").read_text())))
 
 
 def test_entrypoint_module_is_importable():
