@@ -15,10 +15,7 @@ so some generated requests reach real rows; frames come from a stand-in for the 
 from __future__ import annotations
 
 import math
-import shutil
-import tempfile
 import threading
-from pathlib import Path
 
 import pytest
 import schemathesis
@@ -68,33 +65,32 @@ async def fake_frames(manager, task, body, actions, every):
                        for s in range(0, len(actions) + 1, every)]}
 
 
-# schemathesis.pytest.from_fixture needs pytest internals that pytest 9 no longer has, so the app (and its
-# archive) exist from import on; the module fixture seeds the run and cleans up.
-ROOT = Path(tempfile.mkdtemp(prefix="aiea-schemathesis-")) / "archive"
-ROOT.mkdir()
-MANAGER = RunManager(ROOT, evaluator_factory=lambda m: CancelsAtOnce(), max_concurrent=1)
-APP = create_app(ROOT, manager=MANAGER, token=TOKEN, allowed_host=["testserver", "localhost"])
-schema = schemathesis.openapi.from_asgi("/openapi.json", APP).exclude(operation_id=["run_events", "all_events"])
-
-
-@pytest.fixture(scope="module", autouse=True)
-def archive_with_a_run():
+@pytest.fixture(scope="module")
+def served(tmp_path_factory):
+    """The app over an archive of its own, with one finished run "0", and its OpenAPI schema: made here, not at import,
+    so the test needs no other module (or test) to have run first and a deselected module leaves nothing behind."""
     from schemathesis.python import asgi
 
     from api import app as app_module
 
-    seeded = RunManager(ROOT, evaluator_factory=Factory())
+    root = tmp_path_factory.mktemp("schemathesis") / "archive"
+    root.mkdir()
+    seeded = RunManager(root, evaluator_factory=Factory())
     seeded.launch(RunConfig(**TINY, run_id="0"))
     assert seeded.wait(timeout=60)
     seeded.close()
-    with pytest.MonkeyPatch.context() as mp:
-        mp.setattr(app_module, "_ray_frames", fake_frames)
-        yield
+    manager = RunManager(root, evaluator_factory=lambda m: CancelsAtOnce(), max_concurrent=1)
+    app = create_app(root, manager=manager, token=TOKEN, allowed_host=["testserver", "localhost"])
+    schema = schemathesis.openapi.from_asgi("/openapi.json", app).exclude(operation_id=["run_events", "all_events"])
     try:
-        asgi.shutdown_lifespans()  # the app's lifespan, which schemathesis started and keeps
+        with pytest.MonkeyPatch.context() as mp:
+            mp.setattr(app_module, "_ray_frames", fake_frames)
+            yield app, schema
     finally:
-        MANAGER.close(cancel=True, timeout=30)
-        shutil.rmtree(ROOT.parent, ignore_errors=True)
+        try:
+            asgi.shutdown_lifespans()  # the app's lifespan, which schemathesis started and keeps
+        finally:
+            manager.close(cancel=True, timeout=30)
 
 
 NON_FINITE = (math.nan, math.inf, -math.inf)
@@ -113,14 +109,14 @@ def with_non_finite(case, data) -> dict | None:
     return body
 
 
-def call_with_non_finite(case, body: dict):
+def call_with_non_finite(app, case, body: dict):
     """Send the case with a body only Python's JSON writes (NaN, Infinity): the clients schemathesis uses refuse
     to; the answer must still be a documented 4xx in strict JSON, never a 5xx."""
     import json
 
     from fastapi.testclient import TestClient
 
-    client = TestClient(APP, base_url="http://testserver")
+    client = TestClient(app, base_url="http://testserver")
     r = client.request(case.method, case.formatted_path, params=case.query or None,
                        content=json.dumps(body, allow_nan=True),
                        headers={**AUTH, "Content-Type": "application/json"})
@@ -136,8 +132,9 @@ def call_with_non_finite(case, body: dict):
 CASES_PER_RUN = 400
 
 
-def test_no_server_errors_nan_included():
+def test_no_server_errors_nan_included(served):
     """Every non-stream operation exercised, none answers 5xx (NaN/Infinity in bodies included)."""
+    app, schema = served
     seen: dict[str, set[int]] = {}
     nonfinite: list[tuple[str, int]] = []
     strategy = st.one_of(schema.as_strategy(GenerationMode.POSITIVE), schema.as_strategy(GenerationMode.NEGATIVE))
@@ -147,7 +144,7 @@ def test_no_server_errors_nan_included():
     def check(data):
         case = data.draw(strategy, label="case")
         odd = with_non_finite(case, data)
-        response = call_with_non_finite(case, odd) if odd is not None else \
+        response = call_with_non_finite(app, case, odd) if odd is not None else \
             case.call_and_validate(headers=AUTH, checks=CHECKS)
         seen.setdefault(case.operation.label, set()).add(response.status_code)
         if odd is not None:
@@ -165,7 +162,26 @@ def test_no_server_errors_nan_included():
                 seen.setdefault(case.operation.label, set()).add(response.status_code)
 
             one()
+    # random run ids almost never name the archived run "0": its operations get valid cases on it, so each
+    # read of a run's rows answers 2xx at least once (a 5xx on real rows would go unseen otherwise)
+    for result in schema.get_all_operations():
+        op = result.ok()
+        if "{run_id}" not in op.path:
+            continue
+        ids = {"run_id": "0", **({"eval_id": 0} if "{eval_id}" in op.path else {})}
+
+        @given(case=op.as_strategy(path_parameters=ids))
+        @settings(max_examples=10, deadline=None, suppress_health_check=list(HealthCheck), database=None)
+        def on_run(case):
+            response = case.call_and_validate(headers=AUTH, checks=CHECKS)
+            seen.setdefault(case.operation.label, set()).add(response.status_code)
+
+        on_run()
     assert len(seen) == 14, sorted(seen)
+    answered = {op for op, codes in seen.items() if any(200 <= c < 300 for c in codes)}
+    # a generated config rarely passes every cross-field rule, and run "0" is finished (cancel/resume: 409)
+    assert set(seen) - answered <= {"POST /api/runs", "POST /api/runs/{run_id}/cancel",
+                                    "POST /api/runs/{run_id}/resume"}, seen
     assert not any(code >= 500 for codes in seen.values() for code in codes), seen
     assert nonfinite and {code for _, code in nonfinite} <= {401, 404, 409, 413, 422, 429}, nonfinite
     print(f"schemathesis: {CASES_PER_RUN}+ cases, {len(nonfinite)} with NaN/Infinity in the body;",
