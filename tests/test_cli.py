@@ -68,6 +68,7 @@ def test_replay_manifest_batched_in_order(tmp_path, capsys):
     assert out[0]["package_com"] is None and out[1]["package_com"] is not None
 
 
+@pytest.mark.slow  # a CLI subprocess
 def test_bench_sim_json():
     rc, out, err = run_cli("bench", "sim", "--batch", "2", "--steps", "5", "--json")
     assert rc == 0, err
@@ -137,6 +138,7 @@ def test_bad_input_one_line_errors_before_taichi(tmp_path):
         assert needle in text, needle
 
 
+@pytest.mark.slow  # a CLI subprocess
 def test_cli_error_exit_code_via_console_entry(tmp_path):
     rc, out, err = run_cli("replay", "Walker-v0", "--body", tmp_path / "missing.json", "--actions", "x.npy")
     assert rc == 2 and err.strip().count("\n") == 0 and "body file not found" in err and "Traceback" not in err

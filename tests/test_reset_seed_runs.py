@@ -43,6 +43,7 @@ def downgrade_to_schema_1(run_dir):
     (run_dir / "manifest.json").write_text(json.dumps(m | {"schema_version": 1}))
 
 
+@pytest.mark.slow  # real PPO through the CLI
 def test_schema_1_archive_reads_verifies_and_resumes(tmp_path, capsys):
     tiny = ["--task", "Walker-v0", "--pop-size", "2", "--ppo-updates", "1", "--ppo-steps", "16", "--eval-every", "1"]
     assert main(["run", *tiny, "--max-evals", "3", "--local", "--archive", str(tmp_path), "--run-id", "old",

@@ -35,6 +35,7 @@ def rows(root, run_id):
     return sorted(t, key=lambda r: (key[r["kind"]], r["candidate_id"]))
 
 
+@pytest.mark.slow  # real PPO through the CLI
 def test_cli_run_verify_resume(tmp_path, capsys):
     assert main(["run", *TINY, "--local", "--archive", str(tmp_path), "--run-id", "r1", "--json", "--quiet"]) == 0
     out = json.loads(capsys.readouterr().out.strip().splitlines()[-1])
@@ -79,6 +80,7 @@ start_run(cfg, sys.argv[1], evaluator=Slow())
 """
 
 
+@pytest.mark.slow  # a run subprocess killed -9, four times
 @pytest.mark.parametrize("algorithm, kill_at", [("aiea", 3), ("aiea", 8), ("aiea", 12), ("ga", 8)])
 def test_resume_after_kill_9_equals_uninterrupted(tmp_path, algorithm, kill_at):
     """kill -9 after ``kill_at`` committed files: during trainings, surrogate scoring or a write."""

@@ -36,6 +36,8 @@ from workers.manager import RunManager
 
 from .conftest import AUTH, TINY, TOKEN, Factory
 
+pytestmark = pytest.mark.slow  # property-based: hundreds of requests over every operation
+
 CHECKS = [not_a_server_error, status_code_conformance, content_type_conformance, response_schema_conformance]
 
 

@@ -77,6 +77,7 @@ def resume_and_finish(root: Path, n: int, killed_pid: int, stored: set[str]) -> 
     return w
 
 
+@pytest.mark.slow  # kill -9 of a writer subprocess
 def test_kill9_while_writing_many_batches(root):
     n = 400
     proc = start_writer(root, n)
@@ -90,6 +91,7 @@ def test_kill9_while_writing_many_batches(root):
     w.close()
 
 
+@pytest.mark.slow  # kill -9 of a writer subprocess
 def test_kill9_between_temp_write_and_rename(root):
     proc = start_writer(root, 10, "hang-before-rename", "2")
     wait_for(proc, "temp-written")

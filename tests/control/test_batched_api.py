@@ -11,6 +11,7 @@ B = np.array([[4, 4, 4], [3, 0, 3]])
 SETTINGS = PPOSettings(updates=3, eval_every=2, n_steps=16, n_minibatches=2, n_epochs=1)
 
 
+@pytest.mark.slow  # real PPO
 def test_results_in_input_order_with_train_bodys_bookkeeping():
     calls = []
     res = train_bodies("Walker-v0", [A, B], [1, 2], SETTINGS, progress=lambda *a: calls.append(a))
@@ -25,6 +26,7 @@ def test_results_in_input_order_with_train_bodys_bookkeeping():
     assert calls[-1][2] == [r.fitness for r in res]
 
 
+@pytest.mark.slow  # real PPO
 def test_progress_may_cancel():
     def stop(update, updates, best):
         raise KeyboardInterrupt("cancelled")

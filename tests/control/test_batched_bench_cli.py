@@ -7,6 +7,7 @@ import pytest
 from aiea_service.cli import main
 
 
+@pytest.mark.slow  # a PPO benchmark through the CLI
 def test_bench_ppo_bodies_json(capsys):
     assert main(["bench", "ppo", "--bodies", "2", "--updates", "1", "--json"]) == 0
     res = json.loads(capsys.readouterr().out.strip().splitlines()[-1])

@@ -9,6 +9,8 @@ from aiea_service.control.batched_ppo import train_bodies
 from aiea_service.control.ppo import PPOSettings, evaluate, load_policy
 from aiea_service.sim.voxels import random_body
 
+pytestmark = pytest.mark.slow  # real PPO: groups of twelve trained against each body alone
+
 SETTINGS = PPOSettings(updates=2, eval_every=1, n_steps=32, n_minibatches=2)
 
 

@@ -20,6 +20,7 @@ def bodies(n, seed=4):
     return [random_body(rng) for _ in range(n)]
 
 
+@pytest.mark.slow  # real PPO
 def test_sb3_group_is_train_body_per_body():
     bs = bodies(2)
     out = train_group("Walker-v0", bs, [5, 6], TINY)
@@ -30,6 +31,7 @@ def test_sb3_group_is_train_body_per_body():
         assert "group_size" not in res.timings  # sb3: a body's own measured seconds
 
 
+@pytest.mark.slow  # real PPO
 def test_sb3_failure_is_that_bodys_alone():
     good = bodies(1)[0]
     out = train_group("Walker-v0", [NO_ACTUATOR, good], [1, 2], TINY)
@@ -37,6 +39,7 @@ def test_sb3_failure_is_that_bodys_alone():
     assert isinstance(out[1], TrainingResult) and np.isfinite(out[1].fitness)
 
 
+@pytest.mark.slow  # real PPO
 def test_an_exception_of_progress_is_the_callers_not_a_failure():
     class Stop(Exception):
         pass
@@ -94,6 +97,7 @@ def test_batched_group_failure_is_isolated_body_by_body(monkeypatch):
     assert all(r.timings["group_size"] == 2.0 and r.timings["wall_s"] == r.timings["group_wall_s"] / 2 for r in ok)
 
 
+@pytest.mark.slow  # real PPO
 @pytest.mark.skipif(not HAS_BATCHED, reason="the batched learner (issue 12, control/batched_ppo.py) is not merged")
 def test_batched_group_equals_each_body_alone():
     """Through the dispatch: a body's batched result does not depend on its companions."""

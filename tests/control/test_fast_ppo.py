@@ -171,6 +171,7 @@ def _params(model):
     return [p.detach().numpy().copy() for p in model.policy.parameters()]
 
 
+@pytest.mark.slow  # real PPO, twice
 @pytest.mark.parametrize("fast", [True, False])
 def test_a_fixed_seed_gives_a_fixed_training(fast):
     s = PPOSettings(**TINY, fast_collect=fast, fused_adam=fast)
@@ -209,6 +210,7 @@ def test_noise_stream_is_seeded_and_not_saved():
     assert "_noise_rng" in a._excluded_save_params()
 
 
+@pytest.mark.slow  # a PPO benchmark through the CLI
 def test_bench_ppo_cli_json(capsys):
     from aiea_service.cli import main
 

@@ -14,6 +14,7 @@ def trained():
     return train_body("Walker-v0", BODY, PPOSettings(updates=3, eval_every=2, n_steps=32), seed=3)
 
 
+@pytest.mark.slow  # real PPO
 def test_schedule_and_bookkeeping(trained):
     assert trained.updates == 3
     assert [u for u, _ in trained.evaluations] == [2, 3]  # every eval_every updates and at the last
@@ -25,11 +26,13 @@ def test_schedule_and_bookkeeping(trained):
         assert trained.timings[key] >= 0
 
 
+@pytest.mark.slow  # real PPO
 def test_replaying_a_star_reproduces_the_fitness_exactly(trained):
     res = rollout("Walker-v0", [BODY], [trained.actions.astype(np.float64)])
     assert res.returns[0] == trained.fitness
 
 
+@pytest.mark.slow  # real PPO
 def test_stored_policy_reproduces_a_star(trained):
     from aiea_service.control.ppo import evaluate
 
@@ -39,6 +42,7 @@ def test_stored_policy_reproduces_a_star(trained):
     assert ret == trained.fitness and np.array_equal(acts, trained.actions)
 
 
+@pytest.mark.slow  # real PPO
 def test_same_seed_same_training():
     s = PPOSettings(updates=1, eval_every=1, n_steps=16, n_minibatches=2)
     a = train_body("Walker-v0", BODY, s, seed=5)

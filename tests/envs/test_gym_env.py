@@ -50,7 +50,8 @@ def test_every_task_is_registered():
         assert spec.namespace == "aiea" and spec.kwargs == {"task": t}
 
 
-@pytest.mark.parametrize("task", TASK_IDS)
+# Walker-v0 in the fast tier, every other task in the slow one (the checkers step each task's world)
+@pytest.mark.parametrize("task", [t if t == "Walker-v0" else pytest.param(t, marks=pytest.mark.slow) for t in TASK_IDS])
 def test_check_env_and_make_every_task(task):
     spec = get_task(task)
     for name, body in bodies().items():
@@ -74,6 +75,7 @@ def test_check_env_and_make_every_task(task):
         env.close()
 
 
+@pytest.mark.slow  # a Python subprocess
 def test_make_without_import_via_module_prefix():
     """Gymnasium 1.x has no entry-point plugins: 'aiea_service.envs:aiea/<id>' imports for you."""
     code = ("import gymnasium, numpy as np\n"

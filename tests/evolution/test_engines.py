@@ -42,6 +42,7 @@ class Recording(LocalEvaluator):
         return super().evaluate(requests, progress=keep)
 
 
+@pytest.mark.slow  # real PPO, three runs
 @pytest.mark.parametrize("engine", ENGINES)
 def test_interrupted_and_resumed_equals_uninterrupted(tmp_path, engine):
     cfg = RunConfig(task="Walker-v0", algorithm="ga", seed=2, pop_size=4, max_evals=5, ppo_updates=2, ppo_steps=16,
@@ -102,6 +103,7 @@ def test_groups_one_task_and_settings_in_order_and_default_sizes():
     assert default_group_size(sb3, slots=1) == 1
 
 
+@pytest.mark.slow  # real PPO until a timer cancels it
 @pytest.mark.parametrize("engine", ENGINES)
 def test_local_cancel_stops_a_group_at_its_next_checkpoint(engine):
     import threading

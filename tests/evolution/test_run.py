@@ -120,6 +120,7 @@ def test_resume_after_a_crash_equals_an_uninterrupted_run(algorithm, crash_after
             assert [c.score.score for c in a] == [c.score.score for c in b]
 
 
+@pytest.mark.slow  # real PPO
 def test_tiny_real_run():
     store = MemoryStore()
     s = run_search(config(pop_size=2, max_evals=3, ppo_steps=16), store, LocalEvaluator(), "r")

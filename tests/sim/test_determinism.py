@@ -6,6 +6,7 @@ import subprocess
 import sys
 
 import numpy as np
+import pytest
 
 from aiea_service.sim.voxels import random_body
 from aiea_service.tasks.runner import TaskBatch
@@ -68,6 +69,7 @@ print(digest(trajectory("Walker-v0", b, 2)))
 """
 
 
+@pytest.mark.slow  # subprocesses, one per thread count
 def test_thread_count_does_not_change_results():
     outs = []
     for threads in (1, 2):

@@ -15,6 +15,8 @@ import pytest
 from aiea_service.tasks.replay import make_case, replay
 from tests.conftest import evogym_cases, load_case
 
+pytestmark = pytest.mark.slow  # the fidelity suite against EvoGym's recorded episodes
+
 CASES = evogym_cases()
 
 

@@ -10,6 +10,10 @@ import subprocess
 import sys
 from pathlib import Path
 
+import pytest
+
+pytestmark = pytest.mark.slow  # a pytest subprocess (a fresh Taichi runtime)
+
 CASES = Path(__file__).with_name("simd_cases.py")
 
 

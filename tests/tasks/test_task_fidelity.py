@@ -51,7 +51,8 @@ def tol(x: float) -> float:
     return max(0.05, 0.05 * abs(x))
 
 
-pytestmark = pytest.mark.skipif(not FILES, reason="no recorded task fixtures")
+pytestmark = [pytest.mark.slow,  # the fidelity suite: every task against EvoGym's recordings
+              pytest.mark.skipif(not FILES, reason="no recorded task fixtures")]
 
 
 @pytest.mark.parametrize("name", FILES)

@@ -6,6 +6,8 @@ import json
 import pyarrow.dataset as ds
 import pytest
 
+pytestmark = pytest.mark.slow  # Ray session, real PPO run
+
 TINY = ["--task", "Walker-v0", "--pop-size", "2", "--max-evals", "3", "--ppo-updates", "1", "--ppo-steps", "16",
         "--eval-every", "1"]
 

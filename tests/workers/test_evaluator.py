@@ -7,6 +7,8 @@ import pytest
 
 from aiea_service.evolution.evaluator import RealRequest, RealResult
 
+pytestmark = pytest.mark.slow  # Ray session, real PPO trainings
+
 
 @pytest.fixture(scope="module")
 def evaluated(ray_session, tiny_settings):

@@ -14,6 +14,8 @@ from aiea_service.control.ppo import PPOSettings
 from aiea_service.evolution.evaluator import LocalEvaluator, RealRequest, RunCancelled
 from tests.workers.test_retries import CrashingSettings
 
+pytestmark = pytest.mark.slow  # Ray session, real PPO groups
+
 HAS_BATCHED = importlib.util.find_spec("aiea_service.control.batched_ppo") is not None
 ENGINES = ["sb3", pytest.param("batched", marks=pytest.mark.skipif(
     not HAS_BATCHED, reason="the batched learner (issue 12, control/batched_ppo.py) is not merged"))]

@@ -11,6 +11,8 @@ import pytest
 from aiea_service.control.ppo import PPOSettings
 from aiea_service.evolution.evaluator import RealRequest
 
+pytestmark = pytest.mark.slow  # Ray session, killed workers
+
 
 @dataclasses.dataclass(frozen=True)
 class CrashingSettings(PPOSettings):

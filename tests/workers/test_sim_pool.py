@@ -3,6 +3,8 @@
 import numpy as np
 import pytest
 
+pytestmark = pytest.mark.slow  # Ray session: the simulator actor pool
+
 FIELDS = ("returns", "steps", "terminated", "truncated", "unstable")
 
 
