@@ -97,7 +97,9 @@ def test_failed_training_uses_budget_and_is_never_a_parent():
 
 
 @pytest.mark.parametrize("algorithm, crash_after", [("aiea", 2), ("aiea", 6), ("aiea", 9), ("ga", 2), ("ga", 9),
-                                                    ("bo", 6), ("rfea", 6)])
+                                                    # BO's Gaussian process, refitted every step, three runs:
+                                                    # ~9 CPU s (BO's rules stay fast in test_budget_is_used_exactly)
+                                                    pytest.param("bo", 6, marks=pytest.mark.slow), ("rfea", 6)])
 def test_resume_after_a_crash_equals_an_uninterrupted_run(algorithm, crash_after):
     ref = MemoryStore()
     run_search(config(algorithm=algorithm), ref, FakePPO(), "r")
