@@ -48,7 +48,7 @@ def test_losing_the_cluster_itself_fails_the_call_not_the_bodies(monkeypatch):
     ray = FakeRay(cpus=4, lose=(0,), hang=(3,), error=rex.LocalRayletDiedError()).install(monkeypatch)
     with pytest.raises(rex.LocalRayletDiedError):
         RayEvaluator(pool_size=1, group_size=2).evaluate(requests(4))
-    assert [3] in [ids[-1:] for ids in ray.cancelled]  # what still ran was cancelled
+    assert ray.cancelled == [[2, 3]]  # what still ran was cancelled
 
 
 def test_cancel_stops_the_groups_in_flight(monkeypatch):
