@@ -122,6 +122,7 @@ print(json.dumps({"rc": res, "taichi_imported": "taichi" in sys.modules}))
 """
 
 
+@pytest.mark.slow  # a CLI subprocess (a fresh one: Taichi must not be imported)
 def test_bad_input_one_line_errors_before_taichi(tmp_path):
     r = subprocess.run([sys.executable, "-c", BAD_INPUT_SCRIPT, str(tmp_path)], capture_output=True, text=True,
                        timeout=120)
