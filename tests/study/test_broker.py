@@ -41,6 +41,7 @@ def run_members(broker, calls):
     return out, seen, errors
 
 
+@pytest.mark.slow  # real PPO: members trained brokered and alone (13 CPU s)
 def test_brokered_members_get_their_unbrokered_results():
     settings = PPOSettings(updates=2, n_steps=16, eval_every=2, engine="batched")
     a, b = member_requests(1, 2, settings), member_requests(2, 3, settings)  # eval ids 0, 1 and 0, 1, 2 overlap

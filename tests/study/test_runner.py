@@ -91,6 +91,7 @@ class CountingEvaluator(LocalEvaluator):
         return super().evaluate(requests, progress=count)
 
 
+@pytest.mark.slow  # real PPO: a study interrupted and resumed (12 CPU s)
 def test_interrupted_study_resumes_without_running_any_member_twice(tmp_path):
     spec = StudySpec(**TINY)
     CountingEvaluator.trained = []

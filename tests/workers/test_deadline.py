@@ -30,6 +30,7 @@ def _drain(dl: Deadlines, timeout: float = 120) -> list:
     return out
 
 
+@pytest.mark.slow  # a Ray session
 def test_overdue_attempt_is_cancelled_and_resubmitted(ray_session, tmp_path):
     ray = ray_session
     fn = _hang_once_fn(ray)
@@ -47,6 +48,7 @@ def test_overdue_attempt_is_cancelled_and_resubmitted(ray_session, tmp_path):
     assert ray.available_resources().get("CPU", 0) == total
 
 
+@pytest.mark.slow  # a Ray session
 def test_no_deadline_before_anything_was_measured(ray_session, tmp_path):
     ray = ray_session
 
@@ -81,6 +83,7 @@ def test_deadline_allows_for_items_queued_ahead():
     assert Deadlines.from_env({"AIEA_DEADLINE_FACTOR": "0"}).factor == 0
 
 
+@pytest.mark.slow  # a Ray session
 def test_evaluator_resubmits_a_hung_training_and_stores_it_once(ray_session, tiny_settings, monkeypatch, tmp_path):
     """RayEvaluator: a training whose first attempt never answers is resubmitted after its
     deadline; the run gets every result once (the real training's), none lost."""
