@@ -354,7 +354,9 @@ def cmd_runs(args) -> int:
 
 def _run_flags(s) -> None:
     # Upper bounds live in RunConfig (aiea_service.config.LIMITS): a flag past one gets its reason.
-    s.add_argument("--algorithm", default="aiea", help="aiea | aiea-noe | aieac | ga | gac | bo | rfea (default aiea)")
+    from .evolution.registry import NAMES as ALGORITHM_NAMES  # the algorithm registry (no Taichi)
+
+    s.add_argument("--algorithm", default="aiea", help=f"{' | '.join(ALGORITHM_NAMES)} (default aiea)")
     s.add_argument("--seed", type=int, default=0, help="run seed; every evaluation derives its own (default 0)")
     s.add_argument("--pop-size", type=int, default=20, help="population per generation (default 20, the paper's)")
     s.add_argument("--max-evals", type=int, default=None, help="real evaluations (default: the task's paper budget)")

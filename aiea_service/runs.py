@@ -18,7 +18,7 @@ import numpy as np
 from .archive import RunReader, RunWriter
 from .archive.schema import actions_array, body_array
 from .config import RunConfig, stored_config
-from .evolution.run import RunSummary, run_search
+from .evolution.run import RunOutcome, run_search
 from .evolution.state import Candidate, RealDesign
 from .evolution.structures import body_hash
 
@@ -106,10 +106,8 @@ class ArchiveStore:
                 continue
             cid = r["candidate_id"]
             if cid not in cands:
-                c = Candidate(cid, r["generation"], body_array(r["body"]), r["origin"], r["parent_eval_id"],
-                              parent2_eval_id=r.get("parent2_eval_id"))
-                c.selected = bool(r["selected"])
-                cands[cid] = c
+                cands[cid] = Candidate(cid, r["generation"], body_array(r["body"]), r["origin"], r["parent_eval_id"],
+                                       selected=bool(r["selected"]), parent2_eval_id=r.get("parent2_eval_id"))
             if r["kind"] == "real":
                 ok = r["status"] == "ok"
                 reals.append(RealDesign(r["eval_id"], cid, r["generation"], body_array(r["body"]), r["origin"],
@@ -136,12 +134,12 @@ def create_run(config: RunConfig, root: str | Path | None = None, heartbeat_thre
 
 
 def start_run(config: RunConfig, root: str | Path | None = None, evaluator=None, on_progress=None,
-              should_stop=None) -> RunSummary:
+              should_stop=None) -> RunOutcome:
     return drive_run(create_run(config, root), evaluator, on_progress, should_stop)
 
 
 def resume_run(run_id: str, root: str | Path | None = None, evaluator=None, on_progress=None,
-               should_stop=None) -> RunSummary:
+               should_stop=None) -> RunOutcome:
     writer = RunWriter.open(run_id, root=root)
     if writer.manifest.status == "completed":
         writer.close()
@@ -149,15 +147,22 @@ def resume_run(run_id: str, root: str | Path | None = None, evaluator=None, on_p
     return drive_run(writer, evaluator, on_progress, should_stop)
 
 
-def completed_summary(run_id: str, root: str | Path | None = None) -> RunSummary:
+def completed_summary(run_id: str, root: str | Path | None = None) -> RunOutcome:
     reader = RunReader(run_id, root=root)
-    config = stored_config(reader.manifest().config)
-    best = reader.best_real()
-    return RunSummary(run_id, "completed", len(reader.real_evaluations()), config.budget(), -1,
+    return archived_outcome(run_id, reader, "completed", len(reader.real_evaluations()),
+                            stored_config(reader.manifest().config))
+
+
+def archived_outcome(run_id: str, reader: RunReader | None, status: str, evals_used: int,
+                     config: RunConfig) -> RunOutcome:
+    """A RunOutcome read off the archive (``generations`` -1: the loop's counter is not stored;
+    ``reader`` None: no real row yet, no best)."""
+    best = reader.best_real() if reader is not None else None
+    return RunOutcome(run_id, status, evals_used, config.budget(), -1,
                       best["real_reward"] if best else None, best["eval_id"] if best else None)
 
 
-def drive_run(writer: RunWriter, evaluator=None, on_progress=None, should_stop=None, detached=None) -> RunSummary:
+def drive_run(writer: RunWriter, evaluator=None, on_progress=None, should_stop=None, detached=None) -> RunOutcome:
     """Run (or resume) the run ``writer`` holds to its end; the writer is closed afterwards.
 
     ``detached()`` true when the run stops (cancel event or ``should_stop``) means its driver is
@@ -167,7 +172,7 @@ def drive_run(writer: RunWriter, evaluator=None, on_progress=None, should_stop=N
     return _drive(writer, stored_config(writer.manifest.config), evaluator, on_progress, should_stop, detached)
 
 
-def _drive(writer: RunWriter, config: RunConfig, evaluator, on_progress, should_stop, detached=None) -> RunSummary:
+def _drive(writer: RunWriter, config: RunConfig, evaluator, on_progress, should_stop, detached=None) -> RunOutcome:
     from .evolution.evaluator import LocalEvaluator, RunCancelled
 
     evaluator = evaluator or LocalEvaluator()
@@ -184,10 +189,8 @@ def _drive(writer: RunWriter, config: RunConfig, evaluator, on_progress, should_
             summary = run_search(config, ArchiveStore(writer, config), evaluator, writer.run_id, progress,
                                  should_stop)
         except RunCancelled:  # stopped mid-generation: what is stored stands, a resume redoes the rest
-            best = writer.reader().best_real() if writer.written_generations("real") else None
-            summary = RunSummary(writer.run_id, "cancelled", len(writer.done_eval_ids - writer.audited_ids()),
-                                 config.budget(), -1, best["real_reward"] if best else None,
-                                 best["eval_id"] if best else None)
+            summary = archived_outcome(writer.run_id, writer.reader() if writer.written_generations("real") else None,
+                                       "cancelled", len(writer.done_eval_ids - writer.audited_ids()), config)
         if summary.status == "cancelled" and detached is not None and detached():
             return dataclasses.replace(summary, status="running")  # left as it is on disk for the next driver
         writer.set_status(summary.status, summary=asdict(summary))

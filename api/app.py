@@ -43,7 +43,7 @@ from aiea_service.archive.manifest import RUN_STATUSES, TERMINAL, code_version
 from aiea_service.config import ALGORITHMS, RunConfig
 from aiea_service.sim.voxels import ACTUATORS, BodyError, actuator_count, as_body
 
-from . import events, queries
+from . import events, queries, routes_algorithms
 from .models import (
     Best,
     BodyCheck,
@@ -543,6 +543,7 @@ def create_app(archive_root: str | Path, manager=None, token: str | None = None,
         return queries.reports(root)
 
     app.include_router(api)
+    app.include_router(routes_algorithms.router)  # GET /api/algorithms (the algorithm registry)
 
     @app.get("/reports/{name}/{file}", include_in_schema=False)
     def report_file(name: str, file: str) -> FileResponse:

@@ -69,7 +69,7 @@ class RunHandle:
     state: str = "queued"  # queued | running | done
     writer: object = None  # the run's RunWriter while queued
     interrupted: bool = False  # stopped because Ray was lost: resumed once it is back
-    summary: object = None  # RunSummary when done
+    summary: object = None  # evolution.run.RunOutcome when done
     error: str | None = None
     evaluator: object = None
 

@@ -17,7 +17,9 @@ from dataclasses import dataclass
 
 import numpy as np
 
-INHERITANCE_ALGORITHMS = ("aiea", "aiea-noe", "aieac")
+from .registry import names
+
+INHERITANCE_ALGORITHMS = names("scored_by_inheritance")  # aiea, aiea-noe, aieac
 
 
 def kendall_tau(x, y) -> float:

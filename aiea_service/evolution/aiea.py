@@ -1,5 +1,8 @@
-"""AIEA, one generation (the paper's Algorithm 1, lines 10-32), readable top to bottom.
+"""AIEA as ask/tell (the paper's Algorithm 1), readable top to bottom.
 
+``ask`` is one generation's lines 10-29 (variation, approximated evaluation, environmental
+selection); the run loop (``run.py``) does lines 1-9 (the random initial population, the budget)
+and line 30 (the real evaluation of the survivors); ``tell`` is lines 31-34 (the pool update).
 ALGO LOGIC lines are the research-significant ones; the rest is bookkeeping.
 Variants: ``aiea`` (paper), ``aiea-noe`` (no error estimation, Fig. 5-6 ablation),
 ``aieac`` (O1 by the paper's crossover of two parents, probability 0.9 with voxel swap 0.3,
@@ -16,15 +19,97 @@ per-operator top k, can train up to 2k + 3).
 
 from __future__ import annotations
 
+import dataclasses
 import math
+from collections.abc import Mapping
+from dataclasses import dataclass, field
+from types import MappingProxyType
 
 import numpy as np
 
-from .ga import crossover_children
-from .state import GenerationPlan, SearchState, n_selected
+from .error_estimation import ErrorEstimate
+from .replay import RolloutFn
+from .state import Generation, History, Proposal, Proposer, error_rng
 from .surrogate import score_generation
 
 CODE_MIN_SELECTED = 4  # the authors' floor on the selected count (and their fallback threshold)
+
+
+@dataclass(frozen=True)
+class Params:
+    """One AIEA run's settings: the variant switches of the registry's three AIEA entries."""
+
+    task: str
+    pop_size: int  # N
+    max_evals: int  # N_max, the budget of real evaluations
+    seed: int  # the run seed (e_m's streams, ``state.error_rng``)
+    rollout: RolloutFn  # the evaluator's batched rollout (the surrogate's replays)
+    variant: str = "paper"  # paper | code (docs/authors-code.md)
+    with_error: bool = True  # False: AIEA-noE
+    use_crossover: bool = False  # True: AIEAC
+
+
+@dataclass(frozen=True)
+class State(History):
+    """AIEA's state: the history plus the designs already used as O2's parent and a cache of e_m
+    (a pure function of its design: on resume the cache starts empty and refills identically)."""
+
+    local_search_used: frozenset[int] = frozenset()  # eval_ids already used as O2 parents
+    errors: Mapping[int, ErrorEstimate] = field(default_factory=lambda: MappingProxyType({}))
+
+
+def ask(state: State, params: Params, rng: np.random.Generator) -> tuple[Proposal, State]:
+    """Propose 2N candidates, score them with action inheritance, mark the top k selected."""
+    new = Proposer(state)
+    ranked = state.ranked()
+    # ALGO LOGIC: O2's parent p_best, the best design not yet used for local search (lines 16-20)
+    fresh = [d for d in ranked if d.eval_id not in state.local_search_used]
+    p_best = fresh[0] if fresh else ranked[0]
+    if params.variant == "code" and state.generation > 1:  # the authors' maintain_pop: P leaves out the next p_best
+        population = [d for d in ranked if d.eval_id != p_best.eval_id][:params.pop_size] or ranked[:params.pop_size]
+    else:
+        population = ranked[:params.pop_size]  # ALGO LOGIC: P = the top N real-evaluated designs
+    out = []
+
+    # ALGO LOGIC: O1, N children by variation of parents drawn from P (lines 11-15)
+    while len(out) < params.pop_size:
+        parent = pick_parent(population, rng, params.variant)
+        if params.use_crossover and len(population) >= 2:  # AIEAC: crossover (p 0.9, swap 0.3), then mutation (0.1)
+            other = pick_parent([d for d in population if d.eval_id != parent.eval_id], rng, params.variant)
+            out += new.crossover_children(parent, other, rng, params.pop_size - len(out))
+        else:
+            out.append(new.mutant(parent, rng))
+
+    # ALGO LOGIC: O2, N children by local search around p_best (lines 16-20)
+    for _ in range(params.pop_size):
+        out.append(new.mutant(p_best, rng, "local_search"))
+
+    # ALGO LOGIC: cheap evaluation of all 2N by action inheritance + error estimation (lines 22-27)
+    errors = dict(state.errors)
+    scored = score_generation(params.task, [c.body for c in out], state.surrogate_designs(), rng, errors,
+                              variant=params.variant, with_error=params.with_error, rollout_fn=params.rollout,
+                              error_rng=lambda eval_id: error_rng(params.seed, eval_id))
+    scores = scored.scores
+
+    # ALGO LOGIC: environmental selection, the top k = min(N_max - N_cur, max(1, ceil(lambda N))) (lines 28-29)
+    order = sorted(range(len(out)), key=lambda i: (-scores[i].score, i))
+    if params.variant == "code":
+        order = code_selection(scores, order, code_k(params.pop_size, state.n_evals, params.max_evals))
+    else:
+        order = order[:n_selected(params.pop_size, state.n_evals, params.max_evals)]
+    chosen = set(order)
+    candidates = tuple(dataclasses.replace(c, score=s, selected=i in chosen) for i, (c, s) in enumerate(zip(out, scores)))
+    costs = {"surrogate_env_steps": scored.candidate_env_steps, "surrogate_cpu_s": scored.candidate_cpu_s,
+             "surrogate_wall_s": scored.candidate_wall_s, "error_env_steps": scored.error_env_steps,
+             "error_cpu_s": scored.error_cpu_s, "error_wall_s": scored.error_wall_s}
+    return Proposal(candidates, costs), dataclasses.replace(new.state(state), errors=MappingProxyType(errors))
+
+
+def tell(state: State, params: Params, generation: Generation) -> State:
+    """Pool updating (lines 31-34): N_cur grows, S and A gain the re-evaluated designs (P, the top N,
+    is read off them by the next ``ask``); this generation's local-search parent is used up."""
+    used = {c.parent_eval_id for c in generation.candidates if c.origin == "local_search"}
+    return state.advanced(generation, local_search_used=state.local_search_used | used)
 
 
 def pick_parent(pop: list, rng: np.random.Generator, variant: str):
@@ -35,55 +120,14 @@ def pick_parent(pop: list, rng: np.random.Generator, variant: str):
     return pop[int(rng.integers(len(pop)))]
 
 
-def aiea_generation(state: SearchState, generation: int, rng: np.random.Generator, *, task: str, pop_size: int,
-                    max_evals: int, evaluator, variant: str = "paper", with_error: bool = True,
-                    use_crossover: bool = False, error_rng=None, **_) -> GenerationPlan:
-    """Propose 2N candidates, score them with action inheritance, mark the top k selected."""
-    reg = state.registry()
-    reg.start_generation()
-    ranked = state.ranked()
-    # ALGO LOGIC: O2's parent p_best, the best design not yet used for local search (lines 16-20)
-    fresh = [d for d in ranked if d.eval_id not in state.local_search_used]
-    p_best = fresh[0] if fresh else ranked[0]
-    state.local_search_used.add(p_best.eval_id)
-    if variant == "code" and generation > 1:  # the authors' maintain_pop: P leaves out the next p_best
-        population = [d for d in ranked if d.eval_id != p_best.eval_id][:pop_size] or ranked[:pop_size]
-    else:
-        population = ranked[:pop_size]  # ALGO LOGIC: P = the top N real-evaluated designs
-    out = []
+def survival_rate(n_cur: int, n_max: int) -> float:
+    """The paper's lambda = 0.6 (1 - N_cur / N_max)."""
+    return 0.6 * (1 - n_cur / n_max)
 
-    # ALGO LOGIC: O1, N children by variation of parents drawn from P (lines 11-15)
-    while len(out) < pop_size:
-        parent = pick_parent(population, rng, variant)
-        if use_crossover and len(population) >= 2:  # AIEAC: crossover (p 0.9, swap 0.3), then mutation (0.1)
-            other = pick_parent([d for d in population if d.eval_id != parent.eval_id], rng, variant)
-            out += crossover_children(state, reg, generation, parent, other, rng, pop_size - len(out))
-        else:
-            out.append(state.new_candidate(generation, reg.new_mutant(parent.body, rng), "mutation", parent.eval_id))
 
-    # ALGO LOGIC: O2, N children by local search around p_best (lines 16-20)
-    for _ in range(pop_size):
-        out.append(state.new_candidate(generation, reg.new_mutant(p_best.body, rng), "local_search", p_best.eval_id))
-
-    # ALGO LOGIC: cheap evaluation of all 2N by action inheritance + error estimation (lines 22-27)
-    scored = score_generation(task, [c.body for c in out], state.surrogate_designs(), rng, state.error_cache,
-                              variant=variant, with_error=with_error, rollout_fn=evaluator.rollout,
-                              error_rng=error_rng)
-    for c, s in zip(out, scored.scores):
-        c.score = s
-
-    # ALGO LOGIC: environmental selection, the top k = min(N_max - N_cur, max(1, ceil(lambda N))) (lines 28-29)
-    order = sorted(range(len(out)), key=lambda i: (-out[i].score.score, i))
-    if variant == "code":
-        order = code_selection(out, order, code_k(pop_size, state.n_evals, max_evals))
-    else:
-        order = order[:n_selected(pop_size, state.n_evals, max_evals)]
-    for i in order:
-        out[i].selected = True
-    return GenerationPlan(out, {"surrogate_env_steps": scored.candidate_env_steps,
-                                "surrogate_cpu_s": scored.candidate_cpu_s, "surrogate_wall_s": scored.candidate_wall_s,
-                                "error_env_steps": scored.error_env_steps, "error_cpu_s": scored.error_cpu_s,
-                                "error_wall_s": scored.error_wall_s})
+def n_selected(pop_size: int, n_cur: int, n_max: int) -> int:
+    """k = min(N_max - N_cur, max(1, ceil(lambda N))): the budget is never exceeded."""
+    return min(n_max - n_cur, max(1, math.ceil(survival_rate(n_cur, n_max) * pop_size)))
 
 
 def code_k(pop_size: int, n_cur: int, n_max: int) -> int:
@@ -99,10 +143,10 @@ def beats_matched(score) -> bool:
     return score.r_hat >= score.matched_fitness or score.score > score.matched_fitness
 
 
-def code_selection(candidates: list, order: list[int], k: int) -> list[int]:
+def code_selection(scores: list, order: list[int], k: int) -> list[int]:
     """Indices selected by the authors' rule, from ``order`` (best score first): the top k of
     the children passing ``beats_matched``; if fewer than 4 pass, the best of the others fill to k."""
-    passed = [i for i in order if beats_matched(candidates[i].score)]
+    passed = [i for i in order if beats_matched(scores[i])]
     if len(passed) >= CODE_MIN_SELECTED:
         return passed[:k]
     return (passed + [i for i in order if i not in passed])[:k]

@@ -16,15 +16,32 @@ paper's BO does not have (it makes the baseline stronger).
 
 from __future__ import annotations
 
+from dataclasses import dataclass
+
 import numpy as np
 
 from .encoding import hamming_matrix, one_hot
-from .state import GenerationPlan, SearchState
+from .state import Generation, History, Proposal, Proposer
 
 POOL = 1000
 POOLS = ("paper", "mutants")  # BO's values of RunConfig.variant
 LENGTHS = (2.0, 4.0, 8.0, 16.0)
 NOISE = (1e-3, 1e-2, 1e-1)
+
+
+@dataclass(frozen=True)
+class Params:
+    pop_size: int  # the batch size (capped by the budget)
+    max_evals: int
+    variant: str = "paper"  # the pool: paper | mutants
+    pool_size: int = POOL
+
+    def __post_init__(self) -> None:
+        if self.variant not in POOLS:
+            raise ValueError(f"BO's variant must be one of {POOLS}, got {self.variant!r}")
+
+
+State = History  # BO keeps nothing but the real evaluations (the GP is refitted every round)
 
 
 def kernel(d: np.ndarray, length: float) -> np.ndarray:
@@ -63,39 +80,36 @@ class HammingGP:
         return self.mu + self.sd * mean, self.sd ** 2 * cov
 
 
-def bo_generation(state: SearchState, generation: int, rng: np.random.Generator, *, pop_size: int, max_evals: int,
-                  pool_size: int = POOL, variant: str = "paper", **_) -> GenerationPlan:
-    if variant not in POOLS:
-        raise ValueError(f"BO's variant must be one of {POOLS}, got {variant!r}")
-    reg = state.registry()
-    reg.start_generation()
+def ask(state: State, params: Params, rng: np.random.Generator) -> tuple[Proposal, State]:
+    """Fit the GP, draw a pool, pick a batch by Thompson sampling; every pick is selected."""
+    new = Proposer(state)
     ok = state.ok()
     gp = HammingGP().fit(one_hot([d.body for d in ok]), np.array([d.fitness for d in ok]))
-    top = state.ranked()[:pop_size]
+    top = state.ranked()[:params.pop_size]
     pool, origin, parent = [], [], []
-    while len(pool) < pool_size:  # ALGO LOGIC: uniform valid bodies; --variant mutants: every other one a mutant
-        if variant == "paper" or len(pool) % 2 == 0:
-            pool.append(reg.new_random(rng))
+    while len(pool) < params.pool_size:  # ALGO LOGIC: uniform valid bodies; --variant mutants: every other one a mutant
+        if params.variant == "paper" or len(pool) % 2 == 0:
+            pool.append(new.registry.new_random(rng))
             origin.append("init")  # drawn like the initial population
             parent.append(None)
         else:
             p = top[int(rng.integers(len(top)))]
-            pool.append(reg.new_mutant(p.body, rng))
+            pool.append(new.registry.new_mutant(p.body, rng))
             origin.append("mutation")
             parent.append(p.eval_id)
     mean, cov = gp.posterior(one_hot(pool))
     jitter = 1e-9 * max(float(np.abs(np.diag(cov)).max()), 1e-12)
     L = np.linalg.cholesky(cov + jitter * np.eye(len(pool)))
-    batch = min(pop_size, max_evals - state.n_evals)
+    batch = min(params.pop_size, params.max_evals - state.n_evals)
     chosen: list[int] = []
     while len(chosen) < batch:
         draw = mean + L @ rng.standard_normal(len(pool))  # ALGO LOGIC: one joint posterior sample per slot
         draw[chosen] = -np.inf
         chosen.append(int(np.argmax(draw)))
-    out = []
-    for i in chosen:
-        c = state.new_candidate(generation, pool[i], origin[i], parent[i])
-        c.selected = True
-        c.predicted = float(mean[i])
-        out.append(c)
-    return GenerationPlan(out, {"pool": float(len(pool)), "gp_length": gp.length, "gp_noise": gp.noise})
+    out = tuple(new.candidate(pool[i], origin[i], parent[i], selected=True, predicted=float(mean[i])) for i in chosen)
+    return Proposal(out, {"pool": float(len(pool)), "gp_length": gp.length, "gp_noise": gp.noise}), new.state(state)
+
+
+def tell(state: State, params: Params, generation: Generation) -> State:
+    """The batch's trainings join the real evaluations the next GP is fitted on."""
+    return state.advanced(generation)

@@ -1,16 +1,28 @@
 """RFEA baseline: EvoGym's GA loop, but each generation makes twice the offspring it needs and
 a random forest (300 trees on one-hot bodies, refit on every real evaluation) picks which are
-trained for real (the paper's surrogate-assisted baseline)."""
+trained for real (the paper's surrogate-assisted baseline). Its state and ``tell`` are the GA's
+(survivors plus trained children)."""
 
 from __future__ import annotations
+
+import dataclasses
+from dataclasses import dataclass
 
 import numpy as np
 
 from .encoding import one_hot
-from .ga import survivors
-from .state import GenerationPlan, SearchState
+from .ga import State, survivors_of
+from .ga import tell as ga_tell
+from .state import Candidate, Generation, History, Proposal, Proposer
 
 TREES = 300
+
+
+@dataclass(frozen=True)
+class Params:
+    pop_size: int
+    max_evals: int
+    trees: int = TREES
 
 
 def forest_predictions(designs: list, bodies: list, random_state: int, trees: int = TREES) -> np.ndarray:
@@ -23,32 +35,31 @@ def forest_predictions(designs: list, bodies: list, random_state: int, trees: in
     return forest.predict(one_hot(bodies)) if len(bodies) else np.zeros(0)
 
 
-def rf_audit_scores(state: SearchState, candidates: list, seed: int, generation: int, trees: int = TREES) -> None:
-    """Fig. 13's comparison: the RFEA forest's prediction of each candidate of an audited AIEA
-    generation (``Candidate.rf_score``), same features and settings as RFEA, fitted on the run's
-    real evaluations so far. Its own stream, so the AIEA run draws exactly what it would unaudited."""
+def rf_audit_scores(state: History, candidates: tuple[Candidate, ...], seed: int, generation: int,
+                    trees: int = TREES) -> tuple[Candidate, ...]:
+    """Fig. 13's comparison: the candidates of an audited AIEA generation with the RFEA forest's
+    prediction of each (``Candidate.rf_score``), same features and settings as RFEA, fitted on the
+    run's real evaluations so far. Its own stream, so the AIEA run draws exactly what it would unaudited."""
     random_state = int(np.random.default_rng([seed, generation, 0xF0857]).integers(2**31 - 1))
     pred = forest_predictions(state.ok(), [c.body for c in candidates], random_state, trees)
-    for c, p in zip(candidates, pred):
-        c.rf_score = float(p)
+    return tuple(dataclasses.replace(c, rf_score=float(p)) for c, p in zip(candidates, pred))
 
 
-def rfea_generation(state: SearchState, generation: int, rng: np.random.Generator, *, pop_size: int, max_evals: int,
-                    trees: int = TREES, **_) -> GenerationPlan:
-    reg = state.registry()
-    reg.start_generation()
-    pop = sorted((d for d in state.designs if d.eval_id in state.population and d.status == "ok"),
-                 key=lambda d: (-d.fitness, d.eval_id))
-    keep = pop[: survivors(pop_size, state.n_evals, max_evals)]
-    state.population = [d.eval_id for d in keep]
-    need = min(pop_size - len(keep), max_evals - state.n_evals)
+def ask(state: State, params: Params, rng: np.random.Generator) -> tuple[Proposal, State]:
+    """Twice the children the GA would train, the forest's best half selected."""
+    new = Proposer(state)
+    keep = survivors_of(state, params.pop_size, params.max_evals)
+    need = min(params.pop_size - len(keep), params.max_evals - state.n_evals)
     out = []
     for _ in range(2 * need):  # ALGO LOGIC: twice the offspring the GA needs
         parent = keep[int(rng.integers(len(keep)))]
-        out.append(state.new_candidate(generation, reg.new_mutant(parent.body, rng), "mutation", parent.eval_id))
-    pred = forest_predictions(state.ok(), [c.body for c in out], int(rng.integers(2**31 - 1)), trees)
-    for i in sorted(range(len(out)), key=lambda i: (-pred[i], i))[:need]:  # ALGO LOGIC: the forest picks
-        out[i].selected = True
-    for c, p in zip(out, pred):
-        c.predicted = float(p)
-    return GenerationPlan(out, {})
+        out.append(new.mutant(parent, rng))
+    pred = forest_predictions(state.ok(), [c.body for c in out], int(rng.integers(2**31 - 1)), params.trees)
+    chosen = set(sorted(range(len(out)), key=lambda i: (-pred[i], i))[:need])  # ALGO LOGIC: the forest picks
+    return Proposal(tuple(dataclasses.replace(c, selected=i in chosen, predicted=float(p))
+                          for i, (c, p) in enumerate(zip(out, pred)))), new.state(state)
+
+
+def tell(state: State, params: Params, generation: Generation) -> State:
+    """The GA's rule (``ga.tell``): survivors plus the trained children."""
+    return ga_tell(state, params, generation)

@@ -21,11 +21,12 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass
 
+from ..evolution.aiea import n_selected
 from ..evolution.ga import survivors
-from ..evolution.state import n_selected
+from ..evolution.registry import names
 from .spec import SURROGATE_ALGORITHMS, StudySpec
 
-INHERITANCE = ("aiea", "aiea-noe", "aieac")
+INHERITANCE = names("scored_by_inheritance")  # aiea, aiea-noe, aieac
 
 
 @dataclass(frozen=True)

@@ -20,12 +20,12 @@ import numpy as np
 from matplotlib.figure import Figure
 from matplotlib.ticker import MaxNLocator
 
+from ..evolution.registry import ALGORITHMS
 from .markdown_html import html_page
 from .spec import StudySpec
 from .stats import ALPHA, SIGNS, min_attainable_p, study_stats
 
-NAMES = {"aiea": "AIEA", "aiea-noe": "AIEA-noE", "aieac": "AIEAC", "ga": "GA", "gac": "GAC", "bo": "BO",
-         "rfea": "RFEA"}
+NAMES = {a.name: a.label for a in ALGORITHMS.values()}  # aiea -> AIEA, aiea-noe -> AIEA-noE, ...
 PHASES = (("ppo_cpu_s", "PPO"), ("record_cpu_s", "a* recording"), ("surrogate_cpu_s", "surrogate"),
           ("error_cpu_s", "error estimation"))
 

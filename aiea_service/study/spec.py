@@ -15,11 +15,12 @@ from typing import Literal
 from pydantic import BaseModel, ConfigDict, Field, field_validator, model_validator
 
 from ..config import ALGORITHMS, RunConfig
+from ..evolution.registry import names
 
 # Algorithms that rank candidates with a model: audits (every candidate also trained) measure it.
-SURROGATE_ALGORITHMS = ("aiea", "aiea-noe", "aieac", "bo", "rfea")
+SURROGATE_ALGORITHMS = names("uses_surrogate")  # aiea, aiea-noe, aieac, bo, rfea
 
-Algorithm = Literal["aiea", "aiea-noe", "aieac", "ga", "gac", "bo", "rfea"]
+Algorithm = Literal[ALGORITHMS]
 
 
 
@@ -176,5 +177,3 @@ def load_study(source: str | Path, **overrides) -> StudySpec:
         data["tasks"] = paper_tasks()
     return StudySpec(**data)
 
-
-assert set(ALGORITHMS) >= {"aiea", "ga", "bo", "rfea"}

@@ -2,7 +2,6 @@
 
 const TOKEN_KEY = "aiea_token";
 
-export const ALGORITHMS = ["aiea", "aiea-noe", "aieac", "ga", "gac", "bo", "rfea"];
 export const RUN_STATUSES = ["pending", "running", "completed", "failed", "cancelled"];
 export const TERMINAL = new Set(["completed", "failed", "cancelled"]);
 export const ACTIVE = new Set(["pending", "running", "cancelling"]);
@@ -89,6 +88,19 @@ export function describeError(err) {
 }
 
 /** fetch JSON; POSTs carry the Bearer token. Throws ApiError for non-2xx. */
+// The algorithm registry (GET /api/algorithms: name, label, summary, uses_surrogate,
+// keeps_population, variants), fetched once per page load.
+let algorithmList = null;
+export function algorithms() {
+  if (!algorithmList) {
+    algorithmList = api("/api/algorithms").catch((err) => {
+      algorithmList = null; // a later view asks again
+      throw err;
+    });
+  }
+  return algorithmList;
+}
+
 export async function api(path, { method = "GET", body, signal } = {}) {
   const headers = { Accept: "application/json" };
   if (body !== undefined) headers["Content-Type"] = "application/json";

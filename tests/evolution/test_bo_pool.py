@@ -5,24 +5,23 @@ half mutants of the top designs."""
 import numpy as np
 import pytest
 
-from aiea_service.evolution.bo import bo_generation
-from aiea_service.evolution.state import RealDesign, SearchState
+from aiea_service.evolution.bo import Params, State, ask
+from aiea_service.evolution.state import RealDesign
 from aiea_service.evolution.structures import is_valid, random_body
 
 
-def state_of_random_designs(n=6, seed=1) -> SearchState:
-    rng, st = np.random.default_rng(seed), SearchState()
+def state_of_random_designs(n=6, seed=1) -> State:
+    rng, designs = np.random.default_rng(seed), []
     for i in range(n):
         b = random_body(rng)
-        st.designs.append(RealDesign(i, i, 0, b, "init", "ok", float(i), np.ones((3, int((b >= 3).sum())))))
-    st.next_candidate_id = n
-    return st
+        designs.append(RealDesign(i, i, 0, b, "init", "ok", float(i), np.ones((3, int((b >= 3).sum())))))
+    return State(designs=tuple(designs), next_candidate_id=n, generation=1)
 
 
 def whole_pool(variant):
     # batch = pool size, so every pool member comes back as a candidate
-    plan = bo_generation(state_of_random_designs(), 1, np.random.default_rng(0), pop_size=300, max_evals=10_000,
-                         pool_size=300, variant=variant)
+    plan, _ = ask(state_of_random_designs(), Params(pop_size=300, max_evals=10_000, variant=variant, pool_size=300),
+                  np.random.default_rng(0))
     return plan.candidates
 
 
@@ -46,8 +45,7 @@ def test_mutants_variant_keeps_the_half_mutant_pool():
 
 def test_bo_refuses_other_variants():
     with pytest.raises(ValueError, match="variant"):
-        bo_generation(state_of_random_designs(), 1, np.random.default_rng(0), pop_size=2, max_evals=10,
-                      variant="code")
+        Params(pop_size=2, max_evals=10, variant="code")
 
 
 def test_a_variant_the_algorithm_lacks_is_a_config_error(capsys):

@@ -2,10 +2,12 @@
 its matched design, k = max(4, ceil(0.6 N (N_max - N_cur - 1) / (N_max - 1))), and P leaves out
 the next local-search parent."""
 
+import dataclasses
+
 import numpy as np
 
-from aiea_service.evolution.aiea import aiea_generation, beats_matched, code_k
-from aiea_service.evolution.state import RealDesign, SearchState, n_selected
+from aiea_service.evolution.aiea import Params, State, ask, beats_matched, code_k, n_selected
+from aiea_service.evolution.state import RealDesign
 from aiea_service.evolution.structures import random_body
 
 from .helpers import FakeRollout
@@ -13,18 +15,18 @@ from .helpers import FakeRollout
 TASK = "Walker-v0"
 
 
-def state_with(fitnesses, seed=0) -> SearchState:
-    rng, st = np.random.default_rng(seed), SearchState()
+def state_with(fitnesses, seed=0) -> State:
+    rng, designs = np.random.default_rng(seed), []
     for i, f in enumerate(fitnesses):
         b = random_body(rng)
-        st.designs.append(RealDesign(i, i, 0, b, "init", "ok", f, np.full((6, int((b >= 3).sum())), 1.0)))
-        st.population.append(i)
-    st.next_candidate_id = len(fitnesses)
-    return st
+        designs.append(RealDesign(i, i, 0, b, "init", "ok", f, np.full((6, int((b >= 3).sum())), 1.0)))
+    return State(designs=tuple(designs), next_candidate_id=len(fitnesses), generation=1)
 
 
-def evaluator(fn):
-    return type("E", (), {"rollout": FakeRollout(fn)})()
+def aiea_generation(st: State, generation: int, rng, *, pop_size, max_evals, fn, variant="paper"):
+    """One AIEA ask in generation ``generation`` with a fake rollout ``fn``; its proposal."""
+    params = Params(TASK, pop_size, max_evals, 0, FakeRollout(fn), variant)
+    return ask(dataclasses.replace(st, generation=generation), params, rng)[0]
 
 
 def mean_action(b, a):
@@ -43,8 +45,8 @@ def test_selected_children_beat_their_matched_design():
         fits = [1.5, 1.4, 0.7, 0.6, 0.65, 1.45]  # children of the strong designs rarely beat them
         for variant in ("code", "paper"):
             st = state_with(fits, seed)
-            plan = aiea_generation(st, 1, np.random.default_rng(seed), task=TASK, pop_size=6, max_evals=40,
-                                   evaluator=evaluator(mean_action), variant=variant)
+            plan = aiea_generation(st, 1, np.random.default_rng(seed), pop_size=6, max_evals=40, fn=mean_action,
+                                   variant=variant)
             sel = [c for c in plan.candidates if c.selected]
             passed = [c for c in plan.candidates if beats_matched(c.score)]
             if variant == "code":
@@ -62,8 +64,8 @@ def test_selected_children_beat_their_matched_design():
 
 def test_fewer_than_four_passing_are_topped_up_to_k():
     st = state_with([9.0] * 6)  # nothing beats a design of fitness 9 (r-hat <= 1.6, code e <= 0 here)
-    plan = aiea_generation(st, 1, np.random.default_rng(0), task=TASK, pop_size=4, max_evals=100,
-                           evaluator=evaluator(mean_action), variant="code")
+    plan = aiea_generation(st, 1, np.random.default_rng(0), pop_size=4, max_evals=100, fn=mean_action,
+                           variant="code")
     assert sum(c.selected for c in plan.candidates) == code_k(4, 6, 100) == 4
 
 
@@ -73,14 +75,14 @@ def test_population_leaves_out_the_next_local_search_parent():
     for seed in range(12):
         for variant in hits:
             st = state_with(fits, seed)
-            st.local_search_used = {0}  # generation 2: design 0 was generation 1's local-search parent
-            plan = aiea_generation(st, 2, np.random.default_rng(seed), task=TASK, pop_size=4, max_evals=100,
-                                   evaluator=evaluator(mean_action), variant=variant)
+            st = dataclasses.replace(st, local_search_used=frozenset({0}))  # generation 2: 0 was gen 1's O2 parent
+            plan = aiea_generation(st, 2, np.random.default_rng(seed), pop_size=4, max_evals=100, fn=mean_action,
+                                   variant=variant)
             ls_parent = plan.candidates[-1].parent_eval_id
             assert ls_parent == 1  # the best not yet used
             hits[variant] += sum(c.parent_eval_id == ls_parent for c in plan.candidates if c.origin == "mutation")
     assert hits["code"] == 0 and hits["paper"] > 0
     st = state_with(fits)  # generation 1: P is the whole initial population, p_best included
-    plan = aiea_generation(st, 1, np.random.default_rng(0), task=TASK, pop_size=6, max_evals=100,
-                           evaluator=evaluator(mean_action), variant="code")
+    plan = aiea_generation(st, 1, np.random.default_rng(0), pop_size=6, max_evals=100, fn=mean_action,
+                           variant="code")
     assert plan.candidates[-1].parent_eval_id == 0

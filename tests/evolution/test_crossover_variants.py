@@ -9,9 +9,8 @@ parent's code from the swap (or, rarely, a mutation redraw).
 import numpy as np
 import pytest
 
-from aiea_service.evolution.aiea import aiea_generation
-from aiea_service.evolution.ga import ga_generation
-from aiea_service.evolution.state import RealDesign, SearchState
+from aiea_service.evolution import aiea, ga
+from aiea_service.evolution.state import RealDesign
 from aiea_service.evolution.structures import Registry
 
 from .helpers import FakeRollout
@@ -22,27 +21,24 @@ P_CROSS, P_SWAP, RATE = 0.9, 0.3, 0.1
 P_KEEP_CODE = 1 / 7  # a mutation redraw gives a given material with probability 1/7
 
 
-def two_parent_state() -> SearchState:
-    st = SearchState()
-    for i, (body, fit) in enumerate(((A3, 2.0), (B4, 1.0))):
-        st.designs.append(RealDesign(i, i, 0, body, "init", "ok", fit, np.full((4, 25), 1.0, np.float32)))
-        st.population.append(i)
-    st.next_candidate_id = 2
-    return st
+def two_parents() -> dict:
+    designs = tuple(RealDesign(i, i, 0, body, "init", "ok", fit, np.full((4, 25), 1.0, np.float32))
+                    for i, (body, fit) in enumerate(((A3, 2.0), (B4, 1.0))))
+    return dict(designs=designs, next_candidate_id=2, generation=1)
 
 
 def children_of(algorithm: str, seeds=range(6), n: int = 60):
     out = []
     for seed in seeds:
-        st = two_parent_state()
         rng = np.random.default_rng(seed)
         if algorithm == "gac":
-            plan = ga_generation(st, 1, rng, pop_size=n + 2, max_evals=10_000, use_crossover=True)
+            plan, _ = ga.ask(ga.State(**two_parents(), population=(0, 1)), ga.Params(n + 2, 10_000, use_crossover=True),
+                             rng)
             out += plan.candidates
         else:
-            ev = type("E", (), {"rollout": FakeRollout(lambda b, a: float(a.sum()))})()
-            plan = aiea_generation(st, 1, rng, task="Walker-v0", pop_size=n, max_evals=10_000, evaluator=ev,
-                                   use_crossover=True)
+            params = aiea.Params("Walker-v0", n, 10_000, 0, FakeRollout(lambda b, a: float(a.sum())),
+                                 use_crossover=True)
+            plan, _ = aiea.ask(aiea.State(**two_parents()), params, rng)
             out += [c for c in plan.candidates if c.origin != "local_search"]
     return out
 

@@ -10,7 +10,7 @@ from aiea_service.evolution.accuracy import accuracy_from_rows, kendall_tau
 from aiea_service.evolution.memory_store import MemoryStore
 from aiea_service.evolution.rfea import forest_predictions
 from aiea_service.evolution.run import run_search
-from aiea_service.evolution.state import SearchState
+from aiea_service.evolution.state import History
 from aiea_service.runs import start_run
 
 from .helpers import FakeRollout
@@ -32,7 +32,7 @@ def test_audited_aiea_generation_stores_the_forests_score_of_the_same_candidates
     assert all(c.rf_score is not None for c in g1)
     assert all(c.rf_score is None for g in audited.candidates if g != 1 for c in audited.candidates[g])
     # the forest is RFEA's, fitted on the real evaluations before generation 1 (the initial population)
-    st = SearchState(designs=[r for r in audited.load()[1] if r.generation == 0])
+    st = History(designs=tuple(r for r in audited.load()[1] if r.generation == 0))
     rs = int(np.random.default_rng([3, 1, 0xF0857]).integers(2**31 - 1))
     assert np.allclose([c.rf_score for c in g1], forest_predictions(st.ok(), [c.body for c in g1], rs))
     # auditing does not change what the run draws or trains

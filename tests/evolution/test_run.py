@@ -6,10 +6,10 @@ import numpy as np
 import pytest
 
 from aiea_service.config import RunConfig
+from aiea_service.evolution.aiea import n_selected, survival_rate
 from aiea_service.evolution.evaluator import LocalEvaluator, RealResult
 from aiea_service.evolution.memory_store import MemoryStore
 from aiea_service.evolution.run import run_search
-from aiea_service.evolution.state import n_selected, survival_rate
 from aiea_service.sim.voxels import actuator_count
 
 

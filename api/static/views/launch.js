@@ -1,12 +1,12 @@
 // Launch form: POST /api/runs with a RunConfig (field names exactly RunConfig's / the CLI's).
 
-import { ALGORITHMS, api, describeError, getToken } from "../api.js";
+import { algorithms, api, describeError, getToken } from "../api.js";
 import { h } from "../dom.js";
 
 // [name, label, kind, default, help]
 const FIELDS = [
   ["task", "task", "task", "Walker-v0", "EvoGym task id"],
-  ["algorithm", "algorithm", "select:" + ALGORITHMS.join(","), "aiea", "aiea, aiea-noe, aieac, ga, gac, bo or rfea"],
+  ["algorithm", "algorithm", "registry", "aiea", "loading the algorithms…"], // options and help: GET /api/algorithms
   ["seed", "seed", "int", "0", "run seed (≥ 0)"],
   ["pop_size", "pop_size", "int", "20", "population N (2–1000)"],
   ["max_evals", "max_evals", "int?", "", "budget of real (PPO) evaluations; blank = the task's budget"],
@@ -37,7 +37,7 @@ export function launchView(root) {
   const errs = {};
   const rows = FIELDS.map(([name, label, kind, dflt, help]) => {
     let input;
-    if (kind === "task") {
+    if (kind === "task" || kind === "registry") {
       input = h("select", { id: `launch-${name}`, name, required: true }, h("option", { value: dflt }, dflt));
     } else if (kind.startsWith("select:")) {
       input = h("select", { id: `launch-${name}`, name }, kind.slice(7).split(",").map((v) => h("option", { value: v, selected: v === dflt }, v)));
@@ -62,7 +62,7 @@ export function launchView(root) {
       h("label", { for: `launch-${name}` }, h("code", {}, label)),
       input,
       name === "task" ? taskInfo : null,
-      h("small", { class: "help muted" }, help, " · ", h("code", {}, cliFlag(name))),
+      h("small", { class: "help muted" }, h("span", { id: `launch-${name}-help` }, help), " · ", h("code", {}, cliFlag(name))),
       errs[name],
     );
   });
@@ -150,7 +150,7 @@ export function launchView(root) {
     }
   });
 
-  api("/api/tasks")
+  const taskList = api("/api/tasks")
     .then((list) => {
       if (disposed) return;
       tasks = list || [];
@@ -158,14 +158,35 @@ export function launchView(root) {
       inputs.task.replaceChildren(...tasks.map((t) => h("option", { value: t.id }, `${t.id}`)));
       inputs.task.value = tasks.some((t) => t.id === cur) ? cur : tasks.length ? tasks[0].id : "";
       inputs.task.dataset.loaded = "true";
-      form.dataset.ready = "true";
       showTaskInfo();
       renderPreview();
     })
     .catch((err) => {
       formError.hidden = false;
       formError.textContent = "Could not load the task list: " + describeError(err);
+      throw err;
     });
+  const algorithmList = algorithms()
+    .then((list) => {
+      if (disposed) return;
+      const cur = inputs.algorithm.value;
+      inputs.algorithm.replaceChildren(...list.map((a) => h("option", { value: a.name, title: a.summary }, a.name)));
+      inputs.algorithm.value = list.some((a) => a.name === cur) ? cur : list.length ? list[0].name : "";
+      const names = list.map((a) => a.name);
+      document.getElementById("launch-algorithm-help").textContent =
+        names.length > 1 ? `${names.slice(0, -1).join(", ")} or ${names[names.length - 1]}` : names.join("");
+      renderPreview();
+    })
+    .catch((err) => {
+      formError.hidden = false;
+      formError.textContent = "Could not load the algorithm list: " + describeError(err);
+      throw err;
+    });
+  Promise.all([taskList, algorithmList])
+    .then(() => {
+      if (!disposed) form.dataset.ready = "true";
+    })
+    .catch(() => {});
   renderPreview();
   return () => {
     disposed = true;

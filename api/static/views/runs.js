@@ -1,6 +1,6 @@
 // Runs list: filters, live table (SSE /api/events, polling fallback), pick runs to compare, cancel.
 
-import { ACTIVE, ALGORITHMS, RUN_STATUSES, api, debounced, describeError, liveStream, qs } from "../api.js";
+import { ACTIVE, RUN_STATUSES, algorithms, api, debounced, describeError, liveStream, qs } from "../api.js";
 import { fmt, h, notify, progressBar, relTime, statusBadge } from "../dom.js";
 
 const PAGE = 50;
@@ -66,7 +66,7 @@ export function runsView(root, params) {
       h("select", { id, "data-filter": id.replace("filter-", "") }, h("option", { value: "" }, "all"), values.map((v) => h("option", { value: v }, v))),
     );
   const fTask = sel("filter-task", "task", []);
-  const fAlgo = sel("filter-algorithm", "algorithm", ALGORITHMS);
+  const fAlgo = sel("filter-algorithm", "algorithm", []); // options: GET /api/algorithms (below)
   const fStatus = sel("filter-status", "status", RUN_STATUSES);
   const compareBtn = h("button", { type: "button", id: "compare-selected", disabled: true }, "Compare selected (0)");
   const clearSel = h("button", { type: "button", id: "clear-selection", class: "link-btn" }, "clear");
@@ -207,6 +207,14 @@ export function runsView(root, params) {
     window.location.hash = `#/compare?ids=${[...state.selected].map(encodeURIComponent).join(",")}`;
   });
 
+  algorithms()
+    .then((list) => {
+      if (disposed) return;
+      const s = selects.algorithm;
+      for (const a of list || []) s.appendChild(h("option", { value: a.name, title: a.summary }, a.name));
+      s.value = state.algorithm;
+    })
+    .catch(() => {});
   api("/api/tasks")
     .then((tasks) => {
       if (disposed) return;

@@ -1,0 +1,32 @@
+"""``GET /api/algorithms`` serves the algorithm registry; the dashboard reads it instead of its own lists."""
+
+from pathlib import Path
+
+from aiea_service.evolution.registry import ALGORITHMS
+
+STATIC = Path(__file__).resolve().parents[2] / "api" / "static"
+
+
+def test_algorithms_route_is_the_registry_and_open(client):
+    r = client.get("/api/algorithms")  # no token: GET routes are read-only and open
+    assert r.status_code == 200
+    got = r.json()
+    assert [a["name"] for a in got] == list(ALGORITHMS) == ["aiea", "aiea-noe", "aieac", "ga", "gac", "bo", "rfea"]
+    aiea, bo, rfea = got[0], got[5], got[6]
+    assert aiea == {"name": "aiea", "label": "AIEA", "summary": ALGORITHMS["aiea"].summary, "uses_surrogate": True,
+                    "keeps_population": False, "variants": ["paper", "code"]}
+    assert bo["variants"] == ["paper", "mutants"] and bo["uses_surrogate"] and not bo["keeps_population"]
+    assert rfea["uses_surrogate"] and rfea["keeps_population"]
+    assert {a["name"] for a in got if not a["uses_surrogate"]} == {"ga", "gac"}
+
+
+def test_algorithms_route_is_in_the_openapi_schema(client):
+    op = client.get("/openapi.json").json()["paths"]["/api/algorithms"]["get"]
+    assert op["operationId"] == "list_algorithms" and "security" not in op
+
+
+def test_dashboard_has_no_algorithm_list_of_its_own():
+    for f in ("api.js", "views/launch.js", "views/runs.js"):
+        text = (STATIC / f).read_text()
+        assert '"aiea-noe"' not in text and "ALGORITHMS" not in text, f
+    assert 'api("/api/algorithms")' in (STATIC / "api.js").read_text()
