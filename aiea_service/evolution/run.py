@@ -61,7 +61,7 @@ def initial_population(state: History, n: int, rng) -> Proposal:
     return Proposal(tuple(new.candidate(new.registry.new_random(rng), "init", None, selected=True) for _ in range(n)))
 
 
-def replay(algorithm: Algorithm, params: Any, candidates: list[Candidate], reals: list[RealDesign]):
+def resumed_state(algorithm: Algorithm, params: Any, candidates: list[Candidate], reals: list[RealDesign]):
     """The state after the stored generations: ``tell`` folded over them in order."""
     by_gen: dict[int, list[Candidate]] = {}
     for c in candidates:
@@ -86,7 +86,7 @@ def run_search(config, store: Store, evaluator: Evaluator, run_id: str,
     # Resume from the start of the last stored generation: its proposals are redrawn
     # identically from its own stream, and its stored trainings are reused, not repeated.
     last = max([c.generation for c in candidates], default=0)
-    state = replay(algorithm, params, [c for c in candidates if c.generation < last],
+    state = resumed_state(algorithm, params, [c for c in candidates if c.generation < last],
                    [d for d in reals if d.generation < last])
     stored = {d.eval_id: d for d in reals if d.generation == last}
     generation = last
