@@ -14,8 +14,8 @@ import hashlib
 
 import numpy as np
 
+from aiea_service.body import actuator_count
 from aiea_service.evolution.evaluator import RealRequest, RealResult
-from aiea_service.sim.voxels import actuator_count
 
 
 def fake_training(req: RealRequest, steps: int = 12) -> RealResult:

@@ -7,10 +7,10 @@ import pytest
 
 from aiea_service.body import actuator_count
 from aiea_service.config import RunConfig
+from aiea_service.evolution.aiea import n_selected, survival_rate
 from aiea_service.evolution.evaluator import LocalEvaluator, RealResult
 from aiea_service.evolution.memory_store import MemoryStore
 from aiea_service.evolution.run import run_search
-from aiea_service.evolution.state import n_selected, survival_rate
 
 
 class Crash(Exception):

@@ -6,9 +6,9 @@ import numpy as np
 import pytest
 from ray import exceptions as rex
 
+from aiea_service.body import random_body
 from aiea_service.control.ppo import PPOSettings
 from aiea_service.evolution.evaluator import RealRequest, RunCancelled
-from aiea_service.sim.voxels import random_body
 from tests.fakes import FakeRay, fake_training
 from workers.evaluator import RayEvaluator
 

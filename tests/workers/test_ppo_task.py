@@ -6,9 +6,9 @@ from types import SimpleNamespace
 
 import numpy as np
 
+from aiea_service.body import random_body
 from aiea_service.control.ppo import PPOSettings
 from aiea_service.evolution.evaluator import RealRequest
-from aiea_service.sim.voxels import random_body
 from tests.fakes import fake_training
 from workers import ppo_task
 
