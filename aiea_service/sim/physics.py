@@ -22,7 +22,7 @@ import os
 os.environ.setdefault("ENABLE_TAICHI_HEADER_PRINT", "0")  # keep stdout clean for --json output
 import taichi as ti  # noqa: E402
 
-from .voxels import ACTION_HIGH, ACTION_LOW  # noqa: E402
+from ..body import ACTION_HIGH, ACTION_LOW  # noqa: E402
 
 # Physical constants (docs/evogym-physics.md §5).
 DT = 1e-4

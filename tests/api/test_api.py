@@ -402,7 +402,7 @@ def test_reports_and_dashboard(client, archive):
     assert client.get("/docs").status_code == 200
     spec = client.get("/openapi.json").json()
     ops = {op["operationId"] for methods in spec["paths"].values() for op in methods.values()}
-    assert ops == {"health", "list_tasks", "validate_body", "create_run", "list_runs", "get_run", "cancel_run",
+    assert ops == {"health", "list_tasks", "list_algorithms", "validate_body", "create_run", "list_runs", "get_run", "cancel_run",
                    "resume_run", "list_evaluations", "get_best", "list_generations", "get_frames",
                    "download_archive", "run_events", "all_events", "list_reports"}
 
