@@ -20,6 +20,11 @@ class Progress:
                 self.best = event["fitness"]
         elif event.get("event") == "generation":
             self.used, self.generation = event["evals_used"], event["generation"]
+            # the run's own figures: a resumed run starts this display knowing neither its budget nor
+            # the best of the generations stored before it
+            self.budget = event.get("budget") or self.budget
+            if event.get("best_reward") is not None:
+                self.best = event["best_reward"]
         if not self.enabled:
             return
         width = 24
