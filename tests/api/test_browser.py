@@ -164,7 +164,9 @@ def test_dashboard_launch_watch_animate(server, tmp_path):
             assert page.evaluate("window.__sameDocument === true")
 
             # curves and tables filled from the archive
-            page.wait_for_function("document.querySelector('#best-curve').dataset.points === '4'")
+            # a locator wait, not wait_for_function: that evaluates a string, which the page's CSP (no
+            # 'unsafe-eval') rightly refuses
+            sync_api.expect(page.locator("#best-curve")).to_have_attribute("data-points", "4")
             assert page.locator("#best-curve svg path.line").count() >= 1
             page.select_option("#eval-kind", "real")
             sync_api.expect(page.locator('#evals-table tbody tr[data-kind="real"]')).to_have_count(4)
