@@ -243,8 +243,11 @@ def private_session_dir() -> str | None:
 
 
 def _session_processes(session_dir: str) -> list[int]:
-    """Pids of this user's processes whose command line names ``session_dir`` (Ray's agents pass it)."""
+    """Pids of this user's processes of the session: a command line that names ``session_dir``, or an
+    open file inside it. Ray's agents rename their process title (``ray::DashboardAgent``), which
+    drops the session folder from their command line, but they keep their logs there open."""
     me, uid = os.getpid(), os.getuid()
+    inside = session_dir.rstrip("/") + "/"
     out = []
     for d in Path("/proc").iterdir():
         if not d.name.isdigit() or int(d.name) == me:
@@ -255,9 +258,23 @@ def _session_processes(session_dir: str) -> list[int]:
             cmd = (d / "cmdline").read_bytes().replace(b"\0", b" ").decode("utf-8", "replace")
         except OSError:
             continue
-        if session_dir in cmd:
+        if session_dir in cmd or _has_open_file_in(d, inside):
             out.append(int(d.name))
     return out
+
+
+def _has_open_file_in(proc: Path, folder: str) -> bool:
+    try:
+        fds = list((proc / "fd").iterdir())
+    except OSError:
+        return False
+    for fd in fds:
+        try:
+            if os.readlink(fd).startswith(folder):
+                return True
+        except OSError:
+            continue
+    return False
 
 
 def reap_session(session_dir: str, grace_s: float = 5.0) -> list[int]:

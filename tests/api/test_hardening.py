@@ -573,3 +573,28 @@ def test_every_run_flag_has_help():
     for cmd in ("run", "serve"):
         missing = [a.option_strings for a in sub.choices[cmd]._actions if a.option_strings and not a.help]
         assert not missing, (cmd, missing)
+
+
+def test_leftovers_that_renamed_their_title_are_found_by_their_open_logs(tmp_path):
+    """Ray's agents rename their process title (``ray::DashboardAgent``), so their command line no longer
+    names the session; what still ties them to it is the log files they hold open inside it."""
+    import os
+    import subprocess
+    import sys
+
+    from workers import cluster
+
+    session = tmp_path / "ray" / "session_2026-12-16_00-00-00_000000_2"
+    (session / "logs").mkdir(parents=True)
+    code = ("import os, sys, time; f = open(os.environ['LOG'], 'w'); sys.stdout.write('ready\\n'); "
+            "sys.stdout.flush(); time.sleep(120)")
+    agent = subprocess.Popen([sys.executable, "-c", code], stdout=subprocess.PIPE, text=True,
+                             env={**os.environ, "LOG": str(session / "logs" / "dashboard_agent.out")})
+    try:
+        assert agent.stdout.readline().strip() == "ready"
+        assert str(session) not in " ".join(agent.args)  # nothing on its command line names the session
+        assert cluster.reap_session(str(session)) == [agent.pid]
+        assert agent.wait(10) is not None
+    finally:
+        agent.kill()
+        agent.wait()
