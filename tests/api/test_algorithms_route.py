@@ -29,4 +29,5 @@ def test_dashboard_has_no_algorithm_list_of_its_own():
     for f in ("api.js", "views/launch.js", "views/runs.js"):
         text = (STATIC / f).read_text()
         assert '"aiea-noe"' not in text and "ALGORITHMS" not in text, f
+        assert "mutants," not in text and "paper,code" not in text, f  # variants come from the registry too
     assert 'api("/api/algorithms")' in (STATIC / "api.js").read_text()

@@ -14,7 +14,7 @@ const FIELDS = [
   ["ppo_envs", "ppo_envs", "int", "1", "parallel copies of the body per training (1–64)"],
   ["ppo_steps", "ppo_steps", "int", "128", "steps per env per PPO update (≥ 2)"],
   ["eval_every", "eval_every", "int", "50", "PPO updates between deterministic evaluation episodes"],
-  ["variant", "variant", "select:paper,code,mutants", "paper",
+  ["variant", "variant", "registry", "paper", // options: the chosen algorithm's variants in GET /api/algorithms
    "paper; code: AIEA as the authors' released code; mutants: BO's pool half mutants of the best"],
   ["ppo_engine", "ppo_engine", "select:batched,sb3", "batched",
    "PPO learner: batched (a generation's bodies trained together) or sb3 (one by one)"],
@@ -111,7 +111,17 @@ export function launchView(root) {
   }
 
   form.addEventListener("input", renderPreview);
-  form.addEventListener("change", () => {
+  let registry = [];
+  const showVariants = () => {
+    // the chosen algorithm's own variants (the registry's order: its default first)
+    const a = registry.find((x) => x.name === inputs.algorithm.value);
+    if (!a) return;
+    const cur = inputs.variant.value;
+    inputs.variant.replaceChildren(...a.variants.map((v) => h("option", { value: v }, v)));
+    inputs.variant.value = a.variants.includes(cur) ? cur : a.variants[0];
+  };
+  form.addEventListener("change", (ev) => {
+    if (ev.target === inputs.algorithm) showVariants();
     showTaskInfo();
     renderPreview();
   });
@@ -172,6 +182,8 @@ export function launchView(root) {
       const cur = inputs.algorithm.value;
       inputs.algorithm.replaceChildren(...list.map((a) => h("option", { value: a.name, title: a.summary }, a.name)));
       inputs.algorithm.value = list.some((a) => a.name === cur) ? cur : list.length ? list[0].name : "";
+      registry = list;
+      showVariants();
       const names = list.map((a) => a.name);
       document.getElementById("launch-algorithm-help").textContent =
         names.length > 1 ? `${names.slice(0, -1).join(", ")} or ${names[names.length - 1]}` : names.join("");
