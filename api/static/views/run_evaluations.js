@@ -6,7 +6,18 @@ import { fmt, h } from "../dom.js";
 import { voxelGrid } from "../robot.js";
 import { realByCandidate } from "./run_data.js";
 
-const SORTABLE = new Set(["eval_id", "candidate_id", "generation", "real_reward", "surrogate_reward", "score"]);
+// The keys the API sorts by: the enum of its ``sort`` parameter in the OpenAPI document (the server's
+// queries.SORT_KEYS), so the table keeps no list of its own.
+let sortKeys = null;
+function sortableKeys() {
+  sortKeys ??= api("/openapi.json").then((doc) => {
+    for (const item of Object.values(doc.paths || {}))
+      for (const op of Object.values(item))
+        for (const p of op.parameters || []) if (p.name === "sort" && p.schema && p.schema.enum) return new Set(p.schema.enum);
+    return new Set();
+  });
+  return sortKeys;
+}
 const COLUMNS = [
   ["eval_id", "eval"],
   ["candidate_id", "cand."],
@@ -56,6 +67,7 @@ export function evaluationsTable(root, runId, state, viewer, disposed) {
     ),
   );
   const tstate = { kind: "", generation: "", sort: "eval_id", order: "asc", offset: 0, limit: 25 };
+  let SORTABLE = new Set(); // filled from the API's schema below
 
   function renderFailed() {
     const failed = [...state.realRows, ...state.auditRows].filter((r) => r.status === "failed");
@@ -192,6 +204,13 @@ export function evaluationsTable(root, runId, state, viewer, disposed) {
   }
 
   renderHead();
+  sortableKeys()
+    .then((keys) => {
+      if (disposed()) return;
+      SORTABLE = keys;
+      renderHead();
+    })
+    .catch(() => {}); // without the schema the table still pages and filters, unsorted headers
   kindSel.addEventListener("change", () => {
     tstate.kind = kindSel.value;
     tstate.offset = 0;
