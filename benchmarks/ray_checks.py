@@ -32,6 +32,8 @@ import tempfile
 import time
 from pathlib import Path
 
+from workers.procs import descendants
+
 ROOT = Path(__file__).resolve().parents[1]
 PY = sys.executable
 TIMEOUTS = {"multinode": 240, "fault": 300, "poolkill": 120, "jobsubmit": 420, "scaling": 360, "driver": 300,
@@ -46,35 +48,6 @@ def free_port() -> int:
     with socket.socket() as s:
         s.bind(("127.0.0.1", 0))
         return s.getsockname()[1]
-
-
-def _proc_table() -> dict[int, tuple[int, str]]:
-    """pid -> (parent pid, command line), from /proc (Linux; no psutil needed)."""
-    out = {}
-    for d in Path("/proc").iterdir():
-        if not d.name.isdigit():
-            continue
-        try:
-            stat = (d / "stat").read_text()
-            ppid = int(stat.rsplit(")", 1)[1].split()[1])
-            cmd = (d / "cmdline").read_bytes().replace(b"\0", b" ").decode(errors="replace").strip()
-        except (OSError, ValueError, IndexError):
-            continue
-        out[int(d.name)] = (ppid, cmd)
-    return out
-
-
-def descendants(pid: int) -> list[tuple[int, str]]:
-    table = _proc_table()
-    kids: dict[int, list[int]] = {}
-    for p, (pp, _) in table.items():
-        kids.setdefault(pp, []).append(p)
-    out, todo = [], [pid]
-    while todo:
-        for c in kids.get(todo.pop(), []):
-            out.append((c, table[c][1]))
-            todo.append(c)
-    return out
 
 
 def real_rows(root, run_id):

@@ -45,6 +45,8 @@ from pathlib import Path
 
 import yaml
 
+from workers.procs import descendants
+
 ROOT = Path(__file__).resolve().parents[1]
 MANIFEST = ROOT / "deploy" / "kuberay" / "raycluster.yaml"
 BIN = Path(sys.executable).parent  # the venv's aiea and ray
@@ -90,39 +92,11 @@ def manifest_command(port: int, archive: Path, gcs_port: int, token: str) -> tup
     return cmd, env, written
 
 
-def proc_table() -> dict[int, tuple[int, str]]:
-    out = {}
-    for d in Path("/proc").iterdir():
-        if d.name.isdigit():
-            try:
-                ppid = int((d / "stat").read_text().rsplit(")", 1)[1].split()[1])
-                cmd = (d / "cmdline").read_bytes().replace(b"\0", b" ").decode(errors="replace")
-            except (OSError, ValueError, IndexError):
-                continue
-            out[int(d.name)] = (ppid, cmd)
-    return out
-
-
-def descendants(pid: int) -> list[int]:
-    table = proc_table()
-    kids: dict[int, list[int]] = {}
-    for p, (pp, _) in table.items():
-        kids.setdefault(pp, []).append(p)
-    out, todo = [], [pid]
-    while todo:
-        for c in kids.get(todo.pop(), []):
-            out.append(c)
-            todo.append(c)
-    return out
-
-
 def raylet_node_id(group_leader: int, deadline_s: float = 90) -> str | None:
     """The ``--node_id`` of the raylet started under ``group_leader`` (a ``ray start --block``)."""
     end = time.monotonic() + deadline_s
     while time.monotonic() < end:
-        table = proc_table()
-        for p in descendants(group_leader):
-            cmd = table.get(p, (0, ""))[1]
+        for _, cmd in descendants(group_leader):
             m = re.search(r"raylet .*--node_id=([0-9a-f]+)", cmd)
             if m:
                 return m.group(1)
@@ -150,7 +124,7 @@ def start_node(make_args, log: Path, env: dict, procs: list, tries: int = 3) -> 
 
 def stop_group(proc: subprocess.Popen, grace_s: float = 30) -> None:
     """SIGTERM the process group we started, then SIGKILL whatever of its tree is left (by pid)."""
-    tree = [proc.pid, *descendants(proc.pid)]
+    tree = [proc.pid, *(p for p, _ in descendants(proc.pid))]
     try:
         os.killpg(proc.pid, signal.SIGTERM)
     except ProcessLookupError:
