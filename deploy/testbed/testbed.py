@@ -69,6 +69,8 @@ def have_privileges() -> str | None:
     for tool in ("ip", "unshare", "nsenter"):
         if shutil.which(tool) is None:
             return f"`{tool}` is not installed"
+    if Path("/tmp") in VENV_BIN.resolve().parents:  # each host mounts its own /tmp over the root's
+        return f"the Python environment ({VENV_BIN}) is under /tmp, which the testbed's hosts cannot see"
     probe = f"{PREFIX}probe-{os.getpid()}"
     r = subprocess.run(["ip", "netns", "add", probe], capture_output=True, text=True)
     if r.returncode:

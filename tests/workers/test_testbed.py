@@ -24,6 +24,14 @@ def test_a_machine_without_root_gets_a_reason(monkeypatch):
     assert testbed.have_privileges() == "the testbed needs root (network and mount namespaces)"
 
 
+def test_an_environment_under_tmp_gets_a_reason(monkeypatch):
+    """Each host mounts its own /tmp: a checkout (and its venv) there is invisible inside the hosts."""
+    monkeypatch.setattr(testbed.os, "geteuid", lambda: 0)
+    monkeypatch.setattr(testbed, "VENV_BIN", testbed.Path("/tmp/clone/.venv/bin"))
+    why = testbed.have_privileges()
+    assert why is not None and "under /tmp" in why, why
+
+
 @pytest.mark.slow
 @pytest.mark.skipif(WHY is not None, reason=f"testbed unavailable: {WHY}")
 def test_link_cut_on_separate_hosts_loses_nothing_and_goes_on():
