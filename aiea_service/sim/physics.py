@@ -185,6 +185,77 @@ def crossed_edge(mc: mat42, rc: mat42, ci: ti.i32, mmask: ti.i32, rmask: ti.i32)
     return best, best_d
 
 
+# Lane-vector forms of segments_intersect, dist_point_line and contact_forces (x and y as
+# separate vectors, branches as selects) for the lane layout's terrain contacts. They must stay
+# operation for operation the scalar ones above: tests/sim/test_simd.py compares the two
+# layouts bit for bit.
+
+
+@ti.func
+def segments_intersect_lanes(a1x, a1y, b1x, b1y, a2x, a2y, b2x, b2y):
+    d1x = b1x - a1x
+    d1y = b1y - a1y
+    d2x = b2x - a2x
+    d2y = b2y - a2y
+    det = -d1x * d2y + d2x * d1y
+    xd = a2x - a1x
+    yd = a2y - a1y
+    t = (-d2y * xd + d2x * yd) / det
+    s = (-d1y * xd + d1x * yd) / det
+    return (ti.abs(det) >= PARALLEL_EPS) & (0.0 <= t) & (t <= 1.0) & (0.0 <= s) & (s <= 1.0)
+
+
+@ti.func
+def dist_point_line_lanes(px, py, ax, ay, bx, by):
+    basex = bx - ax
+    basey = by - ay
+    length = ti.sqrt(basex * basex + basey * basey)
+    slantx = px - ax
+    slanty = py - ay
+    return ti.select(length >= 0.000001, ti.abs(basex * slanty - slantx * basey) / length, 1000.0)
+
+
+@ti.func
+def contact_forces_lanes(px, py, rax, ray, rbx, rby, vpx, vpy, vax, vay, vbx, vby, d, w, on, lanes: ti.template()):
+    """contact_forces on lane vectors; tanh (no vector form) lane by lane where ``on``."""
+    slopex = rbx - rax
+    slopey = rby - ray
+    nrawx = -slopey
+    nrawy = slopex
+    norm = ti.sqrt(nrawx * nrawx + nrawy * nrawy)
+    nx = nrawx / norm
+    ny = nrawy / norm
+    nfx = nx * K_OBJ * (D_OFFSET + d)
+    nfy = ny * K_OBJ * (D_OFFSET + d)
+    dp = (nx * vpx + ny * vpy)
+    dpx = nx * (-1.0) * dp * C_DAMP
+    dpy = ny * (-1.0) * dp * C_DAMP
+    da = (nx * vax + ny * vay)
+    dax = nx * da * C_DAMP
+    day = ny * da * C_DAMP
+    db = (nx * vbx + ny * vby)
+    dbx = nx * db * C_DAMP
+    dby = ny * db * C_DAMP
+    tx = -ny
+    ty = nx
+    s = tx * vpx + ty * vpy
+    nmag = ti.sqrt(nfx * nfx + nfy * nfy)
+    neg = s < 0
+    s = ti.select(neg, -s, s)
+    tx = ti.select(neg, -tx, tx)
+    ty = ti.select(neg, -ty, ty)
+    arg = s / (MU * nmag)
+    th = ti.zero(arg)
+    for ln in ti.static(range(lanes)):
+        if on[ln]:
+            th[ln] = ti.tanh(arg[ln])
+    frx = FRICTION * tx * (-1.0) * MU * nmag * th
+    fry = FRICTION * ty * (-1.0) * MU * nmag * th
+    return (w * (nfx + dpx + frx), w * (nfy + dpy + fry),
+            -w * (nfx / 2 + dax / 2 + frx / 2), -w * (nfy / 2 + day / 2 + fry / 2),
+            -w * (nfx / 2 + dbx / 2 + frx / 2), -w * (nfy / 2 + dby / 2 + fry / 2))
+
+
 @ti.func
 def contact_forces(p: vec2, ra: vec2, rb: vec2, vp: vec2, va: vec2, vb: vec2, d: ti.f64, w: ti.f64):
     """Penalty force of a corner at p, ``d`` inside the edge ra->rb, with true velocities vp, va,

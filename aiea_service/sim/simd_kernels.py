@@ -45,6 +45,7 @@ ivec4 = K.ivec4
 P_POS, P_VEL, P_VT, P_PLAST, P_FC, P_FRC = FO["pos"], FO["vel"], FO["vt"], FO["plast"], FO["fc"], FO["frc"]
 P_PS, P_VS, P_ACCP, P_ACCV, P_POS0 = FO["ps"], FO["vs"], FO["accp"], FO["accv"], FO["pos0"]
 P_L0, P_K, P_GOAL, P_REST, P_SF, P_BB = FO["l0"], FO["k"], FO["goal"], FO["rest"], FO["sf"], FO["bbox"]
+P_CC, P_TYR = FO["cc"], FO["tyr"]
 Q_EC, Q_VSM, Q_VRIG, Q_PM, Q_SM = IO_["ecode"], IO_["vsm"], IO_["vrig"], IO_["pm"], IO_["sm"]
 Q_DM, Q_STW, Q_CTW = IO_["dm"], IO_["stw"], IO_["ctw"]
 Q_CNT, Q_BN, Q_ACT = IO_["cnt"], IO_["bnode"], IO_["act"]
@@ -182,6 +183,12 @@ def put_end(F: ti.template(), I: ti.template(), T: ti.template(), b: ti.i32, s: 
 
 
 @ti.func
+def cached_corner(F: ti.template(), b: ti.i32, v: ti.i32, c: ti.i32):
+    """Corner c of voxel slot v as this substep's box pass gathered it (region cc)."""
+    return F[b, P_CC + 8 * v + 2 * c], F[b, P_CC + 8 * v + 2 * c + 1]
+
+
+@ti.func
 def lane_ids(I: ti.template(), T: ti.template(), b: ti.i32, v: ti.i32, ln: ti.i32) -> ivec4:
     """Point slots of voxel v's corners (TL, TR, BR, BL) in lane ln."""
     out = ivec4(0)
@@ -207,10 +214,6 @@ def resolve_vec(F: ti.template(), S: ti.template(), I: ti.template(), T: ti.temp
     ry0 = F[b, P_BB + 4 * rv + 1]
     rx1 = F[b, P_BB + 4 * rv + 2]
     ry1 = F[b, P_BB + 4 * rv + 3]
-    tlx, tly = corner_xy(F, I, T, b, rv, 0)
-    trx, try_ = corner_xy(F, I, T, b, rv, 1)
-    brx, bry = corner_xy(F, I, T, b, rv, 2)
-    blx, bly = corner_xy(F, I, T, b, rv, 3)
     dr = rv // SIDE - mv // SIDE
     dc = rv % SIDE - mv % SIDE
     for ci in range(4):
@@ -229,9 +232,13 @@ def resolve_vec(F: ti.template(), S: ti.template(), I: ti.template(), T: ti.temp
             else:
                 cand = lanes & (I[b, Q_CTW + 4 * mv + ci] != I[b, Q_CTW + 4 * rv + cj])
         if cand.any():
-            px, py = corner_xy(F, I, T, b, mv, ci)
+            px, py = cached_corner(F, b, mv, ci)
             inbox = cand & P.in_box(px, py, rx0, ry0, rx1, ry1)
             if inbox.any():
+                tlx, tly = cached_corner(F, b, rv, 0)
+                trx, try_ = cached_corner(F, b, rv, 1)
+                brx, bry = cached_corner(F, b, rv, 2)
+                blx, bly = cached_corner(F, b, rv, 3)
                 inside = inbox & P.inside_quad(tlx - px, tly - py, trx - px, try_ - py, brx - px, bry - py,
                                                blx - px, bly - py)
                 if inside.any():
@@ -348,6 +355,224 @@ def reset_kernel(F: ti.types.ndarray(dtype=vec, ndim=2), I: ti.types.ndarray(dty
                     IO[inst, o_status] = OK
 
 
+# From this many lanes near terrain on, a voxel's terrain tests run on vectors (terrain_vec);
+# below, lane by lane. Both give the same bits (the same tests, the same forces in the same order).
+TERRAIN_VEC_FROM = 2
+
+
+@ti.func
+def terrain_vec(F: ti.template(), I: ti.template(), S: ti.template(), T: ti.template(), b: ti.i32, sb: ti.i32,
+                i: ti.i32, near: ivec, bx0: vec, by0: vec, bx1: vec, by1: vec, world: ivec, st_i: ti.template(),
+                st_f: ti.template(), st_r: ti.template()):
+    """Robot voxel slot i against the static-terrain cells near it, in the lanes of ``near``.
+
+    Each lane visits its own grid window (P.grid_window) in the scalar loop's order: the window
+    offsets (dy, dx) run row by row over the largest window of the block, masked per lane. For
+    one offset, every lane's cell (mask, weight, box and corner points) is gathered lane by lane;
+    then resolve_lane's two directions and four corners run on vectors (terrain_corner), in the
+    scalar loop's order, so every lane adds the same forces in the same order. A robot point is
+    never a terrain point, so corner_inside's shared-point check is always false here.
+    """
+    gh = st_i.shape[1]
+    gw = st_i.shape[2]
+    wx0 = ivec(0)
+    wy0 = ivec(0)
+    wnx = ivec(0)
+    wny = ivec(0)
+    mx = 0
+    my = 0
+    for ln in ti.static(range(LANES)):
+        if near[ln]:
+            a0, a1, a2, a3 = P.grid_window(bx0[ln], by0[ln], bx1[ln], by1[ln], gw, gh)
+            wx0[ln] = a0
+            wy0[ln] = a1
+            wnx[ln] = a2
+            wny[ln] = a3
+            mx = ti.max(mx, a2)
+            my = ti.max(my, a3)
+    for k in range(mx * my):
+        dy = k // mx
+        dx = k % mx
+        on = ivec(0)
+        rm = ivec(0)
+        w = vec(1.0)
+        sx0 = vec(0.0)
+        sy0 = vec(0.0)
+        sx1 = vec(0.0)
+        sy1 = vec(0.0)
+        ctlx = vec(0.0)
+        ctly = vec(0.0)
+        ctrx = vec(0.0)
+        ctry = vec(0.0)
+        cbrx = vec(0.0)
+        cbry = vec(0.0)
+        cblx = vec(0.0)
+        cbly = vec(0.0)
+        for ln in ti.static(range(LANES)):
+            if near[ln] and dy < wny[ln] and dx < wnx[ln]:
+                cy = wy0[ln] + dy
+                cx = wx0[ln] + dx
+                wid = world[ln]
+                if st_r[wid, cy, 0] <= cx and cx <= st_r[wid, cy, 1]:
+                    if st_i[wid, cy, cx, 0] != 0:
+                        a0, a1, a2, a3 = K.cell_box(st_f, wid, cy, cx)
+                        if not (bx0[ln] > a2 or bx1[ln] < a0 or by0[ln] > a3 or by1[ln] < a1):
+                            on[ln] = 1
+                            rm[ln] = st_i[wid, cy, cx, 0]
+                            if st_i[wid, cy, cx, 1] == 0:
+                                w[ln] = 2.0
+                            sx0[ln] = a0
+                            sy0[ln] = a1
+                            sx1[ln] = a2
+                            sy1[ln] = a3
+                            q = st_i[wid, cy, cx, 2]
+                            ctlx[ln] = S[sb, 2 * q][ln]
+                            ctly[ln] = S[sb, 2 * q + 1][ln]
+                            q = st_i[wid, cy, cx, 3]
+                            ctrx[ln] = S[sb, 2 * q][ln]
+                            ctry[ln] = S[sb, 2 * q + 1][ln]
+                            q = st_i[wid, cy, cx, 4]
+                            cbrx[ln] = S[sb, 2 * q][ln]
+                            cbry[ln] = S[sb, 2 * q + 1][ln]
+                            q = st_i[wid, cy, cx, 5]
+                            cblx[ln] = S[sb, 2 * q][ln]
+                            cbly[ln] = S[sb, 2 * q + 1][ln]
+        if on.any():
+            for d in range(2):  # d = 0: the voxel's corners in the cell; 1: the cell's in the voxel
+                for ci in range(4):
+                    terrain_corner(F, I, T, b, i, d, ci, on, rm, w, sx0, sy0, sx1, sy1, bx0, by0, bx1, by1,
+                                   ctlx, ctly, ctrx, ctry, cbrx, cbry, cblx, cbly)
+
+
+@ti.func
+def pick4s(k: ti.template(), a, b, c, d):
+    """a, b, c or d by a compile-time k."""
+    out = a
+    if ti.static(k == 1):
+        out = b
+    if ti.static(k == 2):
+        out = c
+    if ti.static(k == 3):
+        out = d
+    return out
+
+
+@ti.func
+def pick4(k, a, b, c, d):
+    """a, b, c or d by k (0..3), lane by lane (k an ivec) or for all lanes (k an int)."""
+    return ti.select(k == 0, a, ti.select(k == 1, b, ti.select(k == 2, c, d)))
+
+
+@ti.func
+def voxel_vt(F: ti.template(), I: ti.template(), T: ti.template(), b: ti.i32, v: ti.i32, c: ti.i32):
+    return twin_xy(F, T, b, P_VT, T[T_VC + 4 * v + c], I[b, Q_CTW + 4 * v + c])
+
+
+@ti.func
+def add_to_corner(F: ti.template(), I: ti.template(), T: ti.template(), b: ti.i32, v: ti.i32, c: ti.i32, m: ivec,
+                  ax: vec, ay: vec):
+    """Add (ax, ay) to the contact force of voxel v's corner c in the lanes of m (to the twin where
+    the corner uses it): the scalar ladd, lane by lane."""
+    n = T[T_VC + 4 * v + c]
+    t = T[T_TWIN + n]
+    tw = ivec(0)
+    if t >= 0:
+        tw = I[b, Q_CTW + 4 * v + c]
+    on_n = (m != 0) & (tw == 0)
+    F[b, P_FC + 2 * n] = ti.select(on_n, F[b, P_FC + 2 * n] + ax, F[b, P_FC + 2 * n])
+    F[b, P_FC + 2 * n + 1] = ti.select(on_n, F[b, P_FC + 2 * n + 1] + ay, F[b, P_FC + 2 * n + 1])
+    if t >= 0:
+        on_t = (m != 0) & (tw != 0)
+        if on_t.any():
+            F[b, P_FC + 2 * t] = ti.select(on_t, F[b, P_FC + 2 * t] + ax, F[b, P_FC + 2 * t])
+            F[b, P_FC + 2 * t + 1] = ti.select(on_t, F[b, P_FC + 2 * t + 1] + ay, F[b, P_FC + 2 * t + 1])
+
+
+@ti.func
+def terrain_corner(F: ti.template(), I: ti.template(), T: ti.template(), b: ti.i32, i: ti.i32, d: ti.i32,
+                   ci: ti.i32, on: ivec, cell_mask: ivec, w: vec, sx0: vec, sy0: vec, sx1: vec, sy1: vec,
+                   bx0: vec, by0: vec, bx1: vec, by1: vec, ctlx: vec, ctly: vec, ctrx: vec, ctry: vec,
+                   cbrx: vec, cbry: vec, cblx: vec, cbly: vec):
+    """resolve_lane's corner ci on lane vectors: M is the voxel (d = 0) or the cell (d = 1); the
+    inside test, physics.crossed_edge and physics.contact_forces with selects for branches."""
+    v0x, v0y = cached_corner(F, b, i, 0)
+    v1x, v1y = cached_corner(F, b, i, 1)
+    v2x, v2y = cached_corner(F, b, i, 2)
+    v3x, v3y = cached_corner(F, b, i, 3)
+    vox = d == 0
+    # M's and R's corners (TL, TR, BR, BL), M's box is not needed, R's box for the inside test
+    m0x, m0y = ti.select(vox, v0x, ctlx), ti.select(vox, v0y, ctly)
+    m1x, m1y = ti.select(vox, v1x, ctrx), ti.select(vox, v1y, ctry)
+    m2x, m2y = ti.select(vox, v2x, cbrx), ti.select(vox, v2y, cbry)
+    m3x, m3y = ti.select(vox, v3x, cblx), ti.select(vox, v3y, cbly)
+    r0x, r0y = ti.select(vox, ctlx, v0x), ti.select(vox, ctly, v0y)
+    r1x, r1y = ti.select(vox, ctrx, v1x), ti.select(vox, ctry, v1y)
+    r2x, r2y = ti.select(vox, cbrx, v2x), ti.select(vox, cbry, v2y)
+    r3x, r3y = ti.select(vox, cblx, v3x), ti.select(vox, cbly, v3y)
+    qx0, qy0 = ti.select(vox, sx0, bx0), ti.select(vox, sy0, by0)
+    qx1, qy1 = ti.select(vox, sx1, bx1), ti.select(vox, sy1, by1)
+    mmask = ti.select(vox, I[b, Q_VSM + i], cell_mask)
+    rmask = ti.select(vox, cell_mask, I[b, Q_VSM + i])
+    px = pick4(ci, m0x, m1x, m2x, m3x)
+    py = pick4(ci, m0y, m1y, m2y, m3y)
+    inside = on & P.in_box(px, py, qx0, qy0, qx1, qy1) & P.inside_quad(
+        r0x - px, r0y - py, r1x - px, r1y - py, r2x - px, r2y - py, r3x - px, r3y - py)
+    if inside.any():
+        # crossed_edge: M's two edges at corner ci (edge_ends: bottom and left may be reversed)
+        a1x, a1y, b1x, b1y = m0x, m0y, m1x, m1y  # top: TL -> TR
+        if ci >= 2:
+            sw = ((mmask >> 2) & 1) == 0  # bottom: BR -> BL unless reversed
+            a1x, a1y = ti.select(sw, m3x, m2x), ti.select(sw, m3y, m2y)
+            b1x, b1y = ti.select(sw, m2x, m3x), ti.select(sw, m2y, m3y)
+        a2x, a2y, b2x, b2y = m1x, m1y, m2x, m2y  # right: TR -> BR
+        if ci == 0 or ci == 3:
+            sw = ((mmask >> 3) & 1) == 0  # left: BL -> TL unless reversed
+            a2x, a2y = ti.select(sw, m0x, m3x), ti.select(sw, m0y, m3y)
+            b2x, b2y = ti.select(sw, m3x, m0x), ti.select(sw, m3y, m0y)
+        best = ivec(-1)
+        best_d = vec(0.0)
+        for e in ti.static(range(4)):
+            rax, ray = pick4s(e, r0x, r1x, r2x, r3x), pick4s(e, r0y, r1y, r2y, r3y)
+            rbx, rby = pick4s((e + 1) % 4, r0x, r1x, r2x, r3x), pick4s((e + 1) % 4, r0y, r1y, r2y, r3y)
+            has = inside & (((rmask >> e) & 1) != 0)
+            hit = has & (P.segments_intersect_lanes(a1x, a1y, b1x, b1y, rax, ray, rbx, rby)
+                         | P.segments_intersect_lanes(a2x, a2y, b2x, b2y, rax, ray, rbx, rby))
+            if hit.any():
+                dd = P.dist_point_line_lanes(px, py, rax, ray, rbx, rby)
+                take = hit & ((best < 0) | (dd < best_d))
+                best = ti.select(take, ivec(e), best)
+                best_d = ti.select(take, dd, best_d)
+        found = best >= 0
+        if found.any():
+            nxt = (best + 1) % 4
+            rax, ray = pick4(best, r0x, r1x, r2x, r3x), pick4(best, r0y, r1y, r2y, r3y)
+            rbx, rby = pick4(nxt, r0x, r1x, r2x, r3x), pick4(nxt, r0y, r1y, r2y, r3y)
+            vpx = vec(0.0)  # static points never move
+            vpy = vec(0.0)
+            vax = vec(0.0)
+            vay = vec(0.0)
+            vbx = vec(0.0)
+            vby = vec(0.0)
+            if d == 0:
+                vpx, vpy = voxel_vt(F, I, T, b, i, ci)
+            else:
+                t0x, t0y = voxel_vt(F, I, T, b, i, 0)
+                t1x, t1y = voxel_vt(F, I, T, b, i, 1)
+                t2x, t2y = voxel_vt(F, I, T, b, i, 2)
+                t3x, t3y = voxel_vt(F, I, T, b, i, 3)
+                vax, vay = pick4(best, t0x, t1x, t2x, t3x), pick4(best, t0y, t1y, t2y, t3y)
+                vbx, vby = pick4(nxt, t0x, t1x, t2x, t3x), pick4(nxt, t0y, t1y, t2y, t3y)
+            fpx, fpy, fax, fay, fbx, fby = P.contact_forces_lanes(px, py, rax, ray, rbx, rby, vpx, vpy, vax, vay,
+                                                                  vbx, vby, best_d, w, found, LANES)
+            if d == 0:  # the force on M's corner (the voxel's); the cell's points never move
+                add_to_corner(F, I, T, b, i, ci, found, fpx, fpy)
+            else:  # the forces on R's edge ends (the voxel's corners best and best + 1)
+                for c in range(4):
+                    ends = found & ((best == c) | (nxt == c))
+                    if ends.any():
+                        add_to_corner(F, I, T, b, i, c, ends, ti.select(best == c, fax, fbx),
+                                      ti.select(best == c, fay, fby))
+
 @ti.func
 def contacts_phase(F: ti.template(), I: ti.template(), S: ti.template(), T: ti.template(), b: ti.i32, sb: ti.i32,
                    run: ivec, st_i: ti.template(), st_f: ti.template(),
@@ -359,11 +584,17 @@ def contacts_phase(F: ti.template(), I: ti.template(), S: ti.template(), T: ti.t
     # 1. contacts from positions and true velocities at the start of the substep
     for i in range(2 * NPTS):
         F[b, P_FC + i] = vec(0.0)
-    for v in range(NVOX if ti.static(part in (0, 1)) else 0):  # part: profiling only
+    for v in range(NVOX):  # every profiling part too: the pair and terrain tests read the boxes
+        if not (I[b, Q_VSM + v] != 0).any():
+            continue  # a voxel slot no lane has: its box and corners are never read
         x0, y0 = corner_xy(F, I, T, b, v, 0)
+        F[b, P_CC + 8 * v] = x0
+        F[b, P_CC + 8 * v + 1] = y0
         x1, y1 = x0, y0
         for c in range(1, 4):
             px, py = corner_xy(F, I, T, b, v, c)
+            F[b, P_CC + 8 * v + 2 * c] = px
+            F[b, P_CC + 8 * v + 2 * c + 1] = py
             x0 = ti.min(x0, px)
             x1 = ti.max(x1, px)
             y0 = ti.min(y0, py)
@@ -391,37 +622,45 @@ def contacts_phase(F: ti.template(), I: ti.template(), S: ti.template(), T: ti.t
                     # that are not neighbours
                     if P.apart(ri, ci, j // SIDE, j % SIDE):
                         hits += ti.select(ov, ivec(2), ivec(0))
-            # static terrain cells near this voxel, lane by lane
-            for ln in range(LANES if ti.static(part in (0, 3)) else 0):
-                if on_i[ln]:
-                    lx0, ly0, lx1, ly1 = bx0[ln], by0[ln], bx1[ln], by1[ln]
-                    wid = world[ln]
-                    cx0, cy0, ncx, ncy = P.grid_window(lx0, ly0, lx1, ly1, gw, gh)
-                    mid = lane_ids(I, T, b, i, ln)
-                    mask_i = I[b, Q_VSM + i][ln]
-                    for cell in range(ncx * ncy):
-                        cy = cy0 + cell // ncx
-                        cx = cx0 + cell % ncx
-                        mask_j = 0
-                        # st_r: the occupied columns of each row; skipping empty cells changes nothing
-                        if st_r[wid, cy, 0] <= cx and cx <= st_r[wid, cy, 1]:
-                            mask_j = st_i[wid, cy, cx, 0]
-                        if mask_j != 0:
-                            sx0, sy0, sx1, sy1 = K.cell_box(st_f, wid, cy, cx)
-                            if not (lx0 > sx1 or lx1 < sx0 or ly0 > sy1 or ly1 < sy0):
-                                rid = ivec4(0)
-                                for c in ti.static(range(4)):
-                                    rid[c] = NPTS + st_i[wid, cy, cx, 2 + c]
-                                w = 1.0
-                                if st_i[wid, cy, cx, 1] == 0:
-                                    w = 2.0
-                                for d in range(2):  # one call site (compile time)
-                                    m_ids, r_ids, mm, rm = mid, rid, mask_i, mask_j
-                                    q0, q1, q2, q3 = sx0, sy0, sx1, sy1
-                                    if d == 1:
-                                        m_ids, r_ids, mm, rm = rid, mid, mask_j, mask_i
-                                        q0, q1, q2, q3 = lx0, ly0, lx1, ly1
-                                    resolve_lane(F, S, b, sb, ln, m_ids, r_ids, mm, rm, w, q0, q1, q2, q3)
+            # static terrain cells near this voxel, lane by lane, in the lanes whose box reaches
+            # the band of heights the lane's terrain occupies (outside it every cell test fails)
+            near = on_i & (by0 <= F[b, P_TYR + 1]) & (by1 >= F[b, P_TYR])
+            n_near = 0
+            if ti.static(part in (0, 3)):
+                n_near = ti.select(near != 0, ivec(1), ivec(0)).sum()
+            if n_near >= TERRAIN_VEC_FROM:
+                terrain_vec(F, I, S, T, b, sb, i, near, bx0, by0, bx1, by1, world, st_i, st_f, st_r)
+            elif n_near > 0:
+                for ln in range(LANES):
+                    if near[ln]:
+                        lx0, ly0, lx1, ly1 = bx0[ln], by0[ln], bx1[ln], by1[ln]
+                        wid = world[ln]
+                        cx0, cy0, ncx, ncy = P.grid_window(lx0, ly0, lx1, ly1, gw, gh)
+                        mid = lane_ids(I, T, b, i, ln)
+                        mask_i = I[b, Q_VSM + i][ln]
+                        for cell in range(ncx * ncy):
+                            cy = cy0 + cell // ncx
+                            cx = cx0 + cell % ncx
+                            mask_j = 0
+                            # st_r: the occupied columns of each row; skipping empty cells changes nothing
+                            if st_r[wid, cy, 0] <= cx and cx <= st_r[wid, cy, 1]:
+                                mask_j = st_i[wid, cy, cx, 0]
+                            if mask_j != 0:
+                                sx0, sy0, sx1, sy1 = K.cell_box(st_f, wid, cy, cx)
+                                if not (lx0 > sx1 or lx1 < sx0 or ly0 > sy1 or ly1 < sy0):
+                                    rid = ivec4(0)
+                                    for c in ti.static(range(4)):
+                                        rid[c] = NPTS + st_i[wid, cy, cx, 2 + c]
+                                    w = 1.0
+                                    if st_i[wid, cy, cx, 1] == 0:
+                                        w = 2.0
+                                    for d in range(2):  # one call site (compile time)
+                                        m_ids, r_ids, mm, rm = mid, rid, mask_i, mask_j
+                                        q0, q1, q2, q3 = sx0, sy0, sx1, sy1
+                                        if d == 1:
+                                            m_ids, r_ids, mm, rm = rid, mid, mask_j, mask_i
+                                            q0, q1, q2, q3 = lx0, ly0, lx1, ly1
+                                        resolve_lane(F, S, b, sb, ln, m_ids, r_ids, mm, rm, w, q0, q1, q2, q3)
     return hits
 
 
@@ -600,7 +839,8 @@ def profile_kernel(phase: ti.template(), reps: ti.i32, F: ti.types.ndarray(dtype
                 rigid_phase(SF, SI, S, ST, b, run)
             if ti.static(phase == 5):
                 velocity_phase(SF, SI, S, ST, b, run)
-            if ti.static(phase >= 6):  # contacts split: 6 boxes, 7 robot pairs, 8 terrain cells, 9 pair tests
+            if ti.static(phase >= 6):  # contacts split (each after the box pass): 6 boxes only, 7 robot
+                # pairs, 8 terrain cells, 9 pair box tests
                 contacts_phase(SF, SI, S, ST, b, b, run, st_i, st_f, st_r, phase - 5)
 
 

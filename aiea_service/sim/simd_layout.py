@@ -115,10 +115,15 @@ T_OFF = {"sab": 0, "vc": 2 * NSPR, "ve": 2 * NSPR + 4 * NVOX, "inc": 2 * NSPR + 
          "pnode": 2 * NSPR + 8 * NVOX + 17 * NODES}
 
 # Per-lane float regions (one LANES-vector per entry), fixed offsets.
+# Regions from "fc" up to "pos0" are per-substep scratch: a launch neither copies them into its
+# scratch slots nor back ("cc": each voxel's corner positions, gathered once per substep for the
+# boxes and read by the pair tests). "tyr": the lowest bottom and highest top of the lane's
+# static-terrain cells (a voxel box outside that band meets no cell; +inf / -inf: no terrain).
 F_SIZES = {"pos": 2 * NPTS, "vel": 2 * NPTS, "vt": 2 * NPTS, "plast": 2 * NPTS, "fc": 2 * NPTS,
            "frc": 2 * NPTS, "ps": 2 * NPTS, "vs": 2 * NPTS, "accp": 2 * NPTS, "accv": 2 * NPTS,
+           "cc": 8 * NVOX,
            "pos0": 2 * NPTS, "l0": NSPR, "k": NSPR, "goal": NSPR, "rest": NSPR, "sf": 2 * NSPR,
-           "bbox": 4 * NVOX}
+           "bbox": 4 * NVOX, "tyr": 2}
 # Per-lane int regions: per point slot the order of its edges and which diagonals it has,
 # twin flags of spring ends and voxel corners, masks, counts, body point -> slot, actuated edges.
 I_SIZES = {"ecode": 4 * NPTS, "dm": 4 * NPTS, "stw": 2 * NSPR, "ctw": 4 * NVOX, "vsm": NVOX, "vrig": NVOX,
@@ -270,3 +275,14 @@ def put_lane(F: np.ndarray, I: np.ndarray, S: np.ndarray, idx: int, lane: Lane) 
         raise ValueError("instance does not fit the batch's static point capacity")
     S[b, :, ln] = 0.0
     S[b, : len(sp), ln] = sp
+
+
+def put_terrain_band(F: np.ndarray, I: np.ndarray, static_i: np.ndarray, static_f: np.ndarray) -> None:
+    """Fill every lane's "tyr": the lowest bottom and highest top of its world's occupied
+    static cells (``static_i``/``static_f``: layout.Plan's (W, GH, GW, ...) grid)."""
+    occ = static_i[..., 0] != 0
+    lo = np.where(occ, static_f[..., 1], np.inf).reshape(len(occ), -1).min(axis=1)
+    hi = np.where(occ, static_f[..., 3], -np.inf).reshape(len(occ), -1).max(axis=1)
+    world = I[:, IO_["cnt"] + CNT_WORLD, :]
+    F[:, FO["tyr"], :] = lo[world]
+    F[:, FO["tyr"] + 1, :] = hi[world]

@@ -124,9 +124,10 @@ class BatchSimulator:
     def _setup_simd(self, lanes, nd) -> None:
         import taichi as ti
 
-        from .simd_layout import LANES, pack_lanes
+        from .simd_layout import LANES, pack_lanes, put_terrain_band
 
         F, I, S = pack_lanes(lanes, self.capacity["NSTAT"])
+        put_terrain_band(F, I, self.arrays.plan.static_i, self.arrays.plan.static_f)
 
         def vnd(arr: np.ndarray):
             out = ti.Vector.ndarray(LANES, ti.f64 if arr.dtype == np.float64 else ti.i32, arr.shape[:-1])
@@ -150,7 +151,7 @@ class BatchSimulator:
         idx = np.asarray(index, dtype=np.int32)
         K.set_rows_kernel(self._F, self._I, F, I, idx)
         if self.layout == "simd":
-            from .simd_layout import lane_of, put_lane
+            from .simd_layout import lane_of, put_lane, put_terrain_band
 
             lanes = [lane_of(inst, self.arrays.plan) for inst in insts]
             if any(ln is None for ln in lanes):
@@ -158,6 +159,7 @@ class BatchSimulator:
             sF, sI, sS = self._sF.to_numpy(), self._sI.to_numpy(), self._sS.to_numpy()
             for i, ln in zip(index, lanes):
                 put_lane(sF, sI, sS, int(i), ln)
+            put_terrain_band(sF, sI, self.arrays.plan.static_i, self.arrays.plan.static_f)
             self._sF.from_numpy(sF)
             self._sI.from_numpy(sI)
             self._sS.from_numpy(sS)
