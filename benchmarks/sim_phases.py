@@ -5,7 +5,8 @@
 Builds a Walker-v0 batch of random valid 5x5 bodies in the lane layout, then runs
 ``simd_kernels.profile_kernel`` for one phase at a time (``reps`` times in every block, all
 lanes on, one thread) and prints CPU microseconds per block and substep. The ``c:`` phases
-split the contact phase: voxel boxes, robot voxel pairs, terrain cells, pair box tests only.
+split the contact phase, each after the box pass: voxel boxes only, + robot voxel pairs,
++ terrain cells, + pair box tests only.
 Figures, not assertions; on a shared machine compare phases within one run.
 """
 

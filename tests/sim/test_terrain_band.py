@@ -1,0 +1,29 @@
+"""The lane layout's terrain band: per lane, the lowest bottom and highest top of its world's
+occupied static cells. The lane kernel skips a voxel's terrain cells when its box lies outside
+that band, which is exact only if the band covers every occupied cell of the lane's world."""
+
+import numpy as np
+
+from aiea_service.sim.simd_layout import CNT_WORLD, FO, IO_, LANES, put_terrain_band
+
+
+def test_each_lane_gets_the_band_of_its_own_world_and_an_empty_world_gets_none():
+    # world 0: two occupied cells (rows 0 and 2); world 1: no occupied cell
+    static_i = np.zeros((2, 3, 4, 6), dtype=np.int32)
+    static_f = np.zeros((2, 3, 4, 4))
+    for cy in range(3):
+        for cx in range(4):
+            static_f[:, cy, cx] = (cx * 0.1, cy * 0.1, (cx + 1) * 0.1, (cy + 1) * 0.1)
+    static_i[0, 0, 1, 0] = 1
+    static_i[0, 2, 3, 0] = 1
+    static_f[0, 1, 2] = (-5.0, -5.0, 5.0, 5.0)  # an unoccupied cell's box never counts
+    nb = 2
+    F = np.zeros((nb, FO["_width"], LANES))
+    I = np.zeros((nb, IO_["_width"], LANES), dtype=np.int32)
+    I[1, IO_["cnt"] + CNT_WORLD, ::2] = 1  # block 1: even lanes in world 1
+    put_terrain_band(F, I, static_i, static_f)
+    lo, hi = F[:, FO["tyr"]], F[:, FO["tyr"] + 1]
+    assert np.all(lo[0] == 0.0) and np.allclose(hi[0], 0.3)
+    assert np.all(np.isinf(lo[1, ::2])) and np.all(lo[1, ::2] > 0)
+    assert np.all(np.isinf(hi[1, ::2])) and np.all(hi[1, ::2] < 0)
+    assert np.all(lo[1, 1::2] == 0.0) and np.allclose(hi[1, 1::2], 0.3)
