@@ -27,16 +27,22 @@ SUBSTEPS = 30
 LAYOUTS = ("auto", "packed", "simd")
 # What layout=None means (TaskBatch builds its simulator that way; bench sets it, and
 # AIEA_SIM_LAYOUT=auto|simd|packed sets it for a whole process and the Ray workers it starts).
-# packed by default: the lanes win only ~1.2x from 16 instances on (README, "Packed vs lanes")
-# and cost a ~90 s cold compile per machine, paid by every process that first meets them at once.
+# packed by default: the lanes win 1.4-1.7x from 8 instances on (README, "Packed vs lanes") but
+# cost a ~2 min cold compile per machine, paid by every process that first meets them at once.
 DEFAULT_LAYOUT = os.environ.get("AIEA_SIM_LAYOUT", "packed")
-# "auto" runs the lane layout from this batch size on (where every instance fits it) and the
-# packed kernel below it: the crossover measured by benchmarks/bench_sim.py (README, "Lanes").
-SIMD_FROM_BATCH = 16
+# "auto" runs the lane layout from SIMD_FROM_BATCH instances on (where every instance fits it),
+# unless padding the last block to 8 lanes would add more than SIMD_MAX_PADDING of empty work,
+# and the packed kernel otherwise. Measured with benchmarks/sim_layouts_ab.py (lanes / packed
+# per CPU second): batch 4 0.88x, 8 1.52x, 12 (16 lanes) 1.23x, 16 1.58x, 64 1.57x.
+SIMD_FROM_BATCH = 8
+SIMD_MAX_PADDING = 0.4
 
 
 def auto_layout(batch: int) -> str:
-    return "simd" if batch >= SIMD_FROM_BATCH else "packed"
+    from .simd_layout import LANES
+
+    lanes = -(-batch // LANES) * LANES
+    return "simd" if batch >= SIMD_FROM_BATCH and lanes <= (1 + SIMD_MAX_PADDING) * batch else "packed"
 
 
 @dataclass

@@ -1,6 +1,5 @@
-"""The lane layout's terrain band: per lane, the lowest bottom and highest top of its world's
-occupied static cells. The lane kernel skips a voxel's terrain cells when its box lies outside
-that band, which is exact only if the band covers every occupied cell of the lane's world."""
+"""Choices the lane layout makes before any kernel runs: the terrain band each lane skips by
+(exact only if it covers every occupied cell of the lane's world) and where `auto` runs lanes."""
 
 import numpy as np
 
@@ -27,3 +26,12 @@ def test_each_lane_gets_the_band_of_its_own_world_and_an_empty_world_gets_none()
     assert np.all(np.isinf(lo[1, ::2])) and np.all(lo[1, ::2] > 0)
     assert np.all(np.isinf(hi[1, ::2])) and np.all(hi[1, ::2] < 0)
     assert np.all(lo[1, 1::2] == 0.0) and np.allclose(hi[1, 1::2], 0.3)
+
+
+def test_auto_layout_runs_lanes_where_blocks_are_well_filled():
+    from aiea_service.sim.simulator import auto_layout
+
+    # lanes / packed per CPU second measured: batch 4 0.88x, 8 1.52x, 12 1.23x, 16 1.58x
+    assert [auto_layout(b) for b in (1, 4, 7)] == ["packed"] * 3
+    assert [auto_layout(b) for b in (8, 12, 16, 20, 64, 1024)] == ["simd"] * 6
+    assert [auto_layout(b) for b in (9, 10, 11)] == ["packed"] * 3  # a second block mostly empty
