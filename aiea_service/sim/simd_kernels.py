@@ -59,6 +59,13 @@ WF, WI = FO["_width"], IO_["_width"]
 # their state out, MAX_BLOCKS blocks per launch. Fields need Taichi initialised (a no-op when
 # the simulator already did it).
 MAX_BLOCKS = 64
+# Taichi 1.7's CPU backend runs a parallel range-for of up to about 512 indices on one thread
+# (measured: 64, 256 and 513 heavy iterations used one of two threads, 1,024 both; loop_config
+# changes nothing), and a launch has at most 64 blocks. So the block loop runs over
+# THREAD_GRAIN indices per block, each block at the first of its own: every block is then a
+# task the thread pool can hand to another thread. Blocks never share data, so this changes
+# no bits, whatever the thread count.
+THREAD_GRAIN = 512
 K.init()
 SF = ti.Vector.field(LANES, ti.f64, shape=(MAX_BLOCKS, WF))
 SI = ti.Vector.field(LANES, ti.i32, shape=(MAX_BLOCKS, WI))
@@ -743,76 +750,78 @@ def step_kernel(n_sub: ti.i32, F: ti.types.ndarray(dtype=vec, ndim=2), I: ti.typ
                 st_f: ti.types.ndarray(), st_r: ti.types.ndarray(), b0: ti.i32, nb: ti.i32, o_act: ti.i32,
                 o_live: ti.i32, o_status: ti.i32, o_done: ti.i32, o_sp: ti.i32, o_sv: ti.i32):
     """One env step of blocks b0 .. b0+nb-1 (nb <= MAX_BLOCKS), each in scratch slot b - b0."""
-    for bl in range(nb):
-        b = b0 + bl
-        active = ivec(0)
-        for ln in ti.static(range(LANES)):
-            inst = b * LANES + ln
-            if inst < IO.shape[0]:
-                if IO[inst, o_live] != 0.0 and IO[inst, o_status] == OK:
-                    active[ln] = 1
-        if active.any():
-            for q in range(P_FC):  # the block's state and constants into its scratch slot
-                SF[bl, q] = F[b, q]
-            for q in range(P_POS0, WF):
-                SF[bl, q] = F[b, q]
-            for q in range(WI):
-                SI[bl, q] = I[b, q]
-            # Actuation (once per env step, scalar per lane): L_goal = L0 * mean of clipped actions.
-            for ln in range(LANES):
-                if active[ln] != 0:
-                    inst = b * LANES + ln
-                    for e in range(SI[bl, Q_CNT + CNT_NACT][ln]):
-                        sid = SI[bl, Q_ACT + 3 * e][ln]
-                        a1 = SI[bl, Q_ACT + 3 * e + 1][ln]
-                        a2 = SI[bl, Q_ACT + 3 * e + 2][ln]
-                        second = 0.0
-                        if a2 >= 0:
-                            second = IO[inst, o_act + a2]
-                        SF[bl, P_GOAL + sid][ln] = P.goal_length(SF[bl, P_L0 + sid][ln], IO[inst, o_act + a1], second,
-                                                                 a2 >= 0)
-            nrs = SI[bl, Q_CNT + CNT_NRS]
-            done = ivec(0)
-            unstable = ivec(0)
-            for _sub in range(n_sub):
-                run = active & (unstable == 0)
-                if run.any():
-                    hits = contacts_phase(SF, SI, S, ST, bl, b, run, st_i, st_f, st_r)
-                    relax_phase(SF, SI, S, ST, bl, run)
-                    rk4_phase(SF, SI, S, ST, bl, run)
-                    strain_phase(SF, SI, S, ST, bl, run)
-                    rigid_phase(SF, SI, S, ST, bl, run)
-                    velocity_phase(SF, SI, S, ST, bl, run)
-                    # 6. robot self-intersection verdict (hits counted with the contacts)
-                    now = run & (hits > nrs)
-                    unstable = unstable | now
-                    done += ti.select(run & (now == 0), ivec(1), ivec(0))
-            for ln in range(LANES):
-                if active[ln] != 0:
-                    inst = b * LANES + ln
-                    IO[inst, o_done] = done[ln]
-                    if unstable[ln] != 0:
-                        IO[inst, o_status] = UNSTABLE
-                    else:
-                        n_pts = SI[bl, Q_CNT + CNT_NP][ln]
-                        finite = True
-                        for k in range(n_pts):
-                            nd = SI[bl, Q_BN + k][ln]
-                            for c in ti.static(range(2)):
-                                if P.escaped(SF[bl, P_POS + 2 * nd + c][ln], SF[bl, P_VEL + 2 * nd + c][ln]):
-                                    finite = False
-                        if finite:
+    for t in range(nb * THREAD_GRAIN):  # one block per THREAD_GRAIN indices (see THREAD_GRAIN)
+        if t % THREAD_GRAIN == 0:
+            bl = t // THREAD_GRAIN
+            b = b0 + bl
+            active = ivec(0)
+            for ln in ti.static(range(LANES)):
+                inst = b * LANES + ln
+                if inst < IO.shape[0]:
+                    if IO[inst, o_live] != 0.0 and IO[inst, o_status] == OK:
+                        active[ln] = 1
+            if active.any():
+                for q in range(P_FC):  # the block's state and constants into its scratch slot
+                    SF[bl, q] = F[b, q]
+                for q in range(P_POS0, WF):
+                    SF[bl, q] = F[b, q]
+                for q in range(WI):
+                    SI[bl, q] = I[b, q]
+                # Actuation (once per env step, scalar per lane): L_goal = L0 * mean of clipped actions.
+                for ln in range(LANES):
+                    if active[ln] != 0:
+                        inst = b * LANES + ln
+                        for e in range(SI[bl, Q_CNT + CNT_NACT][ln]):
+                            sid = SI[bl, Q_ACT + 3 * e][ln]
+                            a1 = SI[bl, Q_ACT + 3 * e + 1][ln]
+                            a2 = SI[bl, Q_ACT + 3 * e + 2][ln]
+                            second = 0.0
+                            if a2 >= 0:
+                                second = IO[inst, o_act + a2]
+                            SF[bl, P_GOAL + sid][ln] = P.goal_length(SF[bl, P_L0 + sid][ln], IO[inst, o_act + a1], second,
+                                                                     a2 >= 0)
+                nrs = SI[bl, Q_CNT + CNT_NRS]
+                done = ivec(0)
+                unstable = ivec(0)
+                for _sub in range(n_sub):
+                    run = active & (unstable == 0)
+                    if run.any():
+                        hits = contacts_phase(SF, SI, S, ST, bl, b, run, st_i, st_f, st_r)
+                        relax_phase(SF, SI, S, ST, bl, run)
+                        rk4_phase(SF, SI, S, ST, bl, run)
+                        strain_phase(SF, SI, S, ST, bl, run)
+                        rigid_phase(SF, SI, S, ST, bl, run)
+                        velocity_phase(SF, SI, S, ST, bl, run)
+                        # 6. robot self-intersection verdict (hits counted with the contacts)
+                        now = run & (hits > nrs)
+                        unstable = unstable | now
+                        done += ti.select(run & (now == 0), ivec(1), ivec(0))
+                for ln in range(LANES):
+                    if active[ln] != 0:
+                        inst = b * LANES + ln
+                        IO[inst, o_done] = done[ln]
+                        if unstable[ln] != 0:
+                            IO[inst, o_status] = UNSTABLE
+                        else:
+                            n_pts = SI[bl, Q_CNT + CNT_NP][ln]
+                            finite = True
                             for k in range(n_pts):
                                 nd = SI[bl, Q_BN + k][ln]
                                 for c in ti.static(range(2)):
-                                    IO[inst, o_sp + 2 * k + c] = SF[bl, P_POS + 2 * nd + c][ln]
-                                    IO[inst, o_sv + 2 * k + c] = SF[bl, P_VEL + 2 * nd + c][ln]
-                        else:
-                            IO[inst, o_status] = K.FAILED
-            for q in range(P_FC):  # state back (the scratch regions need not survive the step)
-                F[b, q] = SF[bl, q]
-            for s in range(NSPR):
-                F[b, P_GOAL + s] = SF[bl, P_GOAL + s]
+                                    if P.escaped(SF[bl, P_POS + 2 * nd + c][ln], SF[bl, P_VEL + 2 * nd + c][ln]):
+                                        finite = False
+                            if finite:
+                                for k in range(n_pts):
+                                    nd = SI[bl, Q_BN + k][ln]
+                                    for c in ti.static(range(2)):
+                                        IO[inst, o_sp + 2 * k + c] = SF[bl, P_POS + 2 * nd + c][ln]
+                                        IO[inst, o_sv + 2 * k + c] = SF[bl, P_VEL + 2 * nd + c][ln]
+                            else:
+                                IO[inst, o_status] = K.FAILED
+                for q in range(P_FC):  # state back (the scratch regions need not survive the step)
+                    F[b, q] = SF[bl, q]
+                for s in range(NSPR):
+                    F[b, P_GOAL + s] = SF[bl, P_GOAL + s]
 
 
 @ti.kernel
