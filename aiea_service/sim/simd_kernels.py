@@ -171,22 +171,37 @@ def corner_xy(F: ti.template(), I: ti.template(), T: ti.template(), b: ti.i32, v
 
 
 @ti.func
-def put_end(F: ti.template(), I: ti.template(), T: ti.template(), b: ti.i32, s: ti.i32, end: ti.i32, do: ivec,
-            x: vec, y: vec):
-    """Write a spring end's new position in the lanes of ``do`` (to the twin where the end uses it)."""
-    n = T[T_SAB + 2 * s + end]
+def to_node(F: ti.template(), I: ti.template(), T: ti.template(), b: ti.i32, o: ti.i32, n: ti.i32, q_tw: ti.i32,
+            do: ivec, x: vec, y: vec, add: ti.template()):
+    """Set (add: add to) node n's x, y in region o in the lanes of ``do``; in the lanes whose twin
+    flag I[b, q_tw] is set, its twin's instead (the write side of twin_xy)."""
     t = T[T_TWIN + n]
     tw = ivec(0)
     if t >= 0:
-        tw = I[b, Q_STW + 2 * s + end]
-    on_n = (do != 0) & (tw == 0)
-    F[b, P_POS + 2 * n] = ti.select(on_n, x, F[b, P_POS + 2 * n])
-    F[b, P_POS + 2 * n + 1] = ti.select(on_n, y, F[b, P_POS + 2 * n + 1])
+        tw = I[b, q_tw]
+    for k in ti.static(range(2)):
+        v = x if ti.static(k == 0) else y
+        on_n = (do != 0) & (tw == 0)
+        new = v
+        if ti.static(add):
+            new = F[b, o + 2 * n + k] + v
+        F[b, o + 2 * n + k] = ti.select(on_n, new, F[b, o + 2 * n + k])
     if t >= 0:
         on_t = (do != 0) & (tw != 0)
         if on_t.any():
-            F[b, P_POS + 2 * t] = ti.select(on_t, x, F[b, P_POS + 2 * t])
-            F[b, P_POS + 2 * t + 1] = ti.select(on_t, y, F[b, P_POS + 2 * t + 1])
+            for k in ti.static(range(2)):
+                v = x if ti.static(k == 0) else y
+                new = v
+                if ti.static(add):
+                    new = F[b, o + 2 * t + k] + v
+                F[b, o + 2 * t + k] = ti.select(on_t, new, F[b, o + 2 * t + k])
+
+
+@ti.func
+def put_end(F: ti.template(), I: ti.template(), T: ti.template(), b: ti.i32, s: ti.i32, end: ti.i32, do: ivec,
+            x: vec, y: vec):
+    """Write a spring end's new position in the lanes of ``do`` (to the twin where the end uses it)."""
+    to_node(F, I, T, b, P_POS, T[T_SAB + 2 * s + end], Q_STW + 2 * s + end, do, x, y, False)
 
 
 @ti.func
@@ -480,19 +495,7 @@ def add_to_corner(F: ti.template(), I: ti.template(), T: ti.template(), b: ti.i3
                   ax: vec, ay: vec):
     """Add (ax, ay) to the contact force of voxel v's corner c in the lanes of m (to the twin where
     the corner uses it): the scalar ladd, lane by lane."""
-    n = T[T_VC + 4 * v + c]
-    t = T[T_TWIN + n]
-    tw = ivec(0)
-    if t >= 0:
-        tw = I[b, Q_CTW + 4 * v + c]
-    on_n = (m != 0) & (tw == 0)
-    F[b, P_FC + 2 * n] = ti.select(on_n, F[b, P_FC + 2 * n] + ax, F[b, P_FC + 2 * n])
-    F[b, P_FC + 2 * n + 1] = ti.select(on_n, F[b, P_FC + 2 * n + 1] + ay, F[b, P_FC + 2 * n + 1])
-    if t >= 0:
-        on_t = (m != 0) & (tw != 0)
-        if on_t.any():
-            F[b, P_FC + 2 * t] = ti.select(on_t, F[b, P_FC + 2 * t] + ax, F[b, P_FC + 2 * t])
-            F[b, P_FC + 2 * t + 1] = ti.select(on_t, F[b, P_FC + 2 * t + 1] + ay, F[b, P_FC + 2 * t + 1])
+    to_node(F, I, T, b, P_FC, T[T_VC + 4 * v + c], Q_CTW + 4 * v + c, m, ax, ay, True)
 
 
 @ti.func
