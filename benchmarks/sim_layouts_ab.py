@@ -1,11 +1,13 @@
 """Packed kernel vs lane layout in one process, alternating, so both see the same load.
 
-    python benchmarks/sim_layouts_ab.py [--rounds 7] [--batches 1 16 64 256 1024]
+    python benchmarks/sim_layouts_ab.py [--rounds 7] [--batches 1 16 64 256 1024] [--threads N]
 
 For each batch size: one Walker-v0 TaskBatch per layout over the same random valid 5x5 bodies,
 one untimed step each (compile or cache load), then ``rounds`` rounds in which the two layouts
 take turns (order swapped every round) for about 1,500 env steps each with uniform random
 actions. Prints env-steps per wall second and per CPU second of each layout and their ratios.
+``--threads 1`` runs Taichi on one thread: a per-core comparison without the thread pool's cost
+(by default Taichi uses every core, which only the lanes can use below 512 instances).
 """
 
 from __future__ import annotations
@@ -21,7 +23,11 @@ def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--rounds", type=int, default=7)
     ap.add_argument("--batches", type=int, nargs="+", default=[1, 16, 64, 256, 1024])
+    ap.add_argument("--threads", type=int, default=None, help="Taichi CPU threads (default: every core)")
     args = ap.parse_args()
+    from aiea_service.sim import kernels
+
+    kernels.init("cpu", threads=args.threads)
     from aiea_service.body import random_body
     from aiea_service.sim import simulator
     from aiea_service.tasks.runner import TaskBatch

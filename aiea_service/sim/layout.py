@@ -14,7 +14,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from ..body import FIXED, RIGID, actuator_count
-from .mechanics import ObjectMechanics, actuated_edges, build_world
+from .mechanics import CELL, ObjectMechanics, actuated_edges, build_world
 from .world import World
 
 COUNT_FIELDS = (
@@ -196,6 +196,10 @@ def make_plan(instances: list[InstanceLayout]) -> Plan:
             static_i[w, y, x, 1] = obj
             static_i[w, y, x, 2:] = [e if kind == "static" else -2 - (e - n_robot) for kind, e in refs]
             static_f[w, y, x] = box
+            # physics.grid_window leaves out cells more than GRID_MARGIN (1e-6 cells) past a box:
+            # that needs every cell's box on its grid lines
+            if np.abs(np.asarray(box) - CELL * np.array([x, y, x + 1, y + 1])).max() > 1e-9:
+                raise ValueError(f"static cell ({x}, {y}) has box {box}, off its grid cell")
 
     cap = {
         "NP": max(len(i.pos0) for i in instances),

@@ -278,13 +278,22 @@ def contact_forces(p: vec2, ra: vec2, rb: vec2, vp: vec2, va: vec2, vb: vec2, d:
             -w * (normal_force / 2 + damp_b / 2 + friction / 2))
 
 
+# Cell boxes lie within 1e-9 of their grid lines (layout.make_plan checks it), so a cell more
+# than GRID_MARGIN cells past a box's edge cannot touch the box.
+GRID_MARGIN = 1e-6
+
+
 @ti.func
 def grid_window(x0: ti.f64, y0: ti.f64, x1: ti.f64, y1: ti.f64, gw: ti.i32, gh: ti.i32):
-    """Static-terrain cells (0.1 apart) that a box can touch: first column, first row, columns, rows."""
-    cx0 = ti.max(ti.cast(ti.floor(x0 * 10.0), ti.i32) - 1, 0)
-    cx1 = ti.min(ti.cast(ti.floor(x1 * 10.0), ti.i32) + 1, gw - 1)
-    cy0 = ti.max(ti.cast(ti.floor(y0 * 10.0), ti.i32) - 1, 0)
-    cy1 = ti.min(ti.cast(ti.floor(y1 * 10.0), ti.i32) + 1, gh - 1)
+    """Static-terrain cells (0.1 apart) that a box can touch: first column, first row, columns, rows.
+
+    Only cells within GRID_MARGIN of the box: the others fail the box-overlap test anyway, so
+    leaving them out changes no force and no order (a box 0.1 wide visits 2x2 cells, not 4x4).
+    """
+    cx0 = ti.max(ti.cast(ti.floor(x0 * 10.0 - GRID_MARGIN), ti.i32), 0)
+    cx1 = ti.min(ti.cast(ti.floor(x1 * 10.0 + GRID_MARGIN), ti.i32), gw - 1)
+    cy0 = ti.max(ti.cast(ti.floor(y0 * 10.0 - GRID_MARGIN), ti.i32), 0)
+    cy1 = ti.min(ti.cast(ti.floor(y1 * 10.0 + GRID_MARGIN), ti.i32), gh - 1)
     ncx = ti.max(cx1 - cx0 + 1, 0)
     ncy = ti.max(cy1 - cy0 + 1, 0)
     if not (x0 > -1e6 and x1 < 1e6 and y0 > -1e6 and y1 < 1e6):

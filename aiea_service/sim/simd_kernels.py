@@ -288,10 +288,24 @@ def node_sum(F: ti.template(), I: ti.template(), T: ti.template(), b: ti.i32, i:
     e1x, e1y = edge_term(F, T, b, nd, 1)
     e2x, e2y = edge_term(F, T, b, nd, 2)
     e3x, e3y = edge_term(F, T, b, nd, 3)
+    # The k-th edge of a point in its lane's order is one of EDGE_CODES[k] (simd_layout.lane_of
+    # refuses a body where it is not): 5 selects per coordinate instead of 12.
     for k in ti.static(range(4)):
         code = I[b, Q_EC + 4 * i + k]
-        px = ti.select(code == 0, e0x, ti.select(code == 1, e1x, ti.select(code == 2, e2x, e3x)))
-        py = ti.select(code == 0, e0y, ti.select(code == 1, e1y, ti.select(code == 2, e2y, e3y)))
+        px = e0x
+        py = e0y
+        if ti.static(k == 0):
+            px = ti.select(code == 1, e1x, e2x)
+            py = ti.select(code == 1, e1y, e2y)
+        if ti.static(k == 1):
+            px = ti.select(code == 0, e0x, e3x)
+            py = ti.select(code == 0, e0y, e3y)
+        if ti.static(k == 2):
+            px = ti.select(code == 2, e2x, ti.select(code == 3, e3x, e1x))
+            py = ti.select(code == 2, e2y, ti.select(code == 3, e3y, e1y))
+        if ti.static(k == 3):
+            px = ti.select(code == 3, e3x, e2x)
+            py = ti.select(code == 3, e3y, e2y)
         use = code >= 0
         ax = ti.select(use, ax + px, ax)
         ay = ti.select(use, ay + py, ay)
@@ -505,12 +519,35 @@ def terrain_corner(F: ti.template(), I: ti.template(), T: ti.template(), b: ti.i
                    cbrx: vec, cbry: vec, cblx: vec, cbly: vec):
     """resolve_lane's corner ci on lane vectors: M is the voxel (d = 0) or the cell (d = 1); the
     inside test, physics.crossed_edge and physics.contact_forces with selects for branches."""
+    # First the box test alone, on the corner and box it needs (no selects): most corners fail
+    # it in every lane (a voxel resting on the ground has 3 of its 8 tests inside), and the
+    # full test below is most of the terrain contacts' time (measured, benchmarks/sim_phases.py).
+    px = vec(0.0)
+    py = vec(0.0)
+    inbox = ivec(0)
+    if d == 0:
+        px, py = cached_corner(F, b, i, ci)
+        inbox = on & P.in_box(px, py, sx0, sy0, sx1, sy1)
+    else:
+        px = pick4(ci, ctlx, ctrx, cbrx, cblx)
+        py = pick4(ci, ctly, ctry, cbry, cbly)
+        inbox = on & P.in_box(px, py, bx0, by0, bx1, by1)
+    if inbox.any():
+        terrain_inside(F, I, T, b, i, d, ci, inbox, cell_mask, w, px, py, ctlx, ctly, ctrx, ctry, cbrx, cbry,
+                       cblx, cbly)
+
+
+@ti.func
+def terrain_inside(F: ti.template(), I: ti.template(), T: ti.template(), b: ti.i32, i: ti.i32, d: ti.i32,
+                   ci: ti.i32, inbox: ivec, cell_mask: ivec, w: vec, px: vec, py: vec, ctlx: vec, ctly: vec,
+                   ctrx: vec, ctry: vec, cbrx: vec, cbry: vec, cblx: vec, cbly: vec):
+    """terrain_corner past the box test: the quadrilateral test, the edge search and the forces."""
     v0x, v0y = cached_corner(F, b, i, 0)
     v1x, v1y = cached_corner(F, b, i, 1)
     v2x, v2y = cached_corner(F, b, i, 2)
     v3x, v3y = cached_corner(F, b, i, 3)
     vox = d == 0
-    # M's and R's corners (TL, TR, BR, BL), M's box is not needed, R's box for the inside test
+    # M's and R's corners (TL, TR, BR, BL)
     m0x, m0y = ti.select(vox, v0x, ctlx), ti.select(vox, v0y, ctly)
     m1x, m1y = ti.select(vox, v1x, ctrx), ti.select(vox, v1y, ctry)
     m2x, m2y = ti.select(vox, v2x, cbrx), ti.select(vox, v2y, cbry)
@@ -519,14 +556,10 @@ def terrain_corner(F: ti.template(), I: ti.template(), T: ti.template(), b: ti.i
     r1x, r1y = ti.select(vox, ctrx, v1x), ti.select(vox, ctry, v1y)
     r2x, r2y = ti.select(vox, cbrx, v2x), ti.select(vox, cbry, v2y)
     r3x, r3y = ti.select(vox, cblx, v3x), ti.select(vox, cbly, v3y)
-    qx0, qy0 = ti.select(vox, sx0, bx0), ti.select(vox, sy0, by0)
-    qx1, qy1 = ti.select(vox, sx1, bx1), ti.select(vox, sy1, by1)
     mmask = ti.select(vox, I[b, Q_VSM + i], cell_mask)
     rmask = ti.select(vox, cell_mask, I[b, Q_VSM + i])
-    px = pick4(ci, m0x, m1x, m2x, m3x)
-    py = pick4(ci, m0y, m1y, m2y, m3y)
-    inside = on & P.in_box(px, py, qx0, qy0, qx1, qy1) & P.inside_quad(
-        r0x - px, r0y - py, r1x - px, r1y - py, r2x - px, r2y - py, r3x - px, r3y - py)
+    inside = inbox & P.inside_quad(r0x - px, r0y - py, r1x - px, r1y - py, r2x - px, r2y - py, r3x - px,
+                                   r3y - py)
     if inside.any():
         # crossed_edge: M's two edges at corner ci (edge_ends: bottom and left may be reversed)
         a1x, a1y, b1x, b1y = m0x, m0y, m1x, m1y  # top: TL -> TR
@@ -702,23 +735,30 @@ def rk4_phase(F: ti.template(), I: ti.template(), S: ti.template(), T: ti.templa
 
 @ti.func
 def strain_phase(F: ti.template(), I: ti.template(), S: ti.template(), T: ti.template(), b: ti.i32, run: ivec):
-    # 4a. strain limiting (Jacobi), only in lanes where some spring is violated
+    # 4a. strain limiting (Jacobi), only in lanes where some spring is violated. One pass over the
+    # springs both looks and sets the corrections: a spring's correction is non-zero exactly where
+    # it is strained (the same stress test), and the lengths are not computed twice.
     violated = ivec(0)
     for s in range(NSPR):
-        _ax, _ay, _cx, _cy, _dx, _dy, dist = spring(F, I, T, b, P_POS, s)
-        bad = (I[b, Q_SM + s] != 0) & P.strained(dist, F[b, P_L0 + s])
-        violated = violated | ti.select(bad, ivec(1), ivec(0))
-    violated = violated & run
-    if violated.any():
-        for s in range(NSPR):
-            _ax, _ay, _cx, _cy, dx, dy, dist = spring(F, I, T, b, P_POS, s)
-            mag = P.soft_strain_magnitude(dist, F[b, P_L0 + s])
+        _ax, _ay, _cx, _cy, dx, dy, dist = spring(F, I, T, b, P_POS, s)
+        l0 = F[b, P_L0 + s]
+        st = P.strained(dist, l0)
+        violated = violated | ti.select((I[b, Q_SM + s] != 0) & st, ivec(1), ivec(0))
+        if st.any():
+            mag = P.soft_strain_magnitude(dist, l0)
             # a spring with no correction adds +-0.0: exact no-op on a sum that starts at +0
             nz = mag != 0.0
             F[b, P_SF + 2 * s] = ti.select(nz, dx * mag * P.SOFT_STEP, vec(0.0))
             F[b, P_SF + 2 * s + 1] = ti.select(nz, dy * mag * P.SOFT_STEP, vec(0.0))
+        else:
+            F[b, P_SF + 2 * s] = vec(0.0)
+            F[b, P_SF + 2 * s + 1] = vec(0.0)
+    violated = violated & run
+    if violated.any():
         on = violated != 0
         for i in range(NPTS):
+            if i >= NPTS - 16 and not (I[b, Q_PM + i] != 0).any():
+                continue  # a twin no lane of the block uses: its position is never read
             cx, cy = node_sum(F, I, T, b, i, vec(0.0), vec(0.0))
             F[b, P_POS + 2 * i] = ti.select(on, F[b, P_POS + 2 * i] + cx, F[b, P_POS + 2 * i])
             F[b, P_POS + 2 * i + 1] = ti.select(on, F[b, P_POS + 2 * i + 1] + cy,

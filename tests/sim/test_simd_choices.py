@@ -35,3 +35,34 @@ def test_auto_layout_runs_lanes_where_blocks_are_well_filled():
     assert [auto_layout(b) for b in (1, 4, 7)] == ["packed"] * 3
     assert [auto_layout(b) for b in (8, 12, 16, 20, 64, 1024)] == ["simd"] * 6
     assert [auto_layout(b) for b in (9, 10, 11)] == ["packed"] * 3  # a second block mostly empty
+
+
+def test_random_bodies_of_every_shape_fit_the_lanes_edge_orders():
+    # node_sum selects a point's k-th edge among EDGE_CODES[k] only; a body outside those orders
+    # would silently run packed (slower), so every random body must fit
+    from aiea_service.body import random_body
+    from aiea_service.sim.layout import build_instance, make_plan
+    from aiea_service.sim.simd_layout import lane_of
+    from aiea_service.sim.world import load_world, place_robot
+
+    rng = np.random.default_rng(3)
+    base = load_world("Walker-v0.json")
+    for shape in [(5, 5), (4, 4), (3, 5), (5, 2)]:
+        insts = [build_instance(place_robot(base, random_body(rng, shape), 1, 1)) for _ in range(150)]
+        plan = make_plan(insts)
+        assert all(lane_of(i, plan) is not None for i in insts), shape
+
+
+def test_a_static_cell_off_its_grid_lines_is_refused():
+    # physics.grid_window skips cells more than 1e-6 cells past a box: true only on the grid
+    import pytest
+
+    from aiea_service.body import random_body
+    from aiea_service.sim.layout import build_instance, make_plan
+    from aiea_service.sim.world import load_world, place_robot
+
+    inst = build_instance(place_robot(load_world("Walker-v0.json"), random_body(np.random.default_rng(0)), 1, 1))
+    x, y, mask, obj, refs, box = inst.static_cells[0]
+    inst.static_cells[0] = (x, y, mask, obj, refs, [box[0] + 1e-6, box[1], box[2], box[3]])
+    with pytest.raises(ValueError, match="off its grid cell"):
+        make_plan([inst])
