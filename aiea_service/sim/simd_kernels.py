@@ -306,9 +306,13 @@ def node_sum(F: ti.template(), I: ti.template(), T: ti.template(), b: ti.i32, i:
         if ti.static(k == 3):
             px = ti.select(code == 3, e3x, e2x)
             py = ti.select(code == 3, e3y, e2y)
-        use = code >= 0
-        ax = ti.select(use, ax + px, ax)
-        ay = ti.select(use, ay + py, ay)
+        if ti.static(k < 2):  # every point in use has two edges at least (lane_of checks)
+            ax = ax + px
+            ay = ay + py
+        else:
+            use = code >= 0
+            ax = ti.select(use, ax + px, ax)
+            ay = ti.select(use, ay + py, ay)
     for k in ti.static(range(4, 8)):
         s = T[T_INC + 8 * nd + k]
         if s >= 0:

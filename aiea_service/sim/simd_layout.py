@@ -43,7 +43,8 @@ PNODE = np.concatenate([np.arange(NODES), INNER]).astype(np.int32)  # point slot
 NVOX = SIDE * SIDE  # 25 voxel slots
 # The edges (0 up, 1 left, 2 right, 3 down) that can come k-th in a point's spring order: EvoGym
 # builds a body's springs voxel by voxel, so of 4! orders only 11 occur (counted over random
-# bodies); the kernel's node_sum selects each position's edge among these only.
+# bodies); the kernel's node_sum selects each position's edge among these only, and adds the
+# first two unmasked (a point in use is a voxel corner: it has two edges at least).
 EDGE_CODES = ((1, 2), (0, 3), (2, 3, 1), (3, 2))
 MAX_ACT = 60  # every edge of the lattice at most (30 horizontal + 30 vertical)
 
@@ -222,7 +223,7 @@ def lane_of(inst: InstanceLayout, plan: Plan) -> Lane | None:
         diags = [k_ for k_ in order if k_ >= 4]
         if order != edges + sorted(diags):
             return None  # not the order the kernel assumes (edges, then diagonals NW, NE, SW, SE)
-        if any(e not in EDGE_CODES[k_] for k_, e in enumerate(edges)):
+        if len(edges) < 2 or any(e not in EDGE_CODES[k_] for k_, e in enumerate(edges)):
             return None  # an edge order simd_kernels.node_sum does not select from
         ecode[sl, : len(edges)] = edges
         dm[sl, [k_ - 4 for k_ in diags]] = 1
