@@ -47,8 +47,13 @@ def init(arch: str = "cpu", threads: int | None = None) -> str:
         archs = {"cpu": ti.cpu, "cuda": ti.cuda, "gpu": ti.gpu, "auto": ti.gpu}
         if arch not in archs:
             raise ValueError(f"unknown arch {arch!r}; choose cpu, cuda or auto")
+        # cfg_optimization off: Taichi's own CFG passes (store-to-load forwarding, dead stores)
+        # grow faster than linearly with a kernel's size and took 190 of the lane kernel's 234 s
+        # cold compile, for no measurable speed (LLVM runs the same optimisations afterwards);
+        # AIEA_TAICHI_CFG_OPT=1 turns them back on (README, "Compile time").
         kwargs = dict(default_fp=ti.f64, default_ip=ti.i32, fast_math=False, log_level=ti.WARN,
-                      offline_cache=True, random_seed=0)
+                      offline_cache=True, random_seed=0,
+                      cfg_optimization=os.environ.get("AIEA_TAICHI_CFG_OPT", "0") == "1")
         if threads:
             kwargs["cpu_max_num_threads"] = int(threads)
         cache = os.environ.get("AIEA_TAICHI_CACHE")  # where compiled kernels are kept between runs
