@@ -1,5 +1,8 @@
 import json
 import os
+import subprocess
+import sys
+import time
 from pathlib import Path
 
 import numpy as np
@@ -8,6 +11,30 @@ import pytest
 os.environ.setdefault("RAY_USAGE_STATS_ENABLED", "0")
 FIXTURES = Path(__file__).parent / "fixtures"
 EVOGYM = FIXTURES / "evogym"
+ROOT = Path(__file__).resolve().parents[1]
+
+# Both simulator layouts are compiled once, in a process of their own, before any test runs
+# (Taichi's offline cache keeps them for every later process). Otherwise the first test to meet
+# the lanes (the default layout from 8 instances on) pays their cold compile, about a minute,
+# inside its own time budget: on a fresh machine that was a Ray worker of the browser test's
+# timed end-to-end run. With a warm cache this costs a few seconds. AIEA_TEST_NO_WARMUP=1 skips it.
+WARMUP = """
+from aiea_service import bench
+bench.bench_sim(batch=8, steps=1, layout="simd")
+bench.bench_sim(batch=1, steps=1, layout="packed")
+"""
+
+
+def pytest_sessionstart(session) -> None:
+    if os.environ.get("AIEA_TEST_NO_WARMUP") == "1":
+        return
+    t0 = time.monotonic()
+    r = subprocess.run([sys.executable, "-c", WARMUP], cwd=ROOT, capture_output=True, text=True, timeout=1800)
+    if r.returncode != 0:
+        raise pytest.UsageError(f"compiling the simulator kernels failed:\n{r.stderr[-3000:]}")
+    took = time.monotonic() - t0
+    if took > 30:
+        print(f"\nsimulator kernels compiled before the tests in {took:.0f} s (Taichi's offline cache keeps them)")
 
 
 def evogym_cases() -> list[str]:

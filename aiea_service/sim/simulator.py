@@ -27,9 +27,10 @@ SUBSTEPS = 30
 LAYOUTS = ("auto", "packed", "simd")
 # What layout=None means (TaskBatch builds its simulator that way; bench sets it, and
 # AIEA_SIM_LAYOUT=auto|simd|packed sets it for a whole process and the Ray workers it starts).
-# packed by default: the lanes win 1.4-1.7x from 8 instances on (README, "Packed vs lanes") but
-# cost a ~2 min cold compile per machine, paid by every process that first meets them at once.
-DEFAULT_LAYOUT = os.environ.get("AIEA_SIM_LAYOUT", "packed")
+# auto by default: the same bits either way, the lanes about 2x per CPU second from 8 instances
+# on (README, "Packed vs lanes"), and with Taichi's CFG passes off (kernels.init) their cold
+# compile is about a minute per machine, no longer four or five.
+DEFAULT_LAYOUT = os.environ.get("AIEA_SIM_LAYOUT", "auto")
 # "auto" runs the lane layout from SIMD_FROM_BATCH instances on (where every instance fits it),
 # unless padding the last block to 8 lanes would add more than SIMD_MAX_PADDING of empty work,
 # and the packed kernel otherwise. Measured with benchmarks/sim_layouts_ab.py (lanes / packed
@@ -63,9 +64,10 @@ class BatchSimulator:
         first simulator decides the arch).
     :param threads: CPU threads for Taichi (first simulator in the process decides).
     :param layout: ``packed`` (one instance per thread, its own packed topology), ``simd``
-        (blocks of 4 instances in SIMD lanes over one dense 5x5 topology; instances that do
+        (blocks of 8 instances in SIMD lanes over one dense 5x5 topology; instances that do
         not fit it, e.g. worlds with packages or bodies over 5x5, make the batch packed) or
-        ``auto`` (``auto_layout``: by batch size), None (``DEFAULT_LAYOUT``). Both layouts give
+        ``auto`` (``auto_layout``: by batch size, on the CPU; packed on a GPU), None
+        (``DEFAULT_LAYOUT``, ``auto`` unless ``AIEA_SIM_LAYOUT`` says otherwise). Both layouts give
         the same bits; ``self.layout`` says which one runs.
     """
 
@@ -76,13 +78,13 @@ class BatchSimulator:
         layout = layout or DEFAULT_LAYOUT
         if layout not in LAYOUTS:
             raise ValueError(f"unknown layout {layout!r}; choose {', '.join(LAYOUTS)}")
-        if layout == "auto":
-            layout = auto_layout(len(worlds))
         t0 = time.perf_counter()
         self.instances: list[InstanceLayout] = [build_instance(w) for w in worlds]
         reserved = [build_instance(w) for w in reserve]
         self.arrays = pack(self.instances, reserved)
         self.arch = K.init(arch, threads)
+        if layout == "auto":  # lanes are a CPU layout: a GPU runs one instance per thread
+            layout = auto_layout(len(worlds)) if self.arch == "cpu" else "packed"
         self.batch = len(worlds)
         a = self.arrays
         cnt = a.I[:, a.offsets[K.OFF["cnt"]]: a.offsets[K.OFF["cnt"]] + K.N_COUNTS]
