@@ -29,6 +29,7 @@ from .simd_layout import (
     FO,
     IO_,
     LANES,
+    NODES,
     NPTS,
     NSPR,
     NVOX,
@@ -334,6 +335,12 @@ def spring(F: ti.template(), I: ti.template(), T: ti.template(), b: ti.i32, o: t
 
 
 @ti.func
+def unused_twin(I: ti.template(), b: ti.i32, i: ti.i32):
+    """Point slot i is a twin (slots NODES and up) that no lane of block b uses."""
+    return i >= NODES and not (I[b, Q_PM + i] != 0).any()
+
+
+@ti.func
 def stage_forces(F: ti.template(), I: ti.template(), T: ti.template(), b: ti.i32):
     for s in range(NSPR):
         _ax, _ay, _cx, _cy, dx, dy, dist = spring(F, I, T, b, P_PS, s)
@@ -341,8 +348,8 @@ def stage_forces(F: ti.template(), I: ti.template(), T: ti.template(), b: ti.i32
         F[b, P_SF + 2 * s] = dx * mag
         F[b, P_SF + 2 * s + 1] = dy * mag
     for i in range(NPTS):
-        if i >= NPTS - 16 and not (I[b, Q_PM + i] != 0).any():
-            continue  # a twin no lane of the block uses: its force is never read
+        if unused_twin(I, b, i):
+            continue  # its force is never read
         vx = F[b, P_VS + 2 * i]
         fx, fy = P.point_force(vx, F[b, P_VS + 2 * i + 1], F[b, P_FC + 2 * i], F[b, P_FC + 2 * i + 1])
         y = F[b, P_PS + 2 * i + 1]
@@ -761,8 +768,8 @@ def strain_phase(F: ti.template(), I: ti.template(), S: ti.template(), T: ti.tem
     if violated.any():
         on = violated != 0
         for i in range(NPTS):
-            if i >= NPTS - 16 and not (I[b, Q_PM + i] != 0).any():
-                continue  # a twin no lane of the block uses: its position is never read
+            if unused_twin(I, b, i):
+                continue  # its position is never read
             cx, cy = node_sum(F, I, T, b, i, vec(0.0), vec(0.0))
             F[b, P_POS + 2 * i] = ti.select(on, F[b, P_POS + 2 * i] + cx, F[b, P_POS + 2 * i])
             F[b, P_POS + 2 * i + 1] = ti.select(on, F[b, P_POS + 2 * i + 1] + cy,
