@@ -13,11 +13,11 @@ FIXTURES = Path(__file__).parent / "fixtures"
 EVOGYM = FIXTURES / "evogym"
 ROOT = Path(__file__).resolve().parents[1]
 
-# Both simulator layouts are compiled once, in a process of their own, before any test runs
-# (Taichi's offline cache keeps them for every later process). Otherwise the first test to meet
-# the lanes (the default layout from 8 instances on) pays their cold compile, about a minute,
-# inside its own time budget: on a fresh machine that was a Ray worker of the browser test's
-# timed end-to-end run. With a warm cache this costs a few seconds. AIEA_TEST_NO_WARMUP=1 skips it.
+# Both simulator layouts are compiled once, in a process of their own that exits cleanly (Taichi
+# writes its offline cache only then; Ray workers never do), before any test runs. Otherwise
+# every Ray worker of every test compiles them again, inside that test's time budget: with the
+# lanes as the default, a fresh machine's browser test missed its deadline that way. With a
+# warm cache this costs a few seconds. AIEA_TEST_NO_WARMUP=1 skips it.
 WARMUP = """
 from aiea_service import bench
 bench.bench_sim(batch=8, steps=1, layout="simd")

@@ -27,10 +27,12 @@ SUBSTEPS = 30
 LAYOUTS = ("auto", "packed", "simd")
 # What layout=None means (TaskBatch builds its simulator that way; bench sets it, and
 # AIEA_SIM_LAYOUT=auto|simd|packed sets it for a whole process and the Ray workers it starts).
-# auto by default: the same bits either way, the lanes about 2x per CPU second from 8 instances
-# on (README, "Packed vs lanes"), and with Taichi's CFG passes off (kernels.init) their cold
-# compile is about a minute per machine, no longer four or five.
-DEFAULT_LAYOUT = os.environ.get("AIEA_SIM_LAYOUT", "auto")
+# packed by default, although the lanes are about 2x per CPU second from 8 instances on (README,
+# "Packed vs lanes") and their cold compile is now about a minute: Taichi writes its offline
+# cache only when a process exits cleanly, which Ray workers never do, so every run's workers
+# would compile the lanes again. AIEA_SIM_LAYOUT=auto is the faster choice once a clean-exiting
+# process (aiea bench sim --layout simd, the test session) has compiled them on the machine.
+DEFAULT_LAYOUT = os.environ.get("AIEA_SIM_LAYOUT", "packed")
 # "auto" runs the lane layout from SIMD_FROM_BATCH instances on (where every instance fits it),
 # unless padding the last block to 8 lanes would add more than SIMD_MAX_PADDING of empty work,
 # and the packed kernel otherwise. Measured with benchmarks/sim_layouts_ab.py (lanes / packed
@@ -67,7 +69,7 @@ class BatchSimulator:
         (blocks of 8 instances in SIMD lanes over one dense 5x5 topology; instances that do
         not fit it, e.g. worlds with packages or bodies over 5x5, make the batch packed) or
         ``auto`` (``auto_layout``: by batch size, on the CPU; packed on a GPU), None
-        (``DEFAULT_LAYOUT``, ``auto`` unless ``AIEA_SIM_LAYOUT`` says otherwise). Both layouts give
+        (``DEFAULT_LAYOUT``, ``packed`` unless ``AIEA_SIM_LAYOUT`` says otherwise). Both layouts give
         the same bits; ``self.layout`` says which one runs.
     """
 
