@@ -13,25 +13,23 @@ FIXTURES = Path(__file__).parent / "fixtures"
 EVOGYM = FIXTURES / "evogym"
 ROOT = Path(__file__).resolve().parents[1]
 
-# Both simulator layouts are compiled once, in a process of their own that exits cleanly (Taichi
-# writes its offline cache only then; Ray workers never do), before any test runs. Otherwise
-# every Ray worker of every test compiles them again, inside that test's time budget: with the
-# lanes as the default, a fresh machine's browser test missed its deadline that way. With a
-# warm cache this costs a few seconds. AIEA_TEST_NO_WARMUP=1 skips it.
-WARMUP = """
-from aiea_service import bench
-bench.bench_sim(batch=8, steps=1, layout="simd")
-bench.bench_sim(batch=1, steps=1, layout="packed")
-"""
+# Both simulator layouts are compiled before any test runs, for 1 Taichi thread (Ray workers) and
+# for all CPUs (in-process tests), by kernel_cache's clean-exiting children (Taichi writes its
+# offline cache only then; Ray workers never do, and the cache key includes the thread count).
+# Otherwise the first test to meet the lanes pays their cold compile, about a minute, inside its
+# own time budget. Each process would also do this on its own (BatchSimulator calls
+# kernel_cache.ensure_compiled); here the two thread counts compile in parallel, and the time is
+# reported once. With a warm cache it costs about a second. AIEA_TEST_NO_WARMUP=1 skips it.
 
 
 def pytest_sessionstart(session) -> None:
     if os.environ.get("AIEA_TEST_NO_WARMUP") == "1":
         return
     t0 = time.monotonic()
-    r = subprocess.run([sys.executable, "-c", WARMUP], cwd=ROOT, capture_output=True, text=True, timeout=1800)
+    r = subprocess.run([sys.executable, "-m", "aiea_service.sim.warmup", "--threads", "1", str(os.cpu_count() or 1)],
+                       cwd=ROOT, capture_output=True, text=True, timeout=1800)
     if r.returncode != 0:
-        raise pytest.UsageError(f"compiling the simulator kernels failed:\n{r.stderr[-3000:]}")
+        raise pytest.UsageError(f"compiling the simulator kernels failed:\n{(r.stdout + r.stderr)[-3000:]}")
     took = time.monotonic() - t0
     if took > 30:
         print(f"\nsimulator kernels compiled before the tests in {took:.0f} s (Taichi's offline cache keeps them)")

@@ -19,6 +19,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from . import kernel_cache
 from . import kernels as K
 from .layout import C, InstanceLayout, build_instance, pack
 from .world import World
@@ -27,12 +28,11 @@ SUBSTEPS = 30
 LAYOUTS = ("auto", "packed", "simd")
 # What layout=None means (TaskBatch builds its simulator that way; bench sets it, and
 # AIEA_SIM_LAYOUT=auto|simd|packed sets it for a whole process and the Ray workers it starts).
-# packed by default, although the lanes are about 2x per CPU second from 8 instances on (README,
-# "Packed vs lanes") and their cold compile is now about a minute: Taichi writes its offline
-# cache only when a process exits cleanly, which Ray workers never do, so every run's workers
-# would compile the lanes again. AIEA_SIM_LAYOUT=auto is the faster choice once a clean-exiting
-# process (aiea bench sim --layout simd, the test session) has compiled them on the machine.
-DEFAULT_LAYOUT = os.environ.get("AIEA_SIM_LAYOUT", "packed")
+# auto by default: the same bits either way, and the lanes are about 2x per CPU second from 8
+# instances on (README, "Packed vs lanes"). Their cold compile (about a minute) happens once per
+# machine, code version and thread count, in kernel_cache's clean-exiting child (Taichi writes its
+# offline cache only at a clean exit, which Ray workers never make).
+DEFAULT_LAYOUT = os.environ.get("AIEA_SIM_LAYOUT", "auto")
 # "auto" runs the lane layout from SIMD_FROM_BATCH instances on (where every instance fits it),
 # unless padding the last block to 8 lanes would add more than SIMD_MAX_PADDING of empty work,
 # and the packed kernel otherwise. Measured with benchmarks/sim_layouts_ab.py (lanes / packed
@@ -69,7 +69,7 @@ class BatchSimulator:
         (blocks of 8 instances in SIMD lanes over one dense 5x5 topology; instances that do
         not fit it, e.g. worlds with packages or bodies over 5x5, make the batch packed) or
         ``auto`` (``auto_layout``: by batch size, on the CPU; packed on a GPU), None
-        (``DEFAULT_LAYOUT``, ``packed`` unless ``AIEA_SIM_LAYOUT`` says otherwise). Both layouts give
+        (``DEFAULT_LAYOUT``, ``auto`` unless ``AIEA_SIM_LAYOUT`` says otherwise). Both layouts give
         the same bits; ``self.layout`` says which one runs.
     """
 
@@ -122,6 +122,9 @@ class BatchSimulator:
             if self._lanes is not None:
                 self.layout = "simd"
                 self._setup_simd(self._lanes[: self.batch], nd)
+        # Before the first launch: a clean-exiting child fills Taichi's offline cache once per
+        # machine and code version, as Ray workers never write it (kernel_cache).
+        self.kernel_cache = kernel_cache.ensure_compiled(self.arch, self.layout)
         self.setup_s = time.perf_counter() - t0
         self.reset()
 
