@@ -12,7 +12,8 @@ def bench_sim(task: str = "Walker-v0", batch: int = 64, steps: int = 200, seed: 
               threads: int | None = None, layout: str = "auto") -> dict:
     """env-steps/s of the batched simulator on random valid 5x5 bodies with random actions.
 
-    The first step (kernel compile or offline-cache load) is timed separately as compile_s.
+    The first step (kernel compile or offline-cache load), with the simulator's kernel_cache
+    check (where a cold machine compiles), is timed separately as compile_s.
     Instances that end (goal, instability) are reset so the batch stays full. ``layout``:
     the simulator layout (``packed``, ``simd`` or ``auto``; see BatchSimulator).
     """
@@ -28,12 +29,12 @@ def bench_sim(task: str = "Walker-v0", batch: int = 64, steps: int = 200, seed: 
         tb = TaskBatch(task, bodies, arch=arch, threads=threads)
     finally:
         simulator.DEFAULT_LAYOUT = saved
-    setup_s = time.perf_counter() - t0
+    setup_s = time.perf_counter() - t0 - tb.sim.kernel_cache_s
     tb.reset()
     acts = rng.uniform(ACTION_LOW, ACTION_HIGH, size=(steps + 1, batch, int(tb.n_actuators.max())))
     t0 = time.perf_counter()
     tb.sim.step(acts[0])
-    compile_s = time.perf_counter() - t0
+    compile_s = time.perf_counter() - t0 + tb.sim.kernel_cache_s  # kernel_cache's child compiles, if cold
     tb.sim.reset()
     ended = 0
     w0, c0 = time.perf_counter(), time.process_time()

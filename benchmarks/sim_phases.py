@@ -45,7 +45,7 @@ def main() -> None:
     sim.reset()
     for _ in range(args.warm_steps):
         sim.step(rng.uniform(0.6, 1.6, size=(args.batch, sim.max_actuators)))
-    for name in args.phases or SK.PHASES:
+    for name in args.phases or [p for p in SK.PHASES if not p.startswith("(")]:  # "(...)": folded into another
         ph = SK.PHASES.index(name)
         t0 = time.perf_counter()
         SK.profile_kernel(ph, 1, sim._sF, sim._sI, sim._sS, sim._st_i, sim._st_f, sim._st_r, nb)

@@ -11,7 +11,7 @@ them). Where a value may be a vector, a branch is ``ti.select``: on a scalar it 
 The substep's phases (docs/evogym-physics.md §3), and the functions each layout builds them from:
 1 contacts (``corner_inside``, ``inside_quad``, ``crossed_edge``, ``contact_forces``, ``grid_window``),
 2 rest-length relaxation (``relaxed_rest``), 3 RK4 (``point_force``, ``ground_*``,
-``spring_scale``, ``rk4_stage``, ``rk4_advance``), 4a strain limiting of every spring
+``spring_scale``, ``rk4_stage`` (``rk4_increment``, ``rk4_accumulate``, ``rk4_next``), ``rk4_advance``), 4a strain limiting of every spring
 (``strained``, ``soft_strain_magnitude``), 4b rigid voxels' edges (``rigid_strain_magnitude``),
 5 finite-difference velocity (``true_velocity``), 6 self-intersection (``apart``); actuation
 once per env step (``goal_length``).
@@ -343,23 +343,42 @@ def spring_scale(dist, rest, k):
 def rk4_stage(F: ti.template(), row: ti.i32, o_pos: ti.i32, o_vel: ti.i32, o_ps: ti.i32, o_vs: ti.i32,
               o_frc: ti.i32, o_accp: ti.i32, o_accv: ti.i32, n2: ti.i32, stage: ti.i32):
     """Accumulate RK4 stage ``stage`` (forces in frc at state ps, vs) and set the next stage's state."""
-    weight = 1.0
-    if stage == 1 or stage == 2:
-        weight = 2.0
+    for i in range(n2):
+        kp = rk4_increment(F[row, o_vs + i])
+        kv = rk4_increment(F[row, o_frc + i])
+        F[row, o_accp + i] = rk4_accumulate(F[row, o_accp + i], kp, stage)
+        F[row, o_accv + i] = rk4_accumulate(F[row, o_accv + i], kv, stage)
+        F[row, o_ps + i] = rk4_next(F[row, o_pos + i], kp, stage)
+        F[row, o_vs + i] = rk4_next(F[row, o_vel + i], kv, stage)
+
+
+# One coordinate's share of an RK4 stage, as values: the lane layout applies them point by point
+# as soon as a point's force is summed (simd_kernels.stage_forces), the packed kernel above.
+@ti.func
+def rk4_increment(rate):
+    """A stage's increment of a coordinate whose rate of change is ``rate`` (velocity or force)."""
+    return rate * DT
+
+
+@ti.func
+def rk4_accumulate(acc, k, stage: ti.i32):
+    """The weighted sum of increments: k1 + 2 k2 + 2 k3 + k4 (``acc`` is not read at stage 0)."""
+    out = k
+    if stage != 0:
+        weight = 1.0
+        if stage == 1 or stage == 2:
+            weight = 2.0
+        out = acc + weight * k
+    return out
+
+
+@ti.func
+def rk4_next(x0, k, stage: ti.i32):
+    """The state at which the next stage is evaluated: x0 + k/2, x0 + k/2, x0 + k."""
     nxt = 0.5
     if stage >= 2:
         nxt = 1.0
-    for i in range(n2):
-        kp = F[row, o_vs + i] * DT
-        kv = F[row, o_frc + i] * DT
-        if stage == 0:
-            F[row, o_accp + i] = kp
-            F[row, o_accv + i] = kv
-        else:
-            F[row, o_accp + i] = F[row, o_accp + i] + weight * kp
-            F[row, o_accv + i] = F[row, o_accv + i] + weight * kv
-        F[row, o_ps + i] = F[row, o_pos + i] + kp * nxt
-        F[row, o_vs + i] = F[row, o_vel + i] + kv * nxt
+    return x0 + k * nxt
 
 
 @ti.func

@@ -43,7 +43,7 @@ ivec = ti.types.vector(LANES, ti.i32)
 vec2 = K.vec2
 ivec4 = K.ivec4
 
-P_POS, P_VEL, P_VT, P_PLAST, P_FC, P_FRC = FO["pos"], FO["vel"], FO["vt"], FO["plast"], FO["fc"], FO["frc"]
+P_POS, P_VEL, P_VT, P_PLAST, P_FC = FO["pos"], FO["vel"], FO["vt"], FO["plast"], FO["fc"]
 P_PS, P_VS, P_ACCP, P_ACCV, P_POS0 = FO["ps"], FO["vs"], FO["accp"], FO["accv"], FO["pos0"]
 P_L0, P_K, P_GOAL, P_REST, P_SF, P_BB = FO["l0"], FO["k"], FO["goal"], FO["rest"], FO["sf"], FO["bbox"]
 P_CC, P_TYR = FO["cc"], FO["tyr"]
@@ -341,18 +341,34 @@ def unused_twin(I: ti.template(), b: ti.i32, i: ti.i32):
 
 
 @ti.func
-def stage_forces(F: ti.template(), I: ti.template(), T: ti.template(), b: ti.i32):
+def stage_forces(F: ti.template(), I: ti.template(), T: ti.template(), b: ti.i32, stage: ti.i32):
+    """RK4 stage ``stage`` in one pass over the springs and one over the points.
+
+    Spring forces at the stage's state; then each point's force and, at once, its share of the
+    stage (a point's update touches only its own coordinates, so it can follow its force). The
+    operations and their order are relax-then-RK4's (physics.py), so the bits are the same,
+    with three passes less per substep: stage 0 reads pos and vel themselves (no copy into
+    ps, vs) and runs the relaxation (phase 2), whose lengths are that state's; stage 3
+    advances pos and vel (rk4_advance) instead of writing a state no stage reads.
+    """
+    ox = P_PS  # the stage's state
+    ov = P_VS
+    if stage == 0:
+        ox = P_POS
+        ov = P_VEL
     for s in range(NSPR):
-        _ax, _ay, _cx, _cy, dx, dy, dist = spring(F, I, T, b, P_PS, s)
+        _ax, _ay, _cx, _cy, dx, dy, dist = spring(F, I, T, b, ox, s)
+        if stage == 0:
+            F[b, P_REST + s] = P.relaxed_rest(dist, F[b, P_GOAL + s])
         mag = P.spring_scale(dist, F[b, P_REST + s], F[b, P_K + s])
         F[b, P_SF + 2 * s] = dx * mag
         F[b, P_SF + 2 * s + 1] = dy * mag
     for i in range(NPTS):
         if unused_twin(I, b, i):
-            continue  # its force is never read
-        vx = F[b, P_VS + 2 * i]
-        fx, fy = P.point_force(vx, F[b, P_VS + 2 * i + 1], F[b, P_FC + 2 * i], F[b, P_FC + 2 * i + 1])
-        y = F[b, P_PS + 2 * i + 1]
+            continue  # no lane has it: nothing reads its force or state, and its pos stays
+        vx = F[b, ov + 2 * i]
+        fx, fy = P.point_force(vx, F[b, ov + 2 * i + 1], F[b, P_FC + 2 * i], F[b, P_FC + 2 * i + 1])
+        y = F[b, ox + 2 * i + 1]
         under = y < 0
         if under.any():  # rare: tanh has no vector form, so only then
             ng = P.ground_normal(y)
@@ -363,8 +379,21 @@ def stage_forces(F: ti.template(), I: ti.template(), T: ti.template(), b: ti.i32
                     g[ln] = P.ground_friction(vx[ln], ng[ln])
             fx = ti.select(under, fx + g, fx)
         fx, fy = node_sum(F, I, T, b, i, fx, fy)
-        F[b, P_FRC + 2 * i] = fx
-        F[b, P_FRC + 2 * i + 1] = fy
+        here = I[b, Q_PM + i] != 0
+        for k in ti.static(range(2)):
+            c = 2 * i + k
+            kp = P.rk4_increment(F[b, ov + c])
+            kv = P.rk4_increment(fx if ti.static(k == 0) else fy)
+            accp = P.rk4_accumulate(F[b, P_ACCP + c], kp, stage)
+            accv = P.rk4_accumulate(F[b, P_ACCV + c], kv, stage)
+            if stage < 3:
+                F[b, P_ACCP + c] = accp
+                F[b, P_ACCV + c] = accv
+                F[b, P_PS + c] = P.rk4_next(F[b, P_POS + c], kp, stage)
+                F[b, P_VS + c] = P.rk4_next(F[b, P_VEL + c], kv, stage)
+            else:  # the lanes without this point keep theirs
+                F[b, P_POS + c] = ti.select(here, P.rk4_advance(F[b, P_POS + c], accp), F[b, P_POS + c])
+                F[b, P_VEL + c] = ti.select(here, P.rk4_advance(F[b, P_VEL + c], accv), F[b, P_VEL + c])
 
 
 @ti.func
@@ -719,29 +748,11 @@ def contacts_phase(F: ti.template(), I: ti.template(), S: ti.template(), T: ti.t
 
 
 @ti.func
-def relax_phase(F: ti.template(), I: ti.template(), S: ti.template(), T: ti.template(), b: ti.i32, run: ivec):
-    # 2. rest-length relaxation (this is how actuation acts)
-    for s in range(NSPR):
-        _ax, _ay, _cx, _cy, _dx, _dy, dist = spring(F, I, T, b, P_POS, s)
-        F[b, P_REST + s] = P.relaxed_rest(dist, F[b, P_GOAL + s])
-
-
-@ti.func
 def rk4_phase(F: ti.template(), I: ti.template(), S: ti.template(), T: ti.template(), b: ti.i32, run: ivec):
-    # 3. RK4 over dt with contact forces and rest lengths frozen
-    for i in range(2 * NPTS):
-        F[b, P_PS + i] = F[b, P_POS + i]
-        F[b, P_VS + i] = F[b, P_VEL + i]
+    # 2. rest-length relaxation (this is how actuation acts) and 3. RK4 over dt with contact
+    # forces and rest lengths frozen: both in stage_forces
     for stage in range(4):
-        stage_forces(F, I, T, b)
-        P.rk4_stage(F, b, P_POS, P_VEL, P_PS, P_VS, P_FRC, P_ACCP, P_ACCV, 2 * NPTS, stage)
-    for i in range(NPTS):
-        here = I[b, Q_PM + i] != 0
-        for k in ti.static(range(2)):
-            F[b, P_POS + 2 * i + k] = ti.select(
-                here, P.rk4_advance(F[b, P_POS + 2 * i + k], F[b, P_ACCP + 2 * i + k]), F[b, P_POS + 2 * i + k])
-            F[b, P_VEL + 2 * i + k] = ti.select(
-                here, P.rk4_advance(F[b, P_VEL + 2 * i + k], F[b, P_ACCV + 2 * i + k]), F[b, P_VEL + 2 * i + k])
+        stage_forces(F, I, T, b, stage)
 
 
 @ti.func
@@ -841,7 +852,6 @@ def step_kernel(n_sub: ti.i32, F: ti.types.ndarray(dtype=vec, ndim=2), I: ti.typ
                     run = active & (unstable == 0)
                     if run.any():
                         hits = contacts_phase(SF, SI, S, ST, bl, b, run, st_i, st_f, st_r)
-                        relax_phase(SF, SI, S, ST, bl, run)
                         rk4_phase(SF, SI, S, ST, bl, run)
                         strain_phase(SF, SI, S, ST, bl, run)
                         rigid_phase(SF, SI, S, ST, bl, run)
@@ -892,8 +902,6 @@ def profile_kernel(phase: ti.template(), reps: ti.i32, F: ti.types.ndarray(dtype
         for _ in range(reps):
             if ti.static(phase == 0):
                 contacts_phase(SF, SI, S, ST, b, b, run, st_i, st_f, st_r)
-            if ti.static(phase == 1):
-                relax_phase(SF, SI, S, ST, b, run)
             if ti.static(phase == 2):
                 rk4_phase(SF, SI, S, ST, b, run)
             if ti.static(phase == 3):
@@ -907,4 +915,4 @@ def profile_kernel(phase: ti.template(), reps: ti.i32, F: ti.types.ndarray(dtype
                 contacts_phase(SF, SI, S, ST, b, b, run, st_i, st_f, st_r, phase - 5)
 
 
-PHASES = ("contacts", "relax", "rk4", "strain", "rigid", "velocity", "c:boxes", "c:pairs", "c:terrain", "c:pairtests")
+PHASES = ("contacts", "(relax: in rk4)", "rk4", "strain", "rigid", "velocity", "c:boxes", "c:pairs", "c:terrain", "c:pairtests")

@@ -125,7 +125,7 @@ T_OFF = {"sab": 0, "vc": 2 * NSPR, "ve": 2 * NSPR + 4 * NVOX, "inc": 2 * NSPR + 
 # boxes and read by the pair tests). "tyr": the lowest bottom and highest top of the lane's
 # static-terrain cells (a voxel box outside that band meets no cell; +inf / -inf: no terrain).
 F_SIZES = {"pos": 2 * NPTS, "vel": 2 * NPTS, "vt": 2 * NPTS, "plast": 2 * NPTS, "fc": 2 * NPTS,
-           "frc": 2 * NPTS, "ps": 2 * NPTS, "vs": 2 * NPTS, "accp": 2 * NPTS, "accv": 2 * NPTS,
+           "ps": 2 * NPTS, "vs": 2 * NPTS, "accp": 2 * NPTS, "accv": 2 * NPTS,
            "cc": 8 * NVOX,
            "pos0": 2 * NPTS, "l0": NSPR, "k": NSPR, "goal": NSPR, "rest": NSPR, "sf": 2 * NSPR,
            "bbox": 4 * NVOX, "tyr": 2}

@@ -124,8 +124,10 @@ class BatchSimulator:
                 self._setup_simd(self._lanes[: self.batch], nd)
         # Before the first launch: a clean-exiting child fills Taichi's offline cache once per
         # machine and code version, as Ray workers never write it (kernel_cache).
+        t1 = time.perf_counter()
         self.kernel_cache = kernel_cache.ensure_compiled(self.arch, self.layout)
-        self.setup_s = time.perf_counter() - t0
+        self.kernel_cache_s = time.perf_counter() - t1  # a cold compile, when the child ran
+        self.setup_s = t1 - t0
         self.reset()
 
     def _simd_lanes(self, insts: list[InstanceLayout]):
