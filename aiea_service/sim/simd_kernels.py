@@ -26,6 +26,7 @@ from .simd_layout import (
     CNT_NP,
     CNT_NRS,
     CNT_WORLD,
+    EDGE_SIGNS,
     FO,
     IO_,
     LANES,
@@ -50,7 +51,7 @@ P_CC, P_TYR = FO["cc"], FO["tyr"]
 Q_EC, Q_VSM, Q_VRIG, Q_PM, Q_SM = IO_["ecode"], IO_["vsm"], IO_["vrig"], IO_["pm"], IO_["sm"]
 Q_DM, Q_STW, Q_CTW = IO_["dm"], IO_["stw"], IO_["ctw"]
 Q_CNT, Q_BN, Q_ACT = IO_["cnt"], IO_["bnode"], IO_["act"]
-T_SAB, T_VC, T_VE, T_INC, T_SGN = T_OFF["sab"], T_OFF["vc"], T_OFF["ve"], T_OFF["inc"], T_OFF["sgn"]
+T_SAB, T_VC, T_VE, T_INC = T_OFF["sab"], T_OFF["vc"], T_OFF["ve"], T_OFF["inc"]
 T_TWIN, T_PNODE = T_OFF["twin"], T_OFF["pnode"]
 WF, WI = FO["_width"], IO_["_width"]
 
@@ -275,10 +276,18 @@ def resolve_vec(F: ti.template(), S: ti.template(), I: ti.template(), T: ti.temp
 
 
 @ti.func
+def signed(x, k: ti.template()):
+    """Spring k's term on a point with its sign (EDGE_SIGNS[k], a compile-time +1 or -1: ±x exactly)."""
+    out = x
+    if ti.static(EDGE_SIGNS[k] < 0):
+        out = -x
+    return out
+
+
+@ti.func
 def edge_term(F: ti.template(), T: ti.template(), b: ti.i32, nd: ti.i32, e: ti.template()):
     s = ti.max(T[T_INC + 8 * nd + e], 0)  # -1 (outside the lattice) is never selected
-    sg = ti.cast(T[T_SGN + 8 * nd + e], ti.f64)
-    return sg * F[b, P_SF + 2 * s], sg * F[b, P_SF + 2 * s + 1]
+    return signed(F[b, P_SF + 2 * s], e), signed(F[b, P_SF + 2 * s + 1], e)
 
 
 @ti.func
@@ -317,10 +326,9 @@ def node_sum(F: ti.template(), I: ti.template(), T: ti.template(), b: ti.i32, i:
     for k in ti.static(range(4, 8)):
         s = T[T_INC + 8 * nd + k]
         if s >= 0:
-            sg = ti.cast(T[T_SGN + 8 * nd + k], ti.f64)
             use = I[b, Q_DM + 4 * i + k - 4] != 0
-            ax = ti.select(use, ax + sg * F[b, P_SF + 2 * s], ax)
-            ay = ti.select(use, ay + sg * F[b, P_SF + 2 * s + 1], ay)
+            ax = ti.select(use, ax + signed(F[b, P_SF + 2 * s], k), ax)
+            ay = ti.select(use, ay + signed(F[b, P_SF + 2 * s + 1], k), ay)
     return ax, ay
 
 

@@ -106,6 +106,11 @@ def _incidence() -> tuple[np.ndarray, np.ndarray]:
 
 
 INCIDENT, INCIDENT_SIGN = _incidence()
+# The sign depends only on the incidence slot (a node is the second end of its up, left, NW and
+# NE springs, the first of the others), so the kernel has it as a compile-time constant.
+EDGE_SIGNS = (1, 1, -1, -1, 1, 1, -1, -1)
+if not all(set(INCIDENT_SIGN[INCIDENT[:, k] >= 0, k].tolist()) == {EDGE_SIGNS[k]} for k in range(8)):
+    raise RuntimeError("the dense topology's spring signs are not EDGE_SIGNS")
 
 
 def topology_table() -> np.ndarray:
