@@ -41,11 +41,13 @@ class SimulatorActor:
 
         self.arch = kernels.init(arch, threads=threads)
         self.calls = 0
-        if warm_task:  # compile (or load from the offline cache) before the first real batch
+        if warm_task:  # compile (or load from the offline cache) before the first real batch:
+            # one body runs the packed kernel, a block of 8 the lanes (simulator.auto_layout)
             from aiea_service.body import actuator_count
             from aiea_service.tasks.rollout import rollout
 
-            rollout(warm_task, [WARM_BODY], [np.ones((1, actuator_count(WARM_BODY)))], arch=self.arch)
+            for n in (1, 8):
+                rollout(warm_task, [WARM_BODY] * n, [np.ones((1, actuator_count(WARM_BODY)))] * n, arch=self.arch)
 
     def info(self) -> dict:
         ctx = ray.get_runtime_context()

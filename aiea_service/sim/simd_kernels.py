@@ -61,13 +61,10 @@ WF, WI = FO["_width"], IO_["_width"]
 # their state out, MAX_BLOCKS blocks per launch. Fields need Taichi initialised (a no-op when
 # the simulator already did it).
 MAX_BLOCKS = 64
-# Taichi 1.7's CPU backend runs a parallel range-for of up to about 512 indices on one thread
-# (measured: 64, 256 and 513 heavy iterations used one of two threads, 1,024 both; loop_config
-# changes nothing), and a launch has at most 64 blocks. So the block loop runs over
-# THREAD_GRAIN indices per block, each block at the first of its own: every block is then a
-# task the thread pool can hand to another thread. Blocks never share data, so this changes
-# no bits, whatever the thread count.
-THREAD_GRAIN = 512
+# A launch has at most MAX_BLOCKS blocks, too few for Taichi to use a second thread (kernels.
+# THREAD_GRAIN): the block loop runs over THREAD_GRAIN indices per block, each block at the first
+# of its own.
+THREAD_GRAIN = K.THREAD_GRAIN
 K.init()
 SF = ti.Vector.field(LANES, ti.f64, shape=(MAX_BLOCKS, WF))
 SI = ti.Vector.field(LANES, ti.i32, shape=(MAX_BLOCKS, WI))
