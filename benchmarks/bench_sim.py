@@ -16,7 +16,8 @@ hour, EvoGym's included), ``--rounds N`` repeats the whole sweep N times, EvoGym
 round, so every figure has companions measured within a minute of it; the summary gives the
 median of each round's ratios. ``--baseline-tree`` adds the packed kernel of another checkout
 (e.g. ``git worktree add /tmp/old <commit>``), run from that directory with this Python, as the
-layout ``baseline`` (its ``aiea bench sim`` may predate ``--layout``: it is called without).
+layout ``baseline`` (its ``aiea bench sim`` may predate ``--layout``: it is called without, unless
+``--baseline-layout`` says which).
 """
 
 from __future__ import annotations
@@ -55,6 +56,8 @@ def main() -> None:
     ap.add_argument("--threads", type=int, help="Taichi CPU threads of every run (default: every core)")
     ap.add_argument("--evogym-python", help="python of a venv with evogym==2.0.0 (Python 3.10)")
     ap.add_argument("--baseline-tree", help="another checkout whose packed kernel runs as layout 'baseline'")
+    ap.add_argument("--baseline-layout", choices=["packed", "simd", "auto"],
+                    help="pass --layout to the baseline tree's aiea bench sim (default: none, for trees that predate it)")
     ap.add_argument("--json", help="write all figures to this file")
     args = ap.parse_args()
     if args.rounds < 1:
@@ -69,7 +72,9 @@ def main() -> None:
 
     def bench(lay: str, batch: int, steps: int, env: dict | None = None) -> dict:
         if lay == "baseline":
-            return run_json(base + ["--batch", str(batch), "--steps", str(steps)], env=env, cwd=args.baseline_tree)
+            lay_arg = ["--layout", args.baseline_layout] if args.baseline_layout else []
+            return run_json(base + lay_arg + ["--batch", str(batch), "--steps", str(steps)], env=env,
+                            cwd=args.baseline_tree)
         return run_json(base + ["--layout", lay, "--batch", str(batch), "--steps", str(steps)], env=env)
 
     colds = {}

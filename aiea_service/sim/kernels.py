@@ -474,36 +474,34 @@ def set_rows_kernel(F: ti.types.ndarray(), I: ti.types.ndarray(), newF: ti.types
 
 # Taichi 1.7's CPU backend runs a parallel range-for of up to about 512 indices on one thread
 # (measured: 64, 256 and 513 heavy iterations used one of two threads, 1,024 both; loop_config
-# changes nothing). So a CPU step below CPU_GRAIN_BELOW instances gives each instance
-# THREAD_GRAIN indices and runs it at the first of them: every instance is then a task the
-# thread pool can hand to another thread. Instances never share data, so this changes no bits,
-# whatever the thread count. A GPU step uses a grain of 1 (one thread per instance).
+# changes nothing). The lanes' block loop therefore gives each block THREAD_GRAIN indices
+# (simd_kernels). The packed kernel does not: the same spreading there (each instance at the
+# first of THREAD_GRAIN indices) ran batches of 16-64 at 1.25-1.5x wall-clock on two threads
+# but made every instance about 8 % slower even with a grain of 1 (measured at batch 1), so it
+# was left out (README, "Threads").
 THREAD_GRAIN = 512
-CPU_GRAIN_BELOW = 1024
 
 
 @ti.kernel
 def step_kernel(n_sub: ti.i32, F: ti.types.ndarray(), I: ti.types.ndarray(), O: ti.types.ndarray(),
-                IO: ti.types.ndarray(), st_i: ti.types.ndarray(), st_f: ti.types.ndarray(), grain: ti.i32):
-    for t in range(F.shape[0] * grain):  # instance t // grain at the first of its grain indices
-        if t % grain == 0:
-            bi = t // grain
-            o = offsets(O)
-            if IO[bi, o[OFF["live"]]] != 0.0 and IO[bi, o[OFF["status"]]] == OK:
-                actuate(F, I, IO, bi, o)
-                n_rsurf = I[bi, o[OFF["cnt"]] + NW]
-                done = 0
-                unstable = False
-                for _sub in range(n_sub):
-                    if not unstable:
-                        contacts(F, I, bi, o, st_i, st_f)
-                        relax(F, I, bi, o)
-                        rk4(F, I, bi, o)
-                        strain_limit(F, I, bi, o)
-                        rigid_limit(F, I, bi, o)
-                        P.true_velocity(F, bi, o[OFF["pos"]], o[OFF["plast"]], o[OFF["vt"]], 2 * I[bi, o[OFF["cnt"]] + NP])
-                        if self_intersections(F, I, bi, o) > n_rsurf:
-                            unstable = True
-                        else:
-                            done += 1
-                finish(F, I, IO, bi, o, done, unstable)
+                IO: ti.types.ndarray(), st_i: ti.types.ndarray(), st_f: ti.types.ndarray()):
+    for bi in range(F.shape[0]):
+        o = offsets(O)
+        if IO[bi, o[OFF["live"]]] != 0.0 and IO[bi, o[OFF["status"]]] == OK:
+            actuate(F, I, IO, bi, o)
+            n_rsurf = I[bi, o[OFF["cnt"]] + NW]
+            done = 0
+            unstable = False
+            for _sub in range(n_sub):
+                if not unstable:
+                    contacts(F, I, bi, o, st_i, st_f)
+                    relax(F, I, bi, o)
+                    rk4(F, I, bi, o)
+                    strain_limit(F, I, bi, o)
+                    rigid_limit(F, I, bi, o)
+                    P.true_velocity(F, bi, o[OFF["pos"]], o[OFF["plast"]], o[OFF["vt"]], 2 * I[bi, o[OFF["cnt"]] + NP])
+                    if self_intersections(F, I, bi, o) > n_rsurf:
+                        unstable = True
+                    else:
+                        done += 1
+            finish(F, I, IO, bi, o, done, unstable)

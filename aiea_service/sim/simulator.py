@@ -113,7 +113,6 @@ class BatchSimulator:
         self.io = a.IO
         self._o = {name: int(a.offsets[i]) for name, i in K.OFF.items()}
         self._np2 = 2 * a.capacity["NP"]
-        self._grain = K.THREAD_GRAIN if self.arch == "cpu" and self.batch < K.CPU_GRAIN_BELOW else 1
         self._live_np = np.zeros(self.batch, dtype=bool)
         self.layout = "packed"
         # The lanes step in Taichi fields, which Taichi allows only on the thread that initialised
@@ -228,7 +227,7 @@ class BatchSimulator:
                 SK.step_kernel(SUBSTEPS, self._sF, self._sI, self._sS, self.io, self._st_i, self._st_f, self._st_r,
                                b0, nb, o["actions"], o["live"], o["status"], o["done"], o["snap_pos"], o["snap_vel"])
         else:
-            K.step_kernel(SUBSTEPS, self._F, self._I, self._O, self.io, self._st_i, self._st_f, self._grain)
+            K.step_kernel(SUBSTEPS, self._F, self._I, self._O, self.io, self._st_i, self._st_f)
         status = self.io[:, self._o["status"]].astype(np.int32)
         self._live_np = self._live_np & (status == K.OK)
         return status
