@@ -25,11 +25,10 @@ COPY . .
 RUN pip install "ray[default]==${RAY_VERSION}" . \
  && python -c "import ray, aiea_service, workers; assert ray.__version__ == '${RAY_VERSION}', ray.__version__"
 
-# Compile the simulator's Taichi kernels into the image's offline cache, so that every PPO
-# worker and simulator actor starts warm instead of paying the JIT.
-RUN python -c "import numpy as np; from aiea_service.tasks.rollout import rollout; \
-from aiea_service.body import random_body, actuator_count; b = random_body(np.random.default_rng(0)); \
-rollout('Walker-v0', [b], [np.ones((2, actuator_count(b)))])"
+# Compile the simulator's Taichi kernels (both layouts) into the image's offline cache for one
+# Taichi thread, as every PPO worker and simulator actor runs (Taichi's cache key includes the
+# thread count), so they start warm instead of paying the JIT (README, "Kernel cache").
+RUN python -m aiea_service.sim.warmup --threads 1
 
 # Non-root, as KubeRay's samples run Ray; the archive volume is mounted at /data (deploy/README.md).
 RUN useradd --create-home --uid 1000 ray \

@@ -41,13 +41,11 @@ class SimulatorActor:
 
         self.arch = kernels.init(arch, threads=threads)
         self.calls = 0
-        if warm_task:  # compile (or load from the offline cache) before the first real batch:
-            # one body runs the packed kernel, a block of 8 the lanes (simulator.auto_layout)
+        if warm_task:  # compile (or load from the offline cache) before the first real batch
             from aiea_service.body import actuator_count
             from aiea_service.tasks.rollout import rollout
 
-            for n in (1, 8):
-                rollout(warm_task, [WARM_BODY] * n, [np.ones((1, actuator_count(WARM_BODY)))] * n, arch=self.arch)
+            rollout(warm_task, [WARM_BODY], [np.ones((1, actuator_count(WARM_BODY)))], arch=self.arch)
 
     def info(self) -> dict:
         ctx = ray.get_runtime_context()
