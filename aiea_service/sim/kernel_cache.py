@@ -23,6 +23,7 @@ both thread counts), are in ``warmup``: ``python -m aiea_service.sim.warmup``.
 from __future__ import annotations
 
 import fcntl
+import functools
 import hashlib
 import json
 import logging
@@ -42,6 +43,7 @@ def enabled() -> bool:
     return os.environ.get("AIEA_KERNEL_WARMUP", "1") != "0"
 
 
+@functools.cache  # the sources do not change within a process: hash them once
 def cache_key(arch: str, threads: int, layout: str) -> str:
     """Changes whenever Taichi would miss its cache for these kernels (sources, version, config)."""
     import taichi as ti

@@ -342,32 +342,18 @@ def spring_scale(dist, rest, k):
 @ti.func
 def rk4_stage(F: ti.template(), row: ti.i32, o_pos: ti.i32, o_vel: ti.i32, o_ps: ti.i32, o_vs: ti.i32,
               o_frc: ti.i32, o_accp: ti.i32, o_accv: ti.i32, n2: ti.i32, stage: ti.i32):
-    """Accumulate RK4 stage ``stage`` (forces in frc at state ps, vs) and set the next stage's state.
-
-    The same operations as rk4_increment, rk4_accumulate and rk4_next below (the lane layout's
-    per-coordinate form), written out with the stage's constants hoisted out of the loop."""
-    weight = 1.0
-    if stage == 1 or stage == 2:
-        weight = 2.0
-    nxt = 0.5
-    if stage >= 2:
-        nxt = 1.0
+    """Accumulate RK4 stage ``stage`` (forces in frc at state ps, vs) and set the next stage's state."""
     for i in range(n2):
-        kp = F[row, o_vs + i] * DT
-        kv = F[row, o_frc + i] * DT
-        if stage == 0:
-            F[row, o_accp + i] = kp
-            F[row, o_accv + i] = kv
-        else:
-            F[row, o_accp + i] = F[row, o_accp + i] + weight * kp
-            F[row, o_accv + i] = F[row, o_accv + i] + weight * kv
-        F[row, o_ps + i] = F[row, o_pos + i] + kp * nxt
-        F[row, o_vs + i] = F[row, o_vel + i] + kv * nxt
+        kp = rk4_increment(F[row, o_vs + i])
+        kv = rk4_increment(F[row, o_frc + i])
+        F[row, o_accp + i] = rk4_accumulate(F[row, o_accp + i], kp, stage)
+        F[row, o_accv + i] = rk4_accumulate(F[row, o_accv + i], kv, stage)
+        F[row, o_ps + i] = rk4_next(F[row, o_pos + i], kp, stage)
+        F[row, o_vs + i] = rk4_next(F[row, o_vel + i], kv, stage)
 
 
 # One coordinate's share of an RK4 stage, as values: the lane layout applies them point by point
-# as soon as a point's force is summed (simd_kernels.stage_forces); rk4_stage above does the same
-# operations in a loop over coordinates.
+# as soon as a point's force is summed (simd_kernels.stage_forces), rk4_stage above in a loop.
 @ti.func
 def rk4_increment(rate):
     """A stage's increment of a coordinate whose rate of change is ``rate`` (velocity or force)."""
