@@ -73,6 +73,15 @@ ST.from_numpy(topology_table())
 
 
 @ti.func
+def some(m) -> ti.i32:
+    """Any lane of mask m set, as a max over the lanes. Taichi's ``m.any()`` is an or-chain that
+    LLVM turns into a branch per lane, and it then computes the mask lane by lane inside those
+    branches, in odd vector widths: the pair loop of the contacts ran about 1.3x slower with it
+    (benchmarks/sim_phases.py)."""
+    return ti.select(m != 0, 1, 0).max() != 0
+
+
+@ti.func
 def lpos(F: ti.template(), S: ti.template(), b: ti.i32, sb: ti.i32, ln: ti.i32, pid: ti.i32) -> vec2:
     # b: the block's scratch slot (F); sb: the block itself (S, the static points, is not copied)
     """Position of point pid in lane ln: a point slot (< NPTS) or a static terrain point."""
@@ -152,7 +161,7 @@ def twin_xy(F: ti.template(), T: ti.template(), b: ti.i32, o: ti.i32, n: ti.i32,
     t = T[T_TWIN + n]
     if t >= 0:
         use = tw != 0
-        if use.any():
+        if some(use):
             tx, ty = vpt(F, b, o, t)
             x = ti.select(use, tx, x)
             y = ti.select(use, ty, y)
@@ -187,7 +196,7 @@ def to_node(F: ti.template(), I: ti.template(), T: ti.template(), b: ti.i32, o: 
         F[b, o + 2 * n + k] = ti.select(on_n, new, F[b, o + 2 * n + k])
     if t >= 0:
         on_t = (do != 0) & (tw != 0)
-        if on_t.any():
+        if some(on_t):
             for k in ti.static(range(2)):
                 v = x if ti.static(k == 0) else y
                 new = v
@@ -252,17 +261,17 @@ def resolve_vec(F: ti.template(), S: ti.template(), I: ti.template(), T: ti.temp
                 cand = ivec(0)  # edge neighbours share these points in every lane that has both
             else:
                 cand = lanes & (I[b, Q_CTW + 4 * mv + ci] != I[b, Q_CTW + 4 * rv + cj])
-        if cand.any():
+        if some(cand):
             px, py = cached_corner(F, b, mv, ci)
             inbox = cand & P.in_box(px, py, rx0, ry0, rx1, ry1)
-            if inbox.any():
+            if some(inbox):
                 tlx, tly = cached_corner(F, b, rv, 0)
                 trx, try_ = cached_corner(F, b, rv, 1)
                 brx, bry = cached_corner(F, b, rv, 2)
                 blx, bly = cached_corner(F, b, rv, 3)
                 inside = inbox & P.inside_quad(tlx - px, tly - py, trx - px, try_ - py, brx - px, bry - py,
                                                blx - px, bly - py)
-                if inside.any():
+                if some(inside):
                     for ln in range(LANES):
                         if inside[ln]:
                             mid = lane_ids(I, T, b, mv, ln)
@@ -342,7 +351,7 @@ def spring(F: ti.template(), I: ti.template(), T: ti.template(), b: ti.i32, o: t
 @ti.func
 def unused_twin(I: ti.template(), b: ti.i32, i: ti.i32):
     """Point slot i is a twin (slots NODES and up) that no lane of block b uses."""
-    return i >= NODES and not (I[b, Q_PM + i] != 0).any()
+    return i >= NODES and not some(I[b, Q_PM + i] != 0)
 
 
 @ti.func
@@ -375,7 +384,7 @@ def stage_forces(F: ti.template(), I: ti.template(), T: ti.template(), b: ti.i32
         fx, fy = P.point_force(vx, F[b, ov + 2 * i + 1], F[b, P_FC + 2 * i], F[b, P_FC + 2 * i + 1])
         y = F[b, ox + 2 * i + 1]
         under = y < 0
-        if under.any():  # rare: tanh has no vector form, so only then
+        if some(under):  # rare: tanh has no vector form, so only then
             ng = P.ground_normal(y)
             fy = ti.select(under, fy + ng, fy)
             g = vec(0.0)
@@ -415,7 +424,7 @@ def reset_kernel(F: ti.types.ndarray(dtype=vec, ndim=2), I: ti.types.ndarray(dty
             inst = b * LANES + ln
             if inst < mask.shape[0]:
                 m[ln] = mask[inst]
-        if m.any():
+        if some(m):
             on = m != 0
             for i in range(2 * NPTS):
                 x = F[b, P_POS0 + i]
@@ -518,7 +527,7 @@ def terrain_vec(F: ti.template(), I: ti.template(), S: ti.template(), T: ti.temp
                             q = st_i[wid, cy, cx, 5]
                             cblx[ln] = S[sb, 2 * q][ln]
                             cbly[ln] = S[sb, 2 * q + 1][ln]
-        if on.any():
+        if some(on):
             for d in range(2):  # d = 0: the voxel's corners in the cell; 1: the cell's in the voxel
                 for ci in range(4):
                     terrain_corner(F, I, T, b, i, d, ci, on, rm, w, sx0, sy0, sx1, sy1, bx0, by0, bx1, by1,
@@ -577,7 +586,7 @@ def terrain_corner(F: ti.template(), I: ti.template(), T: ti.template(), b: ti.i
         px = pick4(ci, ctlx, ctrx, cbrx, cblx)
         py = pick4(ci, ctly, ctry, cbry, cbly)
         inbox = on & P.in_box(px, py, bx0, by0, bx1, by1)
-    if inbox.any():
+    if some(inbox):
         terrain_inside(F, I, T, b, i, d, ci, inbox, cell_mask, w, px, py, ctlx, ctly, ctrx, ctry, cbrx, cbry,
                        cblx, cbly)
 
@@ -605,7 +614,7 @@ def terrain_inside(F: ti.template(), I: ti.template(), T: ti.template(), b: ti.i
     rmask = ti.select(vox, cell_mask, I[b, Q_VSM + i])
     inside = inbox & P.inside_quad(r0x - px, r0y - py, r1x - px, r1y - py, r2x - px, r2y - py, r3x - px,
                                    r3y - py)
-    if inside.any():
+    if some(inside):
         # crossed_edge: M's two edges at corner ci (edge_ends: bottom and left may be reversed)
         a1x, a1y, b1x, b1y = m0x, m0y, m1x, m1y  # top: TL -> TR
         if ci >= 2:
@@ -625,13 +634,13 @@ def terrain_inside(F: ti.template(), I: ti.template(), T: ti.template(), b: ti.i
             has = inside & (((rmask >> e) & 1) != 0)
             hit = has & (P.segments_intersect_lanes(a1x, a1y, b1x, b1y, rax, ray, rbx, rby)
                          | P.segments_intersect_lanes(a2x, a2y, b2x, b2y, rax, ray, rbx, rby))
-            if hit.any():
+            if some(hit):
                 dd = P.dist_point_line_lanes(px, py, rax, ray, rbx, rby)
                 take = hit & ((best < 0) | (dd < best_d))
                 best = ti.select(take, ivec(e), best)
                 best_d = ti.select(take, dd, best_d)
         found = best >= 0
-        if found.any():
+        if some(found):
             nxt = (best + 1) % 4
             rax, ray = pick4(best, r0x, r1x, r2x, r3x), pick4(best, r0y, r1y, r2y, r3y)
             rbx, rby = pick4(nxt, r0x, r1x, r2x, r3x), pick4(nxt, r0y, r1y, r2y, r3y)
@@ -657,7 +666,7 @@ def terrain_inside(F: ti.template(), I: ti.template(), T: ti.template(), b: ti.i
             else:  # the forces on R's edge ends (the voxel's corners best and best + 1)
                 for c in range(4):
                     ends = found & ((best == c) | (nxt == c))
-                    if ends.any():
+                    if some(ends):
                         add_to_corner(F, I, T, b, i, c, ends, ti.select(best == c, fax, fbx),
                                       ti.select(best == c, fay, fby))
 
@@ -673,7 +682,7 @@ def contacts_phase(F: ti.template(), I: ti.template(), S: ti.template(), T: ti.t
     for i in range(2 * NPTS):
         F[b, P_FC + i] = vec(0.0)
     for v in range(NVOX):  # every profiling part too: the pair and terrain tests read the boxes
-        if not (I[b, Q_VSM + v] != 0).any():
+        if not some(I[b, Q_VSM + v] != 0):
             continue  # a voxel slot no lane has: its box and corners are never read
         x0, y0 = corner_xy(F, I, T, b, v, 0)
         F[b, P_CC + 8 * v] = x0
@@ -694,7 +703,7 @@ def contacts_phase(F: ti.template(), I: ti.template(), S: ti.template(), T: ti.t
     hits = ivec(0)
     for i in range(NVOX):
         on_i = run & (I[b, Q_VSM + i] != 0)
-        if on_i.any():
+        if some(on_i):
             bx0, by0, bx1, by1 = box_of(F, b, i)
             ri = i // SIDE
             ci = i % SIDE
@@ -702,7 +711,7 @@ def contacts_phase(F: ti.template(), I: ti.template(), S: ti.template(), T: ti.t
                 sx0, sy0, sx1, sy1 = box_of(F, b, j)
                 ov = on_i & (I[b, Q_VSM + j] != 0) & (
                     ((bx0 > sx1) | (bx1 < sx0) | (by0 > sy1) | (by1 < sy0)) == 0)
-                if ov.any():
+                if some(ov):
                     if ti.static(part != 4):
                         for d in range(2):  # one call site: the contact code is most of the compile time
                             resolve_vec(F, S, I, T, b, sb, i + d * (j - i), j - d * (j - i), ov)
@@ -771,7 +780,7 @@ def strain_phase(F: ti.template(), I: ti.template(), S: ti.template(), T: ti.tem
         l0 = F[b, P_L0 + s]
         st = P.strained(dist, l0)
         violated = violated | ti.select((I[b, Q_SM + s] != 0) & st, ivec(1), ivec(0))
-        if st.any():
+        if some(st):
             mag = P.soft_strain_magnitude(dist, l0)
             # a spring with no correction adds +-0.0: exact no-op on a sum that starts at +0
             nz = mag != 0.0
@@ -781,7 +790,7 @@ def strain_phase(F: ti.template(), I: ti.template(), S: ti.template(), T: ti.tem
             F[b, P_SF + 2 * s] = vec(0.0)
             F[b, P_SF + 2 * s + 1] = vec(0.0)
     violated = violated & run
-    if violated.any():
+    if some(violated):
         on = violated != 0
         for i in range(NPTS):
             if unused_twin(I, b, i):
@@ -797,13 +806,13 @@ def rigid_phase(F: ti.template(), I: ti.template(), S: ti.template(), T: ti.temp
     # 4b. rigid voxels' edges, sequentially in voxel order (Gauss-Seidel)
     for v in range(NVOX):
         rig = run & (I[b, Q_VRIG + v] != 0)
-        if rig.any():
+        if some(rig):
             for e in range(4):
                 s = T[T_VE + 4 * v + e]
                 ax, ay, cx, cy, dx, dy, dist = spring(F, I, T, b, P_POS, s)
                 mag = P.rigid_strain_magnitude(dist, F[b, P_L0 + s])
                 do = rig & (mag != 0.0)
-                if do.any():
+                if some(do):
                     put_end(F, I, T, b, s, 0, do, ax - dx * mag * P.RIGID_STEP, ay - dy * mag * P.RIGID_STEP)
                     put_end(F, I, T, b, s, 1, do, cx + dx * mag * P.RIGID_STEP, cy + dy * mag * P.RIGID_STEP)
 
@@ -830,7 +839,7 @@ def step_kernel(n_sub: ti.i32, F: ti.types.ndarray(dtype=vec, ndim=2), I: ti.typ
                 if inst < IO.shape[0]:
                     if IO[inst, o_live] != 0.0 and IO[inst, o_status] == OK:
                         active[ln] = 1
-            if active.any():
+            if some(active):
                 for q in range(P_FC):  # the block's state and constants into its scratch slot
                     SF[bl, q] = F[b, q]
                 for q in range(P_POS0, WF):
@@ -855,7 +864,7 @@ def step_kernel(n_sub: ti.i32, F: ti.types.ndarray(dtype=vec, ndim=2), I: ti.typ
                 unstable = ivec(0)
                 for _sub in range(n_sub):
                     run = active & (unstable == 0)
-                    if run.any():
+                    if some(run):
                         hits = contacts_phase(SF, SI, S, ST, bl, b, run, st_i, st_f, st_r)
                         rk4_phase(SF, SI, S, ST, bl, run)
                         strain_phase(SF, SI, S, ST, bl, run)
