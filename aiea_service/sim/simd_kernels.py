@@ -246,6 +246,52 @@ def resolve_vec(F: ti.template(), S: ti.template(), I: ti.template(), T: ti.temp
     ry1 = F[b, P_BB + 4 * rv + 3]
     dr = rv // SIDE - mv // SIDE
     dc = rv % SIDE - mv % SIDE
+    if some(lanes & corner_may_be_inside(F, I, b, mv, rv, dr, dc, rx0, ry0, rx1, ry1)):
+        corners_inside(F, S, I, T, b, sb, mv, rv, lanes, rx0, ry0, rx1, ry1, dr, dc)
+
+
+@ti.func
+def corner_may_be_inside(F: ti.template(), I: ti.template(), b: ti.i32, mv: ti.i32, rv: ti.i32, dr: ti.i32,
+                         dc: ti.i32, rx0: vec, ry0: vec, rx1: vec, ry1: vec) -> ivec:
+    """The lanes where some corner of M may be inside R: a filter before corners_inside, whose
+    tests it implies (so skipping it where this is false changes nothing).
+
+    A corner in R's box lies on the inner side of each of the box's sides, so one side is a
+    necessary condition: the side (or two) facing M, which M's far corners almost never pass.
+    Neighbours' boxes overlap in nearly every lane and substep, but a corner in the other's box
+    is rare (about 1 corner test in 170 on Walker-v0), and the full per-corner loop cost about
+    twice as much as this filter (benchmarks/sim_phases.py, c:pairs). A corner R shares with
+    M passes where the two use different points of that node (twins), as in corners_inside.
+    Rows grow downwards and y upwards: R below M (dr > 0) has the lower y.
+    """
+    need = ivec(0)
+    for ci in ti.static(range(4)):
+        ty = ci // 2 - dr
+        tx = (1 if ti.static(ci == 1 or ci == 2) else 0) - dc
+        if 0 <= ty and ty <= 1 and 0 <= tx and tx <= 1:  # R's corner at the same node
+            if dr != 0 and dc != 0:  # edge neighbours share both points of their common edge
+                cj = ti.select(ty == 1, 3 - tx, tx)
+                need = need | (I[b, Q_CTW + 4 * mv + ci] != I[b, Q_CTW + 4 * rv + cj])
+        else:
+            px, py = cached_corner(F, b, mv, ci)
+            t = ivec(1)
+            if dc > 0:
+                t = px >= rx0
+            elif dc < 0:
+                t = px <= rx1
+            if dr > 0:
+                t = t & (py <= ry1)
+            elif dr < 0:
+                t = t & (py >= ry0)
+            need = need | t
+    return need
+
+
+@ti.func
+def corners_inside(F: ti.template(), S: ti.template(), I: ti.template(), T: ti.template(), b: ti.i32, sb: ti.i32,
+                   mv: ti.i32, rv: ti.i32, lanes: ivec, rx0: vec, ry0: vec, rx1: vec, ry1: vec, dr: ti.i32,
+                   dc: ti.i32):
+    """The corners of M inside R, in every lane of ``lanes``, and their contact forces."""
     for ci in range(4):
         # The corner of R at the same lattice node as corner ci of M, if any (corner offsets:
         # TL (0, 0), TR (0, 1), BR (1, 1), BL (1, 0)); the same node is the same point unless
