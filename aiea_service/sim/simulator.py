@@ -21,6 +21,7 @@ import numpy as np
 
 from . import kernel_cache
 from . import kernels as K
+from .launch import Launcher
 from .layout import C, InstanceLayout, build_instance, pack
 from .world import World
 
@@ -111,6 +112,7 @@ class BatchSimulator:
         # IO stays a numpy array: Taichi reads and writes it in place on the CPU (and copies
         # it to and from the device on a GPU), so a step needs no separate transfers.
         self.io = a.IO
+        self._step_launch: Launcher | None = None
         self._o = {name: int(a.offsets[i]) for name, i in K.OFF.items()}
         self._np2 = 2 * a.capacity["NP"]
         self._live_np = np.zeros(self.batch, dtype=bool)
@@ -218,16 +220,24 @@ class BatchSimulator:
         o = self._o["actions"]
         self.io[:, o: o + self.max_actuators] = acts[:, : self.max_actuators]
         self.io[:, self._o["live"]] = self._live_np
+        if self._step_launch is None:  # launch.Launcher: Taichi's per-call Python work once, not per step
+            if self.layout == "simd":
+                from . import simd_kernels as SK
+
+                self._step_launch = Launcher(SK.step_kernel)
+            else:
+                self._step_launch = Launcher(K.step_kernel)
         if self.layout == "simd":
-            from . import simd_kernels as SK
+            from .simd_kernels import MAX_BLOCKS
 
             o = self._o
-            for b0 in range(0, self._n_blocks, SK.MAX_BLOCKS):
-                nb = min(SK.MAX_BLOCKS, self._n_blocks - b0)
-                SK.step_kernel(SUBSTEPS, self._sF, self._sI, self._sS, self.io, self._st_i, self._st_f, self._st_r,
-                               b0, nb, o["actions"], o["live"], o["status"], o["done"], o["snap_pos"], o["snap_vel"])
+            for b0 in range(0, self._n_blocks, MAX_BLOCKS):
+                nb = min(MAX_BLOCKS, self._n_blocks - b0)
+                self._step_launch(SUBSTEPS, self._sF, self._sI, self._sS, self.io, self._st_i, self._st_f,
+                                  self._st_r, b0, nb, o["actions"], o["live"], o["status"], o["done"], o["snap_pos"],
+                                  o["snap_vel"])
         else:
-            K.step_kernel(SUBSTEPS, self._F, self._I, self._O, self.io, self._st_i, self._st_f)
+            self._step_launch(SUBSTEPS, self._F, self._I, self._O, self.io, self._st_i, self._st_f)
         status = self.io[:, self._o["status"]].astype(np.int32)
         self._live_np = self._live_np & (status == K.OK)
         return status
