@@ -259,9 +259,10 @@ def corner_may_be_inside(F: ti.template(), I: ti.template(), b: ti.i32, mv: ti.i
     A corner in R's box lies on the inner side of each of the box's sides, so one side is a
     necessary condition: the side (or two) facing M, which M's far corners almost never pass.
     Neighbours' boxes overlap in nearly every lane and substep, but a corner in the other's box
-    is rare (about 1 corner test in 170 on Walker-v0), and the full per-corner loop cost about
-    twice as much as this filter (benchmarks/sim_phases.py, c:pairs). A corner R shares with
-    M passes where the two use different points of that node (twins), as in corners_inside.
+    is rare (Walker-v0, random bodies: 3.3 of 571 corner tests per block and substep found
+    one; 7.4 of 143 voxel-pair directions pass this filter), and the whole step ran 1.09x
+    faster with it (README, "Mask tests and the pair filter"). A corner R shares with M passes
+    where the two use different points of that node (twins), as in corners_inside.
     Rows grow downwards and y upwards: R below M (dr > 0) has the lower y.
     """
     need = ivec(0)
