@@ -77,7 +77,7 @@ def some(m) -> ti.i32:
     """Any lane of mask m set, as a max over the lanes. Taichi's ``m.any()`` is an or-chain that
     LLVM turns into a branch per lane, and it then computes the mask lane by lane inside those
     branches, in odd vector widths: the pair loop of the contacts ran about 1.3x slower with it
-    (benchmarks/sim_phases.py)."""
+    (README, "Mask tests and the pair filter")."""
     return ti.select(m != 0, 1, 0).max() != 0
 
 
@@ -251,6 +251,16 @@ def resolve_vec(F: ti.template(), S: ti.template(), I: ti.template(), T: ti.temp
 
 
 @ti.func
+def shared_corner(ci, dr: ti.i32, dc: ti.i32):
+    """Whether R (dr rows, dc columns from M) has a corner at the lattice node of M's corner ci,
+    and which (corner offsets: TL (0, 0), TR (0, 1), BR (1, 1), BL (1, 0)). The same node is the
+    same point unless the voxels touch only there and one of them uses the node's twin."""
+    ty = ci // 2 - dr
+    tx = ti.cast(ci == 1 or ci == 2, ti.i32) - dc
+    return 0 <= ty and ty <= 1 and 0 <= tx and tx <= 1, ti.select(ty == 1, 3 - tx, tx)
+
+
+@ti.func
 def corner_may_be_inside(F: ti.template(), I: ti.template(), b: ti.i32, mv: ti.i32, rv: ti.i32, dr: ti.i32,
                          dc: ti.i32, rx0: vec, ry0: vec, rx1: vec, ry1: vec) -> ivec:
     """The lanes where some corner of M may be inside R: a filter before corners_inside, whose
@@ -267,11 +277,9 @@ def corner_may_be_inside(F: ti.template(), I: ti.template(), b: ti.i32, mv: ti.i
     """
     need = ivec(0)
     for ci in ti.static(range(4)):
-        ty = ci // 2 - dr
-        tx = (1 if ti.static(ci == 1 or ci == 2) else 0) - dc
-        if 0 <= ty and ty <= 1 and 0 <= tx and tx <= 1:  # R's corner at the same node
+        shared, cj = shared_corner(ci, dr, dc)
+        if shared:
             if dr != 0 and dc != 0:  # edge neighbours share both points of their common edge
-                cj = ti.select(ty == 1, 3 - tx, tx)
                 need = need | (I[b, Q_CTW + 4 * mv + ci] != I[b, Q_CTW + 4 * rv + cj])
         else:
             px, py = cached_corner(F, b, mv, ci)
@@ -294,16 +302,9 @@ def corners_inside(F: ti.template(), S: ti.template(), I: ti.template(), T: ti.t
                    dc: ti.i32):
     """The corners of M inside R, in every lane of ``lanes``, and their contact forces."""
     for ci in range(4):
-        # The corner of R at the same lattice node as corner ci of M, if any (corner offsets:
-        # TL (0, 0), TR (0, 1), BR (1, 1), BL (1, 0)); the same node is the same point unless
-        # the voxels touch only there and one of them uses the node's twin.
-        ty = ci // 2 - dr
-        tx = ti.cast(ci == 1 or ci == 2, ti.i32) - dc
         cand = lanes
-        if 0 <= ty and ty <= 1 and 0 <= tx and tx <= 1:
-            cj = tx
-            if ty == 1:
-                cj = 3 - tx
+        shared, cj = shared_corner(ci, dr, dc)
+        if shared:
             if dr == 0 or dc == 0:
                 cand = ivec(0)  # edge neighbours share these points in every lane that has both
             else:

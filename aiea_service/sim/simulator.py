@@ -112,7 +112,6 @@ class BatchSimulator:
         # IO stays a numpy array: Taichi reads and writes it in place on the CPU (and copies
         # it to and from the device on a GPU), so a step needs no separate transfers.
         self.io = a.IO
-        self._step_launch: Launcher | None = None
         self._o = {name: int(a.offsets[i]) for name, i in K.OFF.items()}
         self._np2 = 2 * a.capacity["NP"]
         self._live_np = np.zeros(self.batch, dtype=bool)
@@ -130,6 +129,12 @@ class BatchSimulator:
         self.kernel_cache = kernel_cache.ensure_compiled(self.arch, self.layout)
         self.kernel_cache_s = time.perf_counter() - t1  # a cold compile, when the child ran
         self.setup_s = t1 - t0
+        if self.layout == "simd":
+            from . import simd_kernels as SK
+
+            self._step_launch = Launcher(SK.step_kernel)  # launch.py: Taichi's per-call work once
+        else:
+            self._step_launch = Launcher(K.step_kernel)
         self.reset()
 
     def _simd_lanes(self, insts: list[InstanceLayout]):
@@ -220,13 +225,6 @@ class BatchSimulator:
         o = self._o["actions"]
         self.io[:, o: o + self.max_actuators] = acts[:, : self.max_actuators]
         self.io[:, self._o["live"]] = self._live_np
-        if self._step_launch is None:  # launch.Launcher: Taichi's per-call Python work once, not per step
-            if self.layout == "simd":
-                from . import simd_kernels as SK
-
-                self._step_launch = Launcher(SK.step_kernel)
-            else:
-                self._step_launch = Launcher(K.step_kernel)
         if self.layout == "simd":
             from .simd_kernels import MAX_BLOCKS
 
