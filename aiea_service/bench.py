@@ -154,7 +154,7 @@ def bench_ppo(task: str = "Walker-v0", envs: int = 1, updates: int = 20, fast: b
 
 
 def bench_ppo_batched(task: str = "Walker-v0", bodies: int = 12, updates: int = 20, seed: int = 0, body=None,
-                      warmup_updates: int = 1, envs: int = 1, device: str = "cpu") -> dict:
+                      warmup_updates: int = 1, envs: int = 1, device: str = "cpu", rollout: str = "kernel") -> dict:
     """Body-steps/s of population-batched PPO (``control.batched``) including learning.
 
     ``bodies`` copies of ``demo_body()`` (unless ``body`` is given) with seeds ``seed``,
@@ -174,7 +174,7 @@ def bench_ppo_batched(task: str = "Walker-v0", bodies: int = 12, updates: int = 
 
     if bodies < 1 or updates < 1 or warmup_updates < 0 or envs < 1:
         raise ValueError("bodies, envs and updates must be >= 1, warmup_updates >= 0")
-    settings = PPOSettings(n_envs=envs)
+    settings = PPOSettings(n_envs=envs, rollout=rollout)
     body = demo_body() if body is None else body
     tr = GroupTrainer(task, [body] * bodies, [seed + i for i in range(bodies)], settings, device=device)
     for _ in range(warmup_updates):
@@ -199,6 +199,7 @@ def bench_ppo_batched(task: str = "Walker-v0", bodies: int = 12, updates: int = 
     return {
         "task": task,
         "path": "batched",
+        "rollout": "kernel" if tr.kernel else "numpy",
         "bodies": bodies,
         "envs": envs,
         "updates": updates,

@@ -58,6 +58,9 @@ class PPOSettings:
     fast_collect: bool = True  # numpy-policy rollout collection (FastPPO) + LeanVecNormalize; False: SB3's own
     fused_adam: bool = True  # torch's fused CPU Adam (same update rule, one kernel); False: torch's default Adam
     engine: str = "sb3"  # who trains: "sb3" (train_body, one body at a time) | "batched" (control.engine)
+    # batched engine's rollout collection: "numpy" (a Python step loop, the reference) | "kernel" (the
+    # whole rollout in one Taichi launch where the task has an in-kernel form, numpy elsewhere)
+    rollout: str = "numpy"
 
     def updates_for(self, task_max_steps: int) -> int:
         return int(self.updates) if self.updates else int(task_max_steps)
@@ -71,6 +74,8 @@ class PPOSettings:
             raise ValueError("n_envs * n_steps must be divisible by n_minibatches")
         if self.eval_every < 1:
             raise ValueError("eval_every must be >= 1")
+        if self.rollout not in ("numpy", "kernel"):
+            raise ValueError(f"rollout must be numpy or kernel, got {self.rollout!r}")
 
 
 @dataclass

@@ -446,19 +446,25 @@ def reset_kernel(F: ti.types.ndarray(), I: ti.types.ndarray(), O: ti.types.ndarr
                  mask: ti.types.ndarray()):
     for bi in range(F.shape[0]):
         if mask[bi] != 0:
-            o_cnt = O[OFF["cnt"]]
-            n2 = 2 * I[bi, o_cnt + NP]
-            for i in range(n2):
-                x = F[bi, O[OFF["pos0"]] + i]
-                F[bi, O[OFF["pos"]] + i] = x
-                F[bi, O[OFF["plast"]] + i] = x
-                F[bi, O[OFF["vel"]] + i] = 0.0
-                F[bi, O[OFF["vt"]] + i] = 0.0
-                IO[bi, O[OFF["snap_pos"]] + i] = x
-                IO[bi, O[OFF["snap_vel"]] + i] = 0.0
-            for s in range(I[bi, o_cnt + NS]):
-                F[bi, O[OFF["goal"]] + s] = F[bi, O[OFF["l0"]] + s]
-            IO[bi, O[OFF["status"]]] = OK
+            reset_instance(F, I, IO, bi, offsets(O))
+
+
+@ti.func
+def reset_instance(F: ti.template(), I: ti.template(), IO: ti.template(), bi: ti.i32, o: ti.template()):
+    """Instance bi back to its initial state: points at rest, goal lengths the rest lengths, status OK."""
+    o_cnt = o[OFF["cnt"]]
+    n2 = 2 * I[bi, o_cnt + NP]
+    for i in range(n2):
+        x = F[bi, o[OFF["pos0"]] + i]
+        F[bi, o[OFF["pos"]] + i] = x
+        F[bi, o[OFF["plast"]] + i] = x
+        F[bi, o[OFF["vel"]] + i] = 0.0
+        F[bi, o[OFF["vt"]] + i] = 0.0
+        IO[bi, o[OFF["snap_pos"]] + i] = x
+        IO[bi, o[OFF["snap_vel"]] + i] = 0.0
+    for s in range(I[bi, o_cnt + NS]):
+        F[bi, o[OFF["goal"]] + s] = F[bi, o[OFF["l0"]] + s]
+    IO[bi, o[OFF["status"]]] = OK
 
 
 @ti.kernel
@@ -488,20 +494,27 @@ def step_kernel(n_sub: ti.i32, F: ti.types.ndarray(), I: ti.types.ndarray(), O: 
     for bi in range(F.shape[0]):
         o = offsets(O)
         if IO[bi, o[OFF["live"]]] != 0.0 and IO[bi, o[OFF["status"]]] == OK:
-            actuate(F, I, IO, bi, o)
-            n_rsurf = I[bi, o[OFF["cnt"]] + NW]
-            done = 0
-            unstable = False
-            for _sub in range(n_sub):
-                if not unstable:
-                    contacts(F, I, bi, o, st_i, st_f)
-                    relax(F, I, bi, o)
-                    rk4(F, I, bi, o)
-                    strain_limit(F, I, bi, o)
-                    rigid_limit(F, I, bi, o)
-                    P.true_velocity(F, bi, o[OFF["pos"]], o[OFF["plast"]], o[OFF["vt"]], 2 * I[bi, o[OFF["cnt"]] + NP])
-                    if self_intersections(F, I, bi, o) > n_rsurf:
-                        unstable = True
-                    else:
-                        done += 1
-            finish(F, I, IO, bi, o, done, unstable)
+            step_instance(n_sub, F, I, IO, st_i, st_f, bi, o)
+
+
+@ti.func
+def step_instance(n_sub: ti.i32, F: ti.template(), I: ti.template(), IO: ti.template(), st_i: ti.template(),
+                  st_f: ti.template(), bi: ti.i32, o: ti.template()):
+    """One env step of instance bi (its actions already in IO): actuate, n_sub substeps, finish."""
+    actuate(F, I, IO, bi, o)
+    n_rsurf = I[bi, o[OFF["cnt"]] + NW]
+    done = 0
+    unstable = False
+    for _sub in range(n_sub):
+        if not unstable:
+            contacts(F, I, bi, o, st_i, st_f)
+            relax(F, I, bi, o)
+            rk4(F, I, bi, o)
+            strain_limit(F, I, bi, o)
+            rigid_limit(F, I, bi, o)
+            P.true_velocity(F, bi, o[OFF["pos"]], o[OFF["plast"]], o[OFF["vt"]], 2 * I[bi, o[OFF["cnt"]] + NP])
+            if self_intersections(F, I, bi, o) > n_rsurf:
+                unstable = True
+            else:
+                done += 1
+    finish(F, I, IO, bi, o, done, unstable)

@@ -39,6 +39,7 @@ def walk_to(goal_voxels: float, bonus: float = 1.0):
         goal = x1 > goal_voxels * VOXEL
         return _bonus(x1 - x0, goal, bonus), goal
 
+    reward.fused = ("walk_to", goal_voxels * VOXEL, bonus)  # the in-kernel rollout's form (sim.policy_rollout)
     return reward
 
 

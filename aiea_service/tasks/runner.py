@@ -33,10 +33,11 @@ class TaskBatch:
     :param bodies: list of 2-D voxel arrays (validated; row 0 = top).
     :param arch: simulator arch (``cpu``, ``cuda``, ``auto``).
     :param seeds: optional per-instance seeds of the reset-time draws (see ``reset``).
+    :param layout: the simulator layout (``BatchSimulator``; None: its default).
     """
 
     def __init__(self, task: str | TaskSpec, bodies: list, arch: str = "cpu", threads: int | None = None,
-                 seeds: list[int | None] | None = None):
+                 seeds: list[int | None] | None = None, layout: str | None = None):
         from ..sim.simulator import BatchSimulator  # Taichi only once a simulation is really needed
 
         self.spec = get_task(task) if isinstance(task, str) else task
@@ -48,7 +49,7 @@ class TaskBatch:
         reserve = []
         if self.spec.scene_variants is not None:  # worlds a reset may draw (Catcher-v0)
             reserve = [place_robot(w, self.bodies[0], *self.spec.anchor) for w in self.spec.scene_variants()]
-        self.sim = BatchSimulator(worlds, arch=arch, threads=threads, reserve=reserve)
+        self.sim = BatchSimulator(worlds, arch=arch, threads=threads, reserve=reserve, layout=layout)
         self._fresh = True  # the worlds above are the first episode's: no redraw at the first reset
         self.n_actuators = self.sim.n_actuators
         self.observer = Observer(self.spec, self.sim)

@@ -53,13 +53,14 @@ class GroupEnv:
     ``BatchedVecEnv.seed`` does). Observations come back padded to ``obs_pad`` columns.
     """
 
-    def __init__(self, task: str, bodies: list[np.ndarray], seeds: list[int], settings, arch: str = "cpu"):
+    def __init__(self, task: str, bodies: list[np.ndarray], seeds: list[int], settings, arch: str = "cpu",
+                 layout: str | None = None):
         from ...tasks.runner import TaskBatch
         from ..ppo import ACTION_OFFSET
 
         self.g, self.e = len(bodies), settings.n_envs
         self.settings = settings
-        self.tb = TaskBatch(task, [b for b in bodies for _ in range(self.e)], arch=arch)
+        self.tb = TaskBatch(task, [b for b in bodies for _ in range(self.e)], arch=arch, layout=layout)
         self.obs_dims = np.asarray(self.tb.obs_dims).reshape(self.g, self.e)[:, 0]
         self.n_actions = np.asarray(self.tb.n_actuators).reshape(self.g, self.e)[:, 0]
         self.offset = ACTION_OFFSET

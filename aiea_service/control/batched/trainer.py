@@ -18,6 +18,7 @@ from collections.abc import Callable
 import numpy as np
 
 from ..ppo import ACTION_OFFSET, PPOSettings, TrainingResult, _normalise, _policy_bytes
+from .kernel_rollout import KernelRollout, kernel_supported
 from .learner import make_optimizer, ppo_update
 from .nets import StackedActorCritic, group_dims
 from .rollout import GroupBuffer, GroupEnv, collect
@@ -79,7 +80,10 @@ class GroupTrainer:
         arch = sim_arch or ("cuda" if self.device.type == "cuda" else "cpu")
         self.arch = arch
         self.g, self.e = len(bodies), settings.n_envs
-        self.env = GroupEnv(task, self.bodies, self.seeds, settings, arch=arch)
+        self.kernel = kernel_supported(task, settings, arch)
+        # the in-kernel rollout runs on the packed layout (one instance per thread index)
+        self.env = GroupEnv(task, self.bodies, self.seeds, settings, arch=arch,
+                            layout="packed" if self.kernel else None)
         self.dims = group_dims(self.spec, self.bodies, self.env.obs_dims, self.env.n_actions, settings.hidden)
         self.env.set_padding(self.dims.obs_pad, self.dims.act_pad)
         self.models = [template_model(d, a, settings, s)
@@ -94,6 +98,7 @@ class GroupTrainer:
         self.buf = GroupBuffer(settings.n_steps, self.g, self.e, self.dims.obs_pad, self.dims.act_pad,
                                settings.gamma, settings.gae_lambda)
         self.last_obs = self.env.reset()
+        self.collector = KernelRollout(self.env, self.dims, settings) if self.kernel else None
         self.last_starts = np.ones((self.g, self.e), dtype=bool)
         self.updates_done = 0
         self.clock = {"simulator": 0.0, "policy": 0.0, "collect": 0.0, "learner": 0.0, "eval": 0.0}
@@ -113,9 +118,13 @@ class GroupTrainer:
 
         t0 = time.perf_counter()
         sim0 = self.env.sim_s
-        policy = self.net.numpy_policy()
-        self.last_obs, self.last_starts = collect(self.env, policy, self.buf, self.last_obs, self.last_starts,
-                                                  self._noise(), self.clock)
+        if self.collector is not None:
+            self.last_obs, self.last_starts = self.collector.collect(self.net, self.buf, self.last_obs,
+                                                                     self.last_starts, self._noise(), self.clock)
+        else:
+            policy = self.net.numpy_policy()
+            self.last_obs, self.last_starts = collect(self.env, policy, self.buf, self.last_obs, self.last_starts,
+                                                      self._noise(), self.clock)
         self.clock["simulator"] += self.env.sim_s - sim0
         t1 = time.perf_counter()
         self.clock["collect"] += t1 - t0
