@@ -161,9 +161,12 @@ def bench_ppo_batched(task: str = "Walker-v0", bodies: int = 12, updates: int = 
     ``seed + 1``, ...: the same per-instance simulation cost as ``bench_ppo``'s single body,
     so the two rates compare per body-step. ``warmup_updates`` updates run first, untimed;
     then ``updates`` updates are timed, without evaluation episodes. Where the time goes
-    (wall seconds): simulator (``BatchSimulator.step``), policy (the stacked numpy forward
-    pass and its weight copy), other (TaskBatch, normalisation, buffers, Python) and
-    learner (the batched PPO update).
+    (wall seconds): simulator (``BatchSimulator.step``; with ``rollout="kernel"`` the rollout
+    kernel's launches, which also run the actor, the observations and the normalisation),
+    policy (the stacked numpy forward pass and its weight copy; with the kernel, the batched
+    critic and log-probability pass), other (TaskBatch, normalisation, buffers, Python) and
+    learner (the batched PPO update). ``rollout``: ``kernel`` (the default engine's, where the
+    task has it) or ``numpy``.
     """
     import torch
 
@@ -182,6 +185,7 @@ def bench_ppo_batched(task: str = "Walker-v0", bodies: int = 12, updates: int = 
     sim, copy = _Timer(), _Timer()
     simulator = tr.env.tb.sim
     simulator.step = sim.wrap(simulator.step)
+    kernel0 = tr.env.sim_s  # the kernel rollout's launches (the whole rollout: simulator, actor, observation)
     saved = batched_nets.StackedActorCritic.numpy_policy
     batched_nets.StackedActorCritic.numpy_policy = copy.wrap(saved)
     clock0 = dict(tr.clock)
@@ -195,7 +199,9 @@ def bench_ppo_batched(task: str = "Walker-v0", bodies: int = 12, updates: int = 
     d = {k: tr.clock[k] - clock0[k] for k in tr.clock}
     steps = updates * bodies * envs * settings.n_steps
     policy = d["policy"] + copy.s
-    split = {"simulator": sim.s, "policy": policy, "other": d["collect"] - sim.s - policy, "learner": d["learner"]}
+    simulated = sim.s if not tr.kernel else tr.env.sim_s - kernel0
+    split = {"simulator": simulated, "policy": policy, "other": d["collect"] - simulated - policy,
+             "learner": d["learner"]}
     return {
         "task": task,
         "path": "batched",

@@ -54,6 +54,10 @@ class RunConfig(BaseModel):
     ppo_engine: Literal["batched", "sb3"] = Field(
         "batched", description="PPO learner: batched (a generation's bodies trained together) or sb3 (one by one); "
                            "a stored config without it was made with sb3 (see stored_config)")
+    ppo_rollout: Literal["kernel", "numpy"] = Field(
+        "kernel", description="batched engine's rollout collection: kernel (the whole rollout in one simulator "
+                              "launch, where the task has an in-kernel form; numpy elsewhere) or numpy (a Python "
+                              "step loop); a stored config without it was made with numpy (see stored_config)")
     run_id: str | None = None
 
     @field_validator(*LIMITS, mode="before")
@@ -118,12 +122,13 @@ class RunConfig(BaseModel):
         from .control.ppo import PPOSettings
 
         return PPOSettings(updates=self.updates(), n_envs=self.ppo_envs, n_steps=self.ppo_steps,
-                           eval_every=min(self.eval_every, self.updates()), engine=self.ppo_engine)
+                           eval_every=min(self.eval_every, self.updates()), engine=self.ppo_engine,
+                           rollout=self.ppo_rollout)
 
 
 # Fields added after runs were first stored, with the value their absence in a stored config
 # means: the setting those runs were made with (a resumed old run must give the same results).
-STORED_DEFAULTS = {"ppo_engine": "sb3"}
+STORED_DEFAULTS = {"ppo_engine": "sb3", "ppo_rollout": "numpy"}
 
 
 def stored_config(config: dict) -> RunConfig:

@@ -25,6 +25,7 @@ from collections.abc import Iterator
 
 import numpy as np
 
+
 @contextlib.contextmanager
 def quiet_stdout() -> Iterator[None]:
     sys.stdout.flush()

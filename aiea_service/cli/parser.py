@@ -31,6 +31,9 @@ def _run_flags(s) -> None:
     s.add_argument("--ppo-engine", choices=["batched", "sb3"], default=None,
                    help="PPO learner: batched (a generation's bodies trained together) or sb3 (one by one); "
                         "default: RunConfig's (stored in the manifest; resume keeps the run's)")
+    s.add_argument("--ppo-rollout", choices=["kernel", "numpy"], default=None,
+                   help="batched engine's rollout collection: kernel (one simulator launch per rollout, where the "
+                        "task has it) or numpy (a Python step loop); default: RunConfig's (stored in the manifest)")
     s.add_argument("--audit", default=None, help="e.g. 2,5: also train every candidate of these generations, "
                                                  "off budget, to measure the surrogate")
 
@@ -139,6 +142,9 @@ def build_parser() -> argparse.ArgumentParser:
     s.add_argument("--stock", action="store_true", help="ppo: SB3's stock path (fast_collect and fused_adam off)")
     s.add_argument("--bodies", type=int, default=None, help="ppo: train this many bodies together (batched PPO); "
                    "env_steps_per_s is then body-steps/s")
+    s.add_argument("--rollout", choices=["kernel", "numpy"], default="kernel",
+                   help="ppo --bodies: rollout collection (default kernel, new runs' default; numpy: the Python "
+                        "step loop)")
     s.add_argument("--seed", type=int, default=0)
     s.add_argument("--threads", type=int, default=None)
     s.add_argument("--arch", default="cpu", choices=["cpu", "cuda", "auto"])

@@ -33,6 +33,8 @@ def _config_from_args(args):
                   audit=_int_list(args.audit))
     if args.ppo_engine is not None:  # else RunConfig's default engine
         fields["ppo_engine"] = args.ppo_engine
+    if getattr(args, "ppo_rollout", None) is not None:  # else RunConfig's default rollout
+        fields["ppo_rollout"] = args.ppo_rollout
     try:
         return RunConfig(**fields)
     except ValidationError as exc:

@@ -161,12 +161,17 @@ def _bench_ppo_batched(args) -> int:
         raise CliError("--stock is SB3's single-body path; it does not combine with --bodies")
     from ..bench import bench_ppo_batched
 
-    out = bench_ppo_batched(args.task, bodies=args.bodies, updates=args.updates, seed=args.seed, envs=args.envs)
+    if args.threads is not None:  # Taichi's thread count is fixed by the first simulator of the process
+        from ..sim import kernels as K
+
+        K.init(args.arch, args.threads)
+    out = bench_ppo_batched(args.task, bodies=args.bodies, updates=args.updates, seed=args.seed, envs=args.envs,
+                            rollout=args.rollout)
     if args.json:
         print_json(out)
     else:
         ms = out["split_ms_per_env_step"]
-        print(f"{out['task']} PPO (batched), {out['bodies']} bodies x {out['envs']} env(s), {out['updates']} updates: "
+        print(f"{out['task']} PPO (batched, {out['rollout']} rollout), {out['bodies']} bodies x {out['envs']} env(s), {out['updates']} updates: "
               f"{out['env_steps_per_s']:.0f} body-steps/s including learning (wall {out['wall_s']:.2f} s, "
               f"cpu {out['cpu_s']:.2f} s, load {out['loadavg'][0]:.2f})")
         print(f"  ms per body-step: simulator {ms['simulator']:.3f}, policy {ms['policy']:.3f}, "

@@ -51,6 +51,8 @@ class StudySpec(BaseModel):
     ppo_steps: int = Field(128, ge=2)
     eval_every: int = Field(50, ge=1)
     ppo_engine: Literal["batched", "sb3"] | None = Field(None, description="PPO learner; None: RunConfig's default")
+    ppo_rollout: Literal["kernel", "numpy"] | None = Field(None, description="batched engine's rollout collection; "
+                                                           "None: RunConfig's default")
     audit: tuple[int, ...] = Field((), description="generations whose every candidate is also trained (tau, ranks); "
                                    "surrogate algorithms only (GA has nothing to measure)")
     concurrent: int = Field(2, ge=1, description="members run at once")
@@ -93,7 +95,8 @@ class StudySpec(BaseModel):
                          ppo_updates=self.ppo_updates, ppo_envs=self.ppo_envs, ppo_steps=self.ppo_steps,
                          eval_every=self.eval_every, audit=self.audit if algorithm in SURROGATE_ALGORITHMS else (),
                          run_id=member_id(self.name, task, algorithm, seed),
-                         **({"ppo_engine": self.ppo_engine} if self.ppo_engine else {}))
+                         **({"ppo_engine": self.ppo_engine} if self.ppo_engine else {}),
+                         **({"ppo_rollout": self.ppo_rollout} if self.ppo_rollout else {}))
 
     def members(self) -> list[RunConfig]:
         """Every run of the grid, task-major (so each task's comparison completes early)."""

@@ -114,6 +114,15 @@ class GroupTrainer:
 
     def update(self) -> None:
         """One PPO update of every body: a rollout, then n_epochs x n_minibatches steps."""
+        from threadpoolctl import threadpool_limits
+
+        # numpy's BLAS on one thread: its worker threads, woken for the batched passes, fought
+        # Taichi's for the cores (measured: the first matmul after a kernel launch took 10.8 ms
+        # instead of 0.2; one body's update 0.24 s wall with BLAS threads, 0.10 s without)
+        with threadpool_limits(limits=1, user_api="blas"):
+            self._update()
+
+    def _update(self) -> None:
         import torch
 
         t0 = time.perf_counter()
