@@ -24,7 +24,9 @@ def make_optimizer(params: list, settings):
 
     kwargs = dict(lr=settings.learning_rate, eps=1e-5)  # SB3 MlpPolicy's Adam eps
     if settings.fused_adam and params[0].device.type == "cpu":
-        kwargs["fused"] = True
+        from .adam import LeanAdam  # torch's fused Adam kernel without torch.optim's per-step Python
+
+        return LeanAdam(params, **kwargs)
     return torch.optim.Adam(params, **kwargs)
 
 
