@@ -11,6 +11,7 @@ all bodies' envs, one stacked forward pass, one batched update.
 
 from __future__ import annotations
 
+import functools
 import random
 import time
 from collections.abc import Callable
@@ -22,6 +23,15 @@ from .kernel_rollout import KernelRollout, kernel_supported
 from .learner import make_optimizer, ppo_update
 from .nets import StackedActorCritic, group_dims
 from .rollout import GroupBuffer, GroupEnv, collect
+
+
+@functools.cache
+def _blas_controller():
+    """threadpoolctl's view of the loaded BLAS libraries, made once (it reads /proc/self/maps:
+    about 7 ms, a tenth of one body's update)."""
+    from threadpoolctl import ThreadpoolController
+
+    return ThreadpoolController()
 
 
 def template_model(obs_dim: int, n_actions: int, settings: PPOSettings, seed: int):
@@ -114,12 +124,10 @@ class GroupTrainer:
 
     def update(self) -> None:
         """One PPO update of every body: a rollout, then n_epochs x n_minibatches steps."""
-        from threadpoolctl import threadpool_limits
-
         # numpy's BLAS on one thread: its worker threads, woken for the batched passes, fought
         # Taichi's for the cores (measured: the first matmul after a kernel launch took 10.8 ms
         # instead of 0.2; one body's update 0.24 s wall with BLAS threads, 0.10 s without)
-        with threadpool_limits(limits=1, user_api="blas"):
+        with _blas_controller().limit(limits=1, user_api="blas"):
             self._update()
 
     def _update(self) -> None:
