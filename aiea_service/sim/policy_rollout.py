@@ -123,170 +123,209 @@ def policy_mean(W: ti.template(), Z: ti.template(), dims: ti.template(), obs: ti
         Z[bi, h1 + h2 + k] = acc
 
 
+@ti.func
+def act(W: ti.template(), Z: ti.template(), dims: ti.template(), obs: ti.template(), noise: ti.template(),
+        act_out: ti.template(), mean_out: ti.template(), IO: ti.template(), t: ti.i32, bi: ti.i32, g: ti.i32,
+        o: ti.template(), low: ti.f32, high: ti.f32, offset: ti.f64, obs_pad: ti.i32, act_pad: ti.i32, h1: ti.i32,
+        h2: ti.i32):
+    """Instance bi's action at step t: the actor's mean plus std x noise (stored unclipped, as SB3's
+    buffer keeps it), clipped to the policy box, offset into the env's range, into IO; live."""
+    policy_mean(W, Z, dims, obs, t, bi, g, obs_pad, act_pad, h1, h2)
+    o_std = obs_pad * h1 + h1 + h1 * h2 + h2 + h2 * act_pad + act_pad
+    for a in range(act_pad):
+        act_out[t, bi, a] = ti.cast(0.0, ti.f32)
+        mean_out[t, bi, a] = ti.cast(0.0, ti.f32)
+    for a in range(dims[g, 1]):
+        m = Z[bi, h1 + h2 + a]
+        x = m + W[g, o_std + a] * noise[t, bi, a]
+        mean_out[t, bi, a] = m
+        act_out[t, bi, a] = x
+        env_a = ti.cast(ti.min(ti.max(x, low), high), ti.f64) + offset
+        IO[bi, o[OFF["actions"]] + a] = ti.min(ti.max(env_a, 0.6), 1.6)
+    IO[bi, o[OFF["live"]]] = 1.0
+
+
+@ti.func
+def after_step(IO: ti.template(), R: ti.template(), X: ti.template(), rew: ti.template(), flags: ti.template(),
+               t: ti.i32, bi: ti.i32, o: ti.template(), n_robot: ti.i32, goal_x: ti.f64, bonus: ti.f64,
+               max_steps: ti.i32, obs_pad: ti.i32) -> ti.i32:
+    """Reward, ending and raw observation of instance bi after its step t; returns its flags
+    (1 done, 2 time-limit truncation, 4 terminated). A done instance's observation is kept as
+    the terminal one (X[bi, obs_pad:]) for the caller to reset it."""
+    status = ti.cast(IO[bi, o[OFF["status"]]], ti.i32)
+    x0 = R[bi, R_CX]
+    com = robot_com(IO, bi, o, n_robot)
+    R[bi, R_CX] = com[0]
+    R[bi, R_CY] = com[1]
+    # walk_to: com x progress, +bonus and done past the goal; -3 and done if unstable or exploded
+    r = com[0] - x0
+    goal = com[0] > goal_x
+    if goal:
+        r += bonus
+    if status != K.OK:
+        r += -3.0
+    R[bi, R_T] += 1.0
+    terminated = goal or (status != K.OK)
+    truncated = R[bi, R_T] >= max_steps
+    fl = 0
+    if terminated or truncated:
+        fl = 1
+        if truncated and not terminated:
+            fl |= 2
+        if terminated:
+            fl |= 4
+    flags[t, bi] = fl
+    rew[t, bi] = ti.cast(r, ti.f32)
+    observe(IO, X, bi, o, n_robot, obs_pad)
+    if fl != 0:
+        for c in range(obs_pad):
+            X[bi, obs_pad + c] = X[bi, c]  # the terminal observation, normalised in normalise_body
+    return fl
+
+
+@ti.func
+def after_reset(IO: ti.template(), R: ti.template(), X: ti.template(), bi: ti.i32, o: ti.template(),
+                n_robot: ti.i32, obs_pad: ti.i32):
+    """A reset instance's new episode: step count, centre of mass and first observation."""
+    R[bi, R_T] = 0.0
+    com = robot_com(IO, bi, o, n_robot)
+    R[bi, R_CX] = com[0]
+    R[bi, R_CY] = com[1]
+    observe(IO, X, bi, o, n_robot, obs_pad)
+
+
+@ti.func
+def normalise_body(g: ti.i32, t: ti.i32, n_envs: ti.i32, S: ti.template(), R: ti.template(), X: ti.template(),
+                   obs: ti.template(), rew: ti.template(), flags: ti.template(), term: ti.template(),
+                   gamma: ti.f64, clip_obs: ti.f64, obs_pad: ti.i32, norm_obs: ti.i32, norm_rew: ti.i32):
+    """VecNormalize for body g after step t: its running statistics updated with its envs' raw
+    observations and discounted returns (RunningMeanStd's arithmetic), then the normalised
+    observation (obs[t + 1]), terminal observation and reward."""
+    if norm_obs != 0:
+        cnt = S[g, 2 * obs_pad]
+        for c in range(obs_pad):
+            bm = 0.0
+            for e in range(n_envs):
+                bm += X[g * n_envs + e, c]
+            bm /= n_envs
+            bv = 0.0
+            if n_envs > 1:
+                for e in range(n_envs):
+                    d = X[g * n_envs + e, c] - bm
+                    bv += d * d
+                bv /= n_envs
+            delta = bm - S[g, c]
+            tot = cnt + n_envs
+            new_mean = S[g, c] + delta * n_envs / tot
+            m2 = S[g, obs_pad + c] * cnt + bv * n_envs + delta * delta * cnt * n_envs / (cnt + n_envs)
+            S[g, obs_pad + c] = m2 / (cnt + n_envs)
+            S[g, c] = new_mean
+        S[g, 2 * obs_pad] = cnt + n_envs
+    for e in range(n_envs):
+        bi = g * n_envs + e
+        for c in range(obs_pad):
+            v = X[bi, c]
+            tv = X[bi, obs_pad + c]
+            if norm_obs != 0:
+                sd = ti.sqrt(S[g, obs_pad + c] + EPS)
+                v = ti.min(ti.max((v - S[g, c]) / sd, -clip_obs), clip_obs)
+                tv = ti.min(ti.max((tv - S[g, c]) / sd, -clip_obs), clip_obs)
+            obs[t + 1, bi, c] = ti.cast(v, ti.f32)
+            if flags[t, bi] != 0:
+                term[t, bi, c] = ti.cast(tv, ti.f32)
+    o_ret = 2 * obs_pad + 1
+    if norm_rew != 0:
+        rm = 0.0
+        for e in range(n_envs):
+            bi = g * n_envs + e
+            R[bi, R_RET] = R[bi, R_RET] * gamma + ti.cast(rew[t, bi], ti.f64)
+            rm += R[bi, R_RET]
+        rm /= n_envs
+        rv = 0.0
+        if n_envs > 1:
+            for e in range(n_envs):
+                d = R[g * n_envs + e, R_RET] - rm
+                rv += d * d
+            rv /= n_envs
+        cnt = S[g, o_ret + 2]
+        delta = rm - S[g, o_ret]
+        tot = cnt + n_envs
+        new_mean = S[g, o_ret] + delta * n_envs / tot
+        m2 = S[g, o_ret + 1] * cnt + rv * n_envs + delta * delta * cnt * n_envs / (cnt + n_envs)
+        S[g, o_ret + 1] = m2 / (cnt + n_envs)
+        S[g, o_ret] = new_mean
+        S[g, o_ret + 2] = cnt + n_envs
+        scale = ti.sqrt(S[g, o_ret + 1] + EPS)
+        for e in range(n_envs):
+            bi = g * n_envs + e
+            rr = ti.cast(rew[t, bi], ti.f64) / scale
+            rew[t, bi] = ti.cast(ti.min(ti.max(rr, -CLIP_REWARD), CLIP_REWARD), ti.f32)
+    for e in range(n_envs):
+        bi = g * n_envs + e
+        if flags[t, bi] != 0:
+            R[bi, R_RET] = 0.0
+
+
 @ti.kernel
 def rollout_kernel(n_steps: ti.i32, n_envs: ti.i32, n_sub: ti.i32, F: ti.types.ndarray(), I: ti.types.ndarray(),
                    O: ti.types.ndarray(), IO: ti.types.ndarray(), st_i: ti.types.ndarray(), st_f: ti.types.ndarray(),
                    W: ti.types.ndarray(), dims: ti.types.ndarray(), noise: ti.types.ndarray(),
                    R: ti.types.ndarray(), S: ti.types.ndarray(), X: ti.types.ndarray(), Z: ti.types.ndarray(),
-                   obs: ti.types.ndarray(), act: ti.types.ndarray(), mean: ti.types.ndarray(),
+                   obs: ti.types.ndarray(), act_out: ti.types.ndarray(), mean_out: ti.types.ndarray(),
                    rew: ti.types.ndarray(), flags: ti.types.ndarray(), term: ti.types.ndarray(),
                    fcfg: ti.types.ndarray(), icfg: ti.types.ndarray()):
-    """``n_steps`` env steps of every body's ``n_envs`` envs.
+    """``n_steps`` env steps of every body's ``n_envs`` envs, packed layout.
 
     obs[0] holds each instance's normalised observation on entry; obs[t] is the policy's input
-    at step t, and obs[n_steps] the last observation on exit. Per step t: act (unclipped
-    action), mean, rew (normalised reward), flags (1 done, 2 time-limit truncation, 4
+    at step t, and obs[n_steps] the last observation on exit. Per step t: act_out (unclipped
+    action), mean_out, rew (normalised reward), flags (1 done, 2 time-limit truncation, 4
     terminated) and term (normalised terminal observation where done). S[g]: obs mean, obs var
-    (obs_pad each), obs count, return mean, return var, return count. fcfg: low, high, offset,
-    gamma, clip_obs, goal_x, bonus; X (B, 2 obs_pad) f64 and Z (B, h1 + h2 + act_pad)
-    f32 are scratch; icfg: obs_pad, act_pad, h1, h2, max_steps, normalize_obs,
-    normalize_reward.
+    (obs_pad each), obs count, return mean, return var, return count. X (B, 2 obs_pad) f64 and
+    Z (B, h1 + h2 + act_pad) f32 are scratch. fcfg: low, high, offset, gamma, clip_obs,
+    goal_x, bonus; icfg: obs_pad, act_pad, h1, h2, max_steps, normalize_obs, normalize_reward.
     """
     low, high, offset = ti.cast(fcfg[0], ti.f32), ti.cast(fcfg[1], ti.f32), fcfg[2]
     gamma, clip_obs, goal_x, bonus = fcfg[3], fcfg[4], fcfg[5], fcfg[6]
     obs_pad, act_pad, h1, h2, max_steps = icfg[0], icfg[1], icfg[2], icfg[3], icfg[4]
     norm_obs, norm_rew = icfg[5], icfg[6]
-    o_std = obs_pad * h1 + h1 + h1 * h2 + h2 + h2 * act_pad + act_pad
     n_bodies = W.shape[0]
     for k in range(n_bodies * GRAIN):
         if k % GRAIN == 0:
             g = k // GRAIN
             o = offsets(O)
-            n_act = dims[g, 1]
-            o_ret = 2 * obs_pad + 1
             for t in range(n_steps):
                 for e in range(n_envs):
                     bi = g * n_envs + e
                     n_robot = I[bi, o[OFF["cnt"]] + NRP]
-                    policy_mean(W, Z, dims, obs, t, bi, g, obs_pad, act_pad, h1, h2)
-                    for a in range(act_pad):
-                        act[t, bi, a] = ti.cast(0.0, ti.f32)
-                        mean[t, bi, a] = ti.cast(0.0, ti.f32)
-                    for a in range(n_act):
-                        m = Z[bi, h1 + h2 + a]
-                        x = m + W[g, o_std + a] * noise[t, bi, a]
-                        mean[t, bi, a] = m
-                        act[t, bi, a] = x
-                        env_a = ti.cast(ti.min(ti.max(x, low), high), ti.f64) + offset
-                        IO[bi, o[OFF["actions"]] + a] = ti.min(ti.max(env_a, 0.6), 1.6)
-                    x0 = R[bi, R_CX]
-                    IO[bi, o[OFF["live"]]] = 1.0
+                    act(W, Z, dims, obs, noise, act_out, mean_out, IO, t, bi, g, o, low, high, offset, obs_pad,
+                        act_pad, h1, h2)
                     step_instance(n_sub, F, I, IO, st_i, st_f, bi, o)
-                    status = ti.cast(IO[bi, o[OFF["status"]]], ti.i32)
-                    com = robot_com(IO, bi, o, n_robot)
-                    cx = com[0]
-                    R[bi, R_CX] = com[0]
-                    R[bi, R_CY] = com[1]
-                    # walk_to: com x progress, +bonus and done past the goal; -3 and done if unstable
-                    r = cx - x0
-                    goal = cx > goal_x
-                    if goal:
-                        r += bonus
-                    if status != K.OK:
-                        r += -3.0
-                    R[bi, R_T] += 1.0
-                    terminated = goal or (status != K.OK)
-                    truncated = R[bi, R_T] >= max_steps
-                    fl = 0
-                    if terminated or truncated:
-                        fl = 1
-                        if truncated and not terminated:
-                            fl |= 2
-                        if terminated:
-                            fl |= 4
-                    flags[t, bi] = fl
-                    rew[t, bi] = ti.cast(r, ti.f32)
-                    observe(IO, X, bi, o, n_robot, obs_pad)
-                    if fl != 0:
-                        for c in range(obs_pad):
-                            X[bi, obs_pad + c] = X[bi, c]  # the terminal observation, normalised below
+                    if after_step(IO, R, X, rew, flags, t, bi, o, n_robot, goal_x, bonus, max_steps, obs_pad) != 0:
                         reset_instance(F, I, IO, bi, o)
-                        R[bi, R_T] = 0.0
-                        com0 = robot_com(IO, bi, o, n_robot)
-                        R[bi, R_CX] = com0[0]
-                        R[bi, R_CY] = com0[1]
-                        observe(IO, X, bi, o, n_robot, obs_pad)
-                # VecNormalize: running statistics over this step's envs of body g, then normalise
-                if norm_obs != 0:
-                    cnt = S[g, 2 * obs_pad]
-                    for c in range(obs_pad):
-                        bm = 0.0
-                        for e in range(n_envs):
-                            bm += X[g * n_envs + e, c]
-                        bm /= n_envs
-                        bv = 0.0
-                        if n_envs > 1:
-                            for e in range(n_envs):
-                                d = X[g * n_envs + e, c] - bm
-                                bv += d * d
-                            bv /= n_envs
-                        delta = bm - S[g, c]
-                        tot = cnt + n_envs
-                        new_mean = S[g, c] + delta * n_envs / tot
-                        m2 = S[g, obs_pad + c] * cnt + bv * n_envs + delta * delta * cnt * n_envs / (cnt + n_envs)
-                        S[g, obs_pad + c] = m2 / (cnt + n_envs)
-                        S[g, c] = new_mean
-                    S[g, 2 * obs_pad] = cnt + n_envs
-                for e in range(n_envs):
-                    bi = g * n_envs + e
-                    for c in range(obs_pad):
-                        v = X[bi, c]
-                        tv = X[bi, obs_pad + c]
-                        if norm_obs != 0:
-                            sd = ti.sqrt(S[g, obs_pad + c] + EPS)
-                            v = ti.min(ti.max((v - S[g, c]) / sd, -clip_obs), clip_obs)
-                            tv = ti.min(ti.max((tv - S[g, c]) / sd, -clip_obs), clip_obs)
-                        obs[t + 1, bi, c] = ti.cast(v, ti.f32)
-                        if flags[t, bi] != 0:
-                            term[t, bi, c] = ti.cast(tv, ti.f32)
-                if norm_rew != 0:
-                    rm = 0.0
-                    for e in range(n_envs):
-                        bi = g * n_envs + e
-                        R[bi, R_RET] = R[bi, R_RET] * gamma + ti.cast(rew[t, bi], ti.f64)
-                        rm += R[bi, R_RET]
-                    rm /= n_envs
-                    rv = 0.0
-                    if n_envs > 1:
-                        for e in range(n_envs):
-                            d = R[g * n_envs + e, R_RET] - rm
-                            rv += d * d
-                        rv /= n_envs
-                    cnt = S[g, o_ret + 2]
-                    delta = rm - S[g, o_ret]
-                    tot = cnt + n_envs
-                    new_mean = S[g, o_ret] + delta * n_envs / tot
-                    m2 = S[g, o_ret + 1] * cnt + rv * n_envs + delta * delta * cnt * n_envs / (cnt + n_envs)
-                    S[g, o_ret + 1] = m2 / (cnt + n_envs)
-                    S[g, o_ret] = new_mean
-                    S[g, o_ret + 2] = cnt + n_envs
-                    scale = ti.sqrt(S[g, o_ret + 1] + EPS)
-                    for e in range(n_envs):
-                        bi = g * n_envs + e
-                        rr = ti.cast(rew[t, bi], ti.f64) / scale
-                        rew[t, bi] = ti.cast(ti.min(ti.max(rr, -CLIP_REWARD), CLIP_REWARD), ti.f32)
-                for e in range(n_envs):
-                    bi = g * n_envs + e
-                    if flags[t, bi] != 0:
-                        R[bi, R_RET] = 0.0
-
+                        after_reset(IO, R, X, bi, o, n_robot, obs_pad)
+                normalise_body(g, t, n_envs, S, R, X, obs, rew, flags, term, gamma, clip_obs, obs_pad, norm_obs,
+                               norm_rew)
 
 def compile_rollout(sim) -> None:
-    """Launch ``rollout_kernel`` once on ``sim`` (packed, one instance) for two steps of a
-    64-64 policy, with the argument types the PPO learner passes, so Taichi compiles it
-    (``warmup``'s child fills the offline cache with it)."""
+    """Launch the rollout kernel of ``sim``'s layout once, for two steps of a 64-64 policy with
+    the argument types the PPO learner passes, so Taichi compiles it (``warmup``'s child fills
+    the offline cache with it)."""
     import numpy as np
 
     from .simulator import SUBSTEPS
 
-    b, op, ap, h = sim.batch, 8 * 12, 32, 64
+    b, op, ap, h, n = sim.batch, 8 * 12, 32, 64, 2
     n_w = op * h + h + h * h + h + h * ap + ap + ap
-    n = 2
-    rollout_kernel(n, 1, SUBSTEPS, sim._F, sim._I, sim._O, sim.io, sim._st_i, sim._st_f,
-                   np.zeros((b, n_w), np.float32), np.zeros((b, 2), np.int32), np.zeros((n, b, ap), np.float32),
-                   np.zeros((b, N_R)), np.zeros((b, 2 * op + 4)), np.zeros((b, 2 * op)),
-                   np.zeros((b, 2 * h + ap), np.float32), np.zeros((n + 1, b, op), np.float32),
-                   np.zeros((n, b, ap), np.float32), np.zeros((n, b, ap), np.float32), np.zeros((n, b), np.float32),
-                   np.zeros((n, b), np.int32), np.zeros((n, b, op), np.float32),
-                   np.array([-1.0, 1.0, 0.6, 0.99, 10.0, 1e9, 1.0]), np.array([op, ap, h, h, 1000, 1, 1], np.int32))
+    rest = (np.zeros((b, n_w), np.float32), np.zeros((b, 2), np.int32), np.zeros((n, b, ap), np.float32),
+            np.zeros((b, N_R)), np.zeros((b, 2 * op + 4)), np.zeros((b, 2 * op)), np.zeros((b, 2 * h + ap), np.float32),
+            np.zeros((n + 1, b, op), np.float32), np.zeros((n, b, ap), np.float32), np.zeros((n, b, ap), np.float32),
+            np.zeros((n, b), np.float32), np.zeros((n, b), np.int32), np.zeros((n, b, op), np.float32),
+            np.array([-1.0, 1.0, 0.6, 0.99, 10.0, 1e9, 1.0]), np.array([op, ap, h, h, 1000, 1, 1], np.int32))
+    if sim.layout == "simd":
+        from .policy_rollout_lanes import lanes_rollout_kernel
+
+        lanes_rollout_kernel(n, 1, SUBSTEPS, sim._sF, sim._sI, sim._sS, sim.io, sim._st_i, sim._st_f, sim._st_r,
+                             sim._O, sim._I, 0, sim._n_blocks, *rest)
+    else:
+        rollout_kernel(n, 1, SUBSTEPS, sim._F, sim._I, sim._O, sim.io, sim._st_i, sim._st_f, *rest)
     sim.reset()

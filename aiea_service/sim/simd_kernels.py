@@ -473,24 +473,31 @@ def reset_kernel(F: ti.types.ndarray(dtype=vec, ndim=2), I: ti.types.ndarray(dty
             if inst < mask.shape[0]:
                 m[ln] = mask[inst]
         if some(m):
-            on = m != 0
-            for i in range(2 * NPTS):
-                x = F[b, P_POS0 + i]
-                F[b, P_POS + i] = ti.select(on, x, F[b, P_POS + i])
-                F[b, P_PLAST + i] = ti.select(on, x, F[b, P_PLAST + i])
-                F[b, P_VEL + i] = ti.select(on, vec(0.0), F[b, P_VEL + i])
-                F[b, P_VT + i] = ti.select(on, vec(0.0), F[b, P_VT + i])
-            for s in range(NSPR):
-                F[b, P_GOAL + s] = ti.select(on, F[b, P_L0 + s], F[b, P_GOAL + s])
-            for ln in range(LANES):
-                if m[ln] != 0:
-                    inst = b * LANES + ln
-                    for k in range(I[b, Q_CNT + CNT_NP][ln]):
-                        nd = I[b, Q_BN + k][ln]
-                        for c in ti.static(range(2)):
-                            IO[inst, o_sp + 2 * k + c] = F[b, P_POS0 + 2 * nd + c][ln]
-                            IO[inst, o_sv + 2 * k + c] = 0.0
-                    IO[inst, o_status] = OK
+            reset_block(F, I, IO, b, m, o_status, o_sp, o_sv)
+
+
+@ti.func
+def reset_block(F: ti.template(), I: ti.template(), IO: ti.template(), b: ti.i32, m: ivec, o_status: ti.i32,
+                o_sp: ti.i32, o_sv: ti.i32):
+    """The lanes of block b where m is set back to their initial state (IO snapshot and status too)."""
+    on = m != 0
+    for i in range(2 * NPTS):
+        x = F[b, P_POS0 + i]
+        F[b, P_POS + i] = ti.select(on, x, F[b, P_POS + i])
+        F[b, P_PLAST + i] = ti.select(on, x, F[b, P_PLAST + i])
+        F[b, P_VEL + i] = ti.select(on, vec(0.0), F[b, P_VEL + i])
+        F[b, P_VT + i] = ti.select(on, vec(0.0), F[b, P_VT + i])
+    for s in range(NSPR):
+        F[b, P_GOAL + s] = ti.select(on, F[b, P_L0 + s], F[b, P_GOAL + s])
+    for ln in range(LANES):
+        if m[ln] != 0:
+            inst = b * LANES + ln
+            for k in range(I[b, Q_CNT + CNT_NP][ln]):
+                nd = I[b, Q_BN + k][ln]
+                for c in ti.static(range(2)):
+                    IO[inst, o_sp + 2 * k + c] = F[b, P_POS0 + 2 * nd + c][ln]
+                    IO[inst, o_sv + 2 * k + c] = 0.0
+            IO[inst, o_status] = OK
 
 
 # From this many lanes near terrain on, a voxel's terrain tests run on vectors (terrain_vec);
@@ -880,74 +887,83 @@ def step_kernel(n_sub: ti.i32, F: ti.types.ndarray(dtype=vec, ndim=2), I: ti.typ
     for t in range(nb * THREAD_GRAIN):  # one block per THREAD_GRAIN indices (see THREAD_GRAIN)
         if t % THREAD_GRAIN == 0:
             bl = t // THREAD_GRAIN
-            b = b0 + bl
-            active = ivec(0)
-            for ln in ti.static(range(LANES)):
+            step_block(n_sub, F, I, S, IO, st_i, st_f, st_r, b0 + bl, bl, o_act, o_live, o_status, o_done, o_sp,
+                       o_sv)
+
+
+@ti.func
+def step_block(n_sub: ti.i32, F: ti.template(), I: ti.template(), S: ti.template(), IO: ti.template(),
+               st_i: ti.template(), st_f: ti.template(), st_r: ti.template(), b: ti.i32, bl: ti.i32, o_act: ti.i32,
+               o_live: ti.i32, o_status: ti.i32, o_done: ti.i32, o_sp: ti.i32, o_sv: ti.i32):
+    """One env step of block b's live lanes (actions already in IO) in scratch slot bl: actuate,
+    n_sub substeps, status and snapshot out."""
+    active = ivec(0)
+    for ln in ti.static(range(LANES)):
+        inst = b * LANES + ln
+        if inst < IO.shape[0]:
+            if IO[inst, o_live] != 0.0 and IO[inst, o_status] == OK:
+                active[ln] = 1
+    if some(active):
+        for q in range(P_FC):  # the block's state and constants into its scratch slot
+            SF[bl, q] = F[b, q]
+        for q in range(P_POS0, WF):
+            SF[bl, q] = F[b, q]
+        for q in range(WI):
+            SI[bl, q] = I[b, q]
+        # Actuation (once per env step, scalar per lane): L_goal = L0 * mean of clipped actions.
+        for ln in range(LANES):
+            if active[ln] != 0:
                 inst = b * LANES + ln
-                if inst < IO.shape[0]:
-                    if IO[inst, o_live] != 0.0 and IO[inst, o_status] == OK:
-                        active[ln] = 1
-            if some(active):
-                for q in range(P_FC):  # the block's state and constants into its scratch slot
-                    SF[bl, q] = F[b, q]
-                for q in range(P_POS0, WF):
-                    SF[bl, q] = F[b, q]
-                for q in range(WI):
-                    SI[bl, q] = I[b, q]
-                # Actuation (once per env step, scalar per lane): L_goal = L0 * mean of clipped actions.
-                for ln in range(LANES):
-                    if active[ln] != 0:
-                        inst = b * LANES + ln
-                        for e in range(SI[bl, Q_CNT + CNT_NACT][ln]):
-                            sid = SI[bl, Q_ACT + 3 * e][ln]
-                            a1 = SI[bl, Q_ACT + 3 * e + 1][ln]
-                            a2 = SI[bl, Q_ACT + 3 * e + 2][ln]
-                            second = 0.0
-                            if a2 >= 0:
-                                second = IO[inst, o_act + a2]
-                            SF[bl, P_GOAL + sid][ln] = P.goal_length(SF[bl, P_L0 + sid][ln], IO[inst, o_act + a1], second,
-                                                                     a2 >= 0)
-                nrs = SI[bl, Q_CNT + CNT_NRS]
-                done = ivec(0)
-                unstable = ivec(0)
-                for _sub in range(n_sub):
-                    run = active & (unstable == 0)
-                    if some(run):
-                        hits = contacts_phase(SF, SI, S, ST, bl, b, run, st_i, st_f, st_r)
-                        rk4_phase(SF, SI, S, ST, bl, run)
-                        strain_phase(SF, SI, S, ST, bl, run)
-                        rigid_phase(SF, SI, S, ST, bl, run)
-                        velocity_phase(SF, SI, S, ST, bl, run)
-                        # 6. robot self-intersection verdict (hits counted with the contacts)
-                        now = run & (hits > nrs)
-                        unstable = unstable | now
-                        done += ti.select(run & (now == 0), ivec(1), ivec(0))
-                for ln in range(LANES):
-                    if active[ln] != 0:
-                        inst = b * LANES + ln
-                        IO[inst, o_done] = done[ln]
-                        if unstable[ln] != 0:
-                            IO[inst, o_status] = UNSTABLE
-                        else:
-                            n_pts = SI[bl, Q_CNT + CNT_NP][ln]
-                            finite = True
-                            for k in range(n_pts):
-                                nd = SI[bl, Q_BN + k][ln]
-                                for c in ti.static(range(2)):
-                                    if P.escaped(SF[bl, P_POS + 2 * nd + c][ln], SF[bl, P_VEL + 2 * nd + c][ln]):
-                                        finite = False
-                            if finite:
-                                for k in range(n_pts):
-                                    nd = SI[bl, Q_BN + k][ln]
-                                    for c in ti.static(range(2)):
-                                        IO[inst, o_sp + 2 * k + c] = SF[bl, P_POS + 2 * nd + c][ln]
-                                        IO[inst, o_sv + 2 * k + c] = SF[bl, P_VEL + 2 * nd + c][ln]
-                            else:
-                                IO[inst, o_status] = K.FAILED
-                for q in range(P_FC):  # state back (the scratch regions need not survive the step)
-                    F[b, q] = SF[bl, q]
-                for s in range(NSPR):
-                    F[b, P_GOAL + s] = SF[bl, P_GOAL + s]
+                for e in range(SI[bl, Q_CNT + CNT_NACT][ln]):
+                    sid = SI[bl, Q_ACT + 3 * e][ln]
+                    a1 = SI[bl, Q_ACT + 3 * e + 1][ln]
+                    a2 = SI[bl, Q_ACT + 3 * e + 2][ln]
+                    second = 0.0
+                    if a2 >= 0:
+                        second = IO[inst, o_act + a2]
+                    SF[bl, P_GOAL + sid][ln] = P.goal_length(SF[bl, P_L0 + sid][ln], IO[inst, o_act + a1], second,
+                                                             a2 >= 0)
+        nrs = SI[bl, Q_CNT + CNT_NRS]
+        done = ivec(0)
+        unstable = ivec(0)
+        for _sub in range(n_sub):
+            run = active & (unstable == 0)
+            if some(run):
+                hits = contacts_phase(SF, SI, S, ST, bl, b, run, st_i, st_f, st_r)
+                rk4_phase(SF, SI, S, ST, bl, run)
+                strain_phase(SF, SI, S, ST, bl, run)
+                rigid_phase(SF, SI, S, ST, bl, run)
+                velocity_phase(SF, SI, S, ST, bl, run)
+                # 6. robot self-intersection verdict (hits counted with the contacts)
+                now = run & (hits > nrs)
+                unstable = unstable | now
+                done += ti.select(run & (now == 0), ivec(1), ivec(0))
+        for ln in range(LANES):
+            if active[ln] != 0:
+                inst = b * LANES + ln
+                IO[inst, o_done] = done[ln]
+                if unstable[ln] != 0:
+                    IO[inst, o_status] = UNSTABLE
+                else:
+                    n_pts = SI[bl, Q_CNT + CNT_NP][ln]
+                    finite = True
+                    for k in range(n_pts):
+                        nd = SI[bl, Q_BN + k][ln]
+                        for c in ti.static(range(2)):
+                            if P.escaped(SF[bl, P_POS + 2 * nd + c][ln], SF[bl, P_VEL + 2 * nd + c][ln]):
+                                finite = False
+                    if finite:
+                        for k in range(n_pts):
+                            nd = SI[bl, Q_BN + k][ln]
+                            for c in ti.static(range(2)):
+                                IO[inst, o_sp + 2 * k + c] = SF[bl, P_POS + 2 * nd + c][ln]
+                                IO[inst, o_sv + 2 * k + c] = SF[bl, P_VEL + 2 * nd + c][ln]
+                    else:
+                        IO[inst, o_status] = K.FAILED
+        for q in range(P_FC):  # state back (the scratch regions need not survive the step)
+            F[b, q] = SF[bl, q]
+        for s in range(NSPR):
+            F[b, P_GOAL + s] = SF[bl, P_GOAL + s]
 
 
 @ti.kernel

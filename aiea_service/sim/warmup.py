@@ -36,10 +36,9 @@ def _compile_here(arch: str, threads: int, layout: str) -> None:
         raise RuntimeError(f"asked for the {layout} layout, got {sim.layout}")
     sim.step(np.ones((n, sim.max_actuators)))
     sim.replace([0], worlds[:1])  # set_rows_kernel, and reset
-    if layout == "packed":  # the PPO rollout kernel runs on the packed layout (policy_rollout)
-        from .policy_rollout import compile_rollout
+    from .policy_rollout import compile_rollout
 
-        compile_rollout(sim)
+    compile_rollout(sim)  # the PPO rollout kernel of this layout (policy_rollout, policy_rollout_lanes)
 
 
 def main(argv: list[str] | None = None) -> int:

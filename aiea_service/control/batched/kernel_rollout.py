@@ -110,10 +110,19 @@ class KernelRollout:
         self._load_weights(net)
         self._stats_in()
         self.obs[0] = last_obs.reshape(g * e, -1)
+        noise = np.ascontiguousarray(noise.reshape(n, g * e, -1))
+        rest = (self.W, self.dims_arr, noise, self.R, self.S, self.X, self.Z, self.obs, self.act, self.mean,
+                self.rew, self.flags, self.term, self.fcfg, self.icfg)
         t0 = time.perf_counter()
-        rollout_kernel(n, e, SUBSTEPS, sim._F, sim._I, sim._O, sim.io, sim._st_i, sim._st_f, self.W,
-                       self.dims_arr, np.ascontiguousarray(noise.reshape(n, g * e, -1)), self.R, self.S, self.X,
-                       self.Z, self.obs, self.act, self.mean, self.rew, self.flags, self.term, self.fcfg, self.icfg)
+        if sim.layout == "simd":  # blocks of 8 instances in SIMD lanes, at most MAX_BLOCKS per launch
+            from ...sim.policy_rollout_lanes import lanes_rollout_kernel
+            from ...sim.simd_kernels import MAX_BLOCKS
+
+            for b0 in range(0, sim._n_blocks, MAX_BLOCKS):
+                lanes_rollout_kernel(n, e, SUBSTEPS, sim._sF, sim._sI, sim._sS, sim.io, sim._st_i, sim._st_f,
+                                     sim._st_r, sim._O, sim._I, b0, min(MAX_BLOCKS, sim._n_blocks - b0), *rest)
+        else:
+            rollout_kernel(n, e, SUBSTEPS, sim._F, sim._I, sim._O, sim.io, sim._st_i, sim._st_f, *rest)
         env.sim_s += time.perf_counter() - t0
         self._stats_out()
 

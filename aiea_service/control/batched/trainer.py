@@ -91,9 +91,13 @@ class GroupTrainer:
         self.arch = arch
         self.g, self.e = len(bodies), settings.n_envs
         self.kernel = kernel_supported(task, settings, arch)
-        # the in-kernel rollout runs on the packed layout (one instance per thread index)
+        # The kernel rollout runs on either layout (the same bits); the lanes only when every block
+        # holds whole bodies (a body's envs are stepped and normalised by one thread).
+        from ...sim.simd_layout import LANES
+
+        lanes_ok = not self.kernel or LANES % self.e == 0
         self.env = GroupEnv(task, self.bodies, self.seeds, settings, arch=arch,
-                            layout="packed" if self.kernel else None)
+                            layout=None if lanes_ok else "packed")
         self.dims = group_dims(self.spec, self.bodies, self.env.obs_dims, self.env.n_actions, settings.hidden)
         self.env.set_padding(self.dims.obs_pad, self.dims.act_pad)
         self.models = [template_model(d, a, settings, s)
