@@ -14,8 +14,8 @@ import taichi as ti
 from . import simd_kernels as SK
 from .kernels import NRP, OFF, offsets
 from .policy_rollout import GRAIN, act, after_reset, after_step, normalise_body
-from .simd_layout import LANES
 from .simd_kernels import ivec, some, vec
+from .simd_layout import LANES
 
 LANE_ENVS = tuple(e for e in range(1, LANES + 1) if LANES % e == 0)  # envs per body a block can hold whole
 
