@@ -160,3 +160,20 @@ def test_a_star_and_the_policy_replay_to_the_recorded_fitness(alone):
     model, stats = load_policy(alone.policy)
     ret, acts, _ = evaluate(model, "Walker-v0", TARGET, stats, SETTINGS.clip_obs, seed=7)
     assert ret == alone.fitness and np.array_equal(acts, alone.actions)
+
+
+def test_a_lanes_block_of_eight_gives_the_bits_of_the_packed_layout():
+    """Eight bodies fill a block of SIMD lanes; the first of them alone runs packed. The physics
+    is the same bits in both layouts and the actor, reward and normalisation are the same code."""
+    bodies = _bodies(4, 8)
+    block = GroupTrainer("Walker-v0", bodies, list(range(8)), PPOSettings(rollout="kernel"))
+    alone = GroupTrainer("Walker-v0", bodies[:1], [0], PPOSettings(rollout="kernel"))
+    assert (block.env.tb.sim.layout, alone.env.tb.sim.layout) == ("simd", "packed")
+    for tr in (block, alone):
+        tr.update()
+        tr.update()
+    for name in ("obs", "actions", "rewards", "values", "advantages"):
+        assert np.array_equal(getattr(block.buf, name)[:, :1], getattr(alone.buf, name)), name
+    assert np.array_equal(block.env.obs_rms.mean[:1], alone.env.obs_rms.mean)
+    for k in block.net.w:
+        assert torch.equal(block.net.w[k][:1], alone.net.w[k]), k
