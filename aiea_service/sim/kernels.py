@@ -134,7 +134,7 @@ def spring(F: ti.template(), I: ti.template(), bi: ti.i32, o_x: ti.i32, o_sab: t
 
 @ti.func
 def actuate(F: ti.template(), I: ti.template(), IO: ti.template(), bi: ti.i32, o: ti.template()):
-    """Goal lengths of the actuated edges from this step's actions (docs/evogym-physics.md §8)."""
+    """Goal lengths of the actuated edges from this step's actions (docs/evogym-physics.md §4)."""
     o_act = o[OFF["act"]]
     o_actions = o[OFF["actions"]]
     for e in range(I[bi, o[OFF["cnt"]] + NE]):
