@@ -216,7 +216,7 @@ def verify_run(run_id: str, root: str | Path | None = None) -> list[dict]:
 
     Each replay resets with the row's ``reset_seed`` (the seed of the episode a* was recorded in),
     so Catcher-v0 and BidirectionalWalker-v0 meet the same drop or goals. Rows without one (archives
-    of schema version 1) are replayed as before: reset seed = the row's slot in the batch.
+    of schema version 1) are replayed as version 1 recorded them: reset seed = the row's slot in the batch.
     """
     from .tasks.rollout import rollout
 

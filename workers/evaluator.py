@@ -168,7 +168,7 @@ class RayEvaluator:
 
     def group_size_for(self, requests: list[RealRequest]) -> int:
         """Bodies per group task for these requests (one task, one settings): ``group_size`` if
-        set; else under ``sb3`` 1 (each training its own task, in parallel as before); under
+        set; else under ``sb3`` 1 (each training its own task, in parallel: sb3 gains nothing from groups); under
         ``batched`` ceil(n / slots), slots being the PPO trainings the cluster holds at once
         (:meth:`ppo_slots`): all n in one task on a machine with one slot (2 CPUs and the pool),
         several groups spread over the nodes of a cluster."""

@@ -13,7 +13,7 @@ Either way a body's result is a pure function of (task, body, seed, settings): t
 learner guarantees it does not depend on the body's companions or slot. That is what keeps a
 resumed run exact whatever the grouping was before and after the interruption.
 
-Failures. Under ``sb3`` a body that raises fails alone, as before. Under ``batched`` an exception
+Failures. Under ``sb3`` a body that raises fails alone (it trained alone). Under ``batched`` an exception
 stops the whole group and does not say whose body caused it; failing every companion with it
 would make a body's result depend on who it trained with (and a resume, which regroups the
 bodies still to train, would not be exact). So a group that raises is trained again body by body

@@ -21,7 +21,7 @@ from .replay import RolloutFn
 if TYPE_CHECKING:  # the config module imports this one
     from ..config import RunConfig
 
-PAPER_CODE = ("paper", "code")  # GA and RFEA accept "code" and ignore it (as they always have)
+PAPER_CODE = ("paper", "code")  # GA and RFEA accept "code" and ignore it: the authors' code differs in AIEA only
 
 
 @dataclass(frozen=True)

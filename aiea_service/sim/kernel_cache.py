@@ -14,7 +14,7 @@ compiles that layout's kernels and exits cleanly, then the marker is written; a 
 concurrent workers on one machine wait for the first instead of all compiling. A process that
 initialised Taichi before the cache was written still loads it at its first launch (measured:
 3.3 s instead of 32 s), so the caller just goes on. Any failure here only costs speed: the
-caller then compiles in-process as before. ``AIEA_KERNEL_WARMUP=0`` turns it off.
+caller then compiles in-process (Taichi's own path, slower but always there). ``AIEA_KERNEL_WARMUP=0`` turns it off.
 
 The child, and a command line that fills the cache ahead of time (the test session does, for
 both thread counts), are in ``warmup``: ``python -m aiea_service.sim.warmup``.

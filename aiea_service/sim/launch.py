@@ -2,9 +2,9 @@
 
 Calling a ``@ti.kernel`` runs, in Python, for every call: the template-instance lookup over all
 arguments, a type dispatch per argument and the compiled-kernel cache lookup. For the step
-kernel that is about 80 µs of the 130 µs a launch costs before any physics (measured on the
-AMD EPYC of 2026-12-21, a one-instance Walker-v0 batch with 0 substeps: 130 → 50 µs per
-launch), a fifth to a third of a one-instance env step. ``Launcher`` takes the normal path once
+kernel that is about 80 µs of the 130 µs a launch costs before any physics (measured on a
+2-vCPU AMD EPYC, a one-instance Walker-v0 batch with 0 substeps: 130 → 50 µs per
+launch; docs/throughput.md), a fifth to a third of a one-instance env step. ``Launcher`` takes the normal path once
 (which compiles or loads the kernel and checks the arguments), keeps the compiled kernel, and
 then sets each argument on a fresh launch context directly, by the kind the first call had:
 an int, a Taichi ndarray or a C-contiguous numpy array. The kernel and its inputs are the same,
