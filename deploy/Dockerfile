@@ -27,7 +27,7 @@ RUN pip install "ray[default]==${RAY_VERSION}" . \
 
 # Compile the simulator's Taichi kernels (both layouts) into the image's offline cache for one
 # Taichi thread, as every PPO worker and simulator actor runs (Taichi's cache key includes the
-# thread count), so they start warm instead of paying the JIT (README, "Kernel cache").
+# thread count), so they start warm instead of paying the JIT (docs/throughput.md, "Kernel cache").
 RUN python -m aiea_service.sim.warmup --threads 1
 
 # Non-root, as KubeRay's samples run Ray; the archive volume is mounted at /data (deploy/README.md).

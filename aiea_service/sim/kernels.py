@@ -50,7 +50,7 @@ def init(arch: str = "cpu", threads: int | None = None) -> str:
         # cfg_optimization off: Taichi's own CFG passes (store-to-load forwarding, dead stores)
         # grow faster than linearly with a kernel's size and took 190 of the lane kernel's 234 s
         # cold compile, for no measurable speed (LLVM runs the same optimisations afterwards);
-        # AIEA_TAICHI_CFG_OPT=1 turns them back on (README, "Compile time").
+        # AIEA_TAICHI_CFG_OPT=1 turns them back on (docs/throughput.md, "Compile time").
         kwargs = dict(default_fp=ti.f64, default_ip=ti.i32, fast_math=False, log_level=ti.WARN,
                       offline_cache=True, random_seed=0,
                       cfg_optimization=os.environ.get("AIEA_TAICHI_CFG_OPT", "0") == "1")
@@ -484,7 +484,7 @@ def set_rows_kernel(F: ti.types.ndarray(), I: ti.types.ndarray(), newF: ti.types
 # (simd_kernels). The packed kernel does not: the same spreading there (each instance at the
 # first of THREAD_GRAIN indices) ran batches of 16-64 at 1.25-1.5x wall-clock on two threads
 # but made every instance about 8 % slower even with a grain of 1 (measured at batch 1), so it
-# was left out (README, "Threads").
+# was left out (docs/throughput.md, "Threads").
 THREAD_GRAIN = 512
 
 

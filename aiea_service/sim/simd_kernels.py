@@ -57,7 +57,7 @@ WF, WI = FO["_width"], IO_["_width"]
 
 # Scratch slots in Taichi fields: stores to an ndarray make LLVM reload the array's pointer
 # and shape (no alias information) and so split every vector store into four scalar ones,
-# which undoes the vectorisation; field stores keep <4 x double> (README, "Lanes"). A launch copies its blocks in, steps them, and copies
+# which undoes the vectorisation; field stores keep <4 x double> (docs/throughput.md). A launch copies its blocks in, steps them, and copies
 # their state out, MAX_BLOCKS blocks per launch. Fields need Taichi initialised (a no-op when
 # the simulator already did it).
 MAX_BLOCKS = 64
@@ -77,7 +77,7 @@ def some(m) -> ti.i32:
     """Any lane of mask m set, as a max over the lanes. Taichi's ``m.any()`` is an or-chain that
     LLVM turns into a branch per lane, and it then computes the mask lane by lane inside those
     branches, in odd vector widths: the pair loop of the contacts ran about 1.3x slower with it
-    (README, "Mask tests and the pair filter")."""
+    (docs/throughput.md, "Mask tests and the pair filter")."""
     return ti.select(m != 0, 1, 0).max() != 0
 
 
@@ -271,7 +271,7 @@ def corner_may_be_inside(F: ti.template(), I: ti.template(), b: ti.i32, mv: ti.i
     Neighbours' boxes overlap in nearly every lane and substep, but a corner in the other's box
     is rare (Walker-v0, random bodies: 3.3 of 571 corner tests per block and substep found
     one; 7.4 of 143 voxel-pair directions pass this filter), and the whole step ran 1.09x
-    faster with it (README, "Mask tests and the pair filter"). A corner R shares with M passes
+    faster with it (docs/throughput.md, "Mask tests and the pair filter"). A corner R shares with M passes
     where the two use different points of that node (twins), as in corners_inside.
     Rows grow downwards and y upwards: R below M (dr > 0) has the lower y.
     """

@@ -30,7 +30,7 @@ LAYOUTS = ("auto", "packed", "simd")
 # What layout=None means (TaskBatch builds its simulator that way; bench sets it, and
 # AIEA_SIM_LAYOUT=auto|simd|packed sets it for a whole process and the Ray workers it starts).
 # auto by default: the same bits either way, and the lanes are about 2x per CPU second from 8
-# instances on (README, "Packed vs lanes"). Their cold compile (about a minute) happens once per
+# instances on (docs/throughput.md, "Simulator: packed vs lanes"). Their cold compile (about a minute) happens once per
 # machine, code version and thread count, in kernel_cache's clean-exiting child (Taichi writes its
 # offline cache only at a clean exit, which Ray workers never make).
 DEFAULT_LAYOUT = os.environ.get("AIEA_SIM_LAYOUT", "auto")

@@ -132,7 +132,7 @@ PRESETS: dict[str, dict] = {
                         "generation 1 (every candidate also trained, off budget) for the surrogate's accuracy"),
     # The largest study of the paper's headline easy task this 2-vCPU machine finishes in about
     # 2.5 h: `aiea study estimate walker6 --update-cost 0.026,0.133 --overhead-s 0.25 --cores 1`
-    # gives ~2.2 CPU-hours (README, Studies). The paper's population and budget; 6 seeds (6 paired
+    # gives ~2.2 CPU-hours (docs/studies.md). The paper's population and budget; 6 seeds (6 paired
     # seeds in one direction: Wilcoxon p = 0.03125); 64 PPO updates (the paper: 500); RFEA left out
     # (it would add ~0.55 CPU-hours); generation 1 audited (AIEA vs the forest on the same candidates).
     "walker6": dict(name="walker6", tasks=("Walker-v0",), algorithms=("aiea", "ga", "aiea-noe"),

@@ -7,7 +7,7 @@ Python per env step. What needs the critic (values, the bootstrap of truncated e
 last value) and the log-probabilities is computed afterwards, in one batched pass over the
 whole rollout. The float32 forward pass sums in another order than numpy's matmul, so the
 random stream differs from the numpy collection's while the algorithm is the same
-(tests/control/test_kernel_rollout.py compares the two; README, "Rollout in one kernel").
+(tests/control/test_kernel_rollout.py compares the two; docs/kernel-rollout.md).
 """
 
 from __future__ import annotations
