@@ -50,7 +50,7 @@ def init(arch: str = "cpu", threads: int | None = None) -> str:
         # cfg_optimization off: Taichi's own CFG passes (store-to-load forwarding, dead stores)
         # grow faster than linearly with a kernel's size and took 190 of the lane kernel's 234 s
         # cold compile, for no measurable speed (LLVM runs the same optimisations afterwards);
-        # AIEA_TAICHI_CFG_OPT=1 turns them back on (README, "Compile time").
+        # AIEA_TAICHI_CFG_OPT=1 turns them back on (docs/throughput.md, "Compile time").
         kwargs = dict(default_fp=ti.f64, default_ip=ti.i32, fast_math=False, log_level=ti.WARN,
                       offline_cache=True, random_seed=0,
                       cfg_optimization=os.environ.get("AIEA_TAICHI_CFG_OPT", "0") == "1")
@@ -134,7 +134,7 @@ def spring(F: ti.template(), I: ti.template(), bi: ti.i32, o_x: ti.i32, o_sab: t
 
 @ti.func
 def actuate(F: ti.template(), I: ti.template(), IO: ti.template(), bi: ti.i32, o: ti.template()):
-    """Goal lengths of the actuated edges from this step's actions (docs/evogym-physics.md §8)."""
+    """Goal lengths of the actuated edges from this step's actions (docs/evogym-physics.md §4)."""
     o_act = o[OFF["act"]]
     o_actions = o[OFF["actions"]]
     for e in range(I[bi, o[OFF["cnt"]] + NE]):
@@ -484,7 +484,7 @@ def set_rows_kernel(F: ti.types.ndarray(), I: ti.types.ndarray(), newF: ti.types
 # (simd_kernels). The packed kernel does not: the same spreading there (each instance at the
 # first of THREAD_GRAIN indices) ran batches of 16-64 at 1.25-1.5x wall-clock on two threads
 # but made every instance about 8 % slower even with a grain of 1 (measured at batch 1), so it
-# was left out (README, "Threads").
+# was left out (docs/throughput.md, "Threads").
 THREAD_GRAIN = 512
 
 
