@@ -9,6 +9,7 @@ layer (``workers/``: the default evaluator, the study's run manager) and to the 
 - ``task_tools``: ``tasks``, ``task-info``, ``replay``, ``render``, ``demo``, ``bench``
 - ``run_commands``: ``run``, ``resume``, ``verify``, ``accuracy``, ``report``, ``runs``
 - ``progress``: the status line of a run on stderr
+- ``export``: ``export`` (a run's best robot as files: body, a*, plain SB3 zip, GIF)
 - ``study``: ``study run|status|report|estimate``
 - ``serve``: the coordinator
 - ``common``: the one-line error, JSON output, the archive check

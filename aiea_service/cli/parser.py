@@ -7,7 +7,7 @@ from __future__ import annotations
 
 import argparse
 
-from . import study
+from . import export, study
 from .run_commands import cmd_accuracy, cmd_report, cmd_resume, cmd_run, cmd_runs, cmd_verify
 from .serve import cmd_serve
 from .task_tools import cmd_bench, cmd_demo, cmd_render, cmd_replay, cmd_task_info, cmd_tasks
@@ -145,6 +145,7 @@ def build_parser() -> argparse.ArgumentParser:
     s.add_argument("--json", action="store_true")
     s.set_defaults(fn=cmd_bench)
 
+    export.add_parser(sub)
     study.add_parser(sub)
 
     s = sub.add_parser("serve", help="the coordinator: REST API, live event streams and the dashboard")
