@@ -70,9 +70,8 @@ def export_run(run_id: str, root: str | Path, out: str | Path, eval_id: int | No
                gif: bool = True) -> dict:
     """Write the files of one real evaluation (default: the run's best) into ``out``; return export.json."""
     reader = RunReader(run_id, root=root)
-    task = reader.manifest().config["task"]
-    row = _row(reader, eval_id)
-    files = build_export(task, reader.run_id, row, reader.read_policy(int(row["eval_id"])), gif=gif)
+    task, row, blob = export_inputs(reader, eval_id)
+    files = build_export(task, reader.run_id, row, blob, gif=gif)
     out = Path(out)
     out.mkdir(parents=True, exist_ok=True)
     for name, data in files.items():
@@ -80,11 +79,17 @@ def export_run(run_id: str, root: str | Path, out: str | Path, eval_id: int | No
     return json.loads(files["export.json"])
 
 
-def read_export_inputs(run_id: str, root: str | Path, eval_id: int | None = None) -> tuple[str, dict, bytes]:
-    """(task, row, stored policy) of one real evaluation (default: the best): what :func:`build_export` needs."""
-    reader = RunReader(run_id, root=root)
+def export_inputs(reader: RunReader, eval_id: int | None = None) -> tuple[str, dict, bytes]:
+    """(task, row, stored policy) of one real evaluation (default: the best): what :func:`build_export` needs.
+    ExportError when there is nothing to export."""
     row = _row(reader, eval_id)
-    return reader.manifest().config["task"], row, reader.read_policy(int(row["eval_id"]))
+    eid = int(row["eval_id"])
+    if reader.policy_path(eid) is None:
+        raise ExportError(f"run {reader.run_id!r} stored no policy for eval id {eid}")
+    keep = ("eval_id", "generation", "real_reward", "reset_seed")
+    plain = {k: row.get(k) for k in keep} | {"body": np.asarray(row["body"]).tolist(),
+                                            "actions": np.asarray(row["actions"], np.float32).tolist()}
+    return reader.manifest().config["task"], plain, reader.read_policy(eid)
 
 
 def build_export(task: str, run_id: str, row: dict, policy_blob: bytes, gif: bool = True) -> dict[str, bytes]:

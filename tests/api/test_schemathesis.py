@@ -68,6 +68,11 @@ async def fake_frames(task, body, actions, every):
                        for s in range(0, len(actions) + 1, every)]}
 
 
+async def fake_export(task, run_id, row, policy):
+    """Stand-in for the export's Ray task (the archive's policies are fakes, and this test starts no Ray)."""
+    return b"PK\x05\x06" + bytes(18)  # an empty zip
+
+
 @pytest.fixture(scope="module")
 def served(tmp_path_factory):
     """The app over an archive of its own, with one finished run "0", and its OpenAPI schema: made here, not at import,
@@ -75,6 +80,7 @@ def served(tmp_path_factory):
     from schemathesis.python import asgi
 
     from api.deps import get_frame_source
+    from api.routes.export import get_export_source
 
     root = tmp_path_factory.mktemp("schemathesis") / "archive"
     root.mkdir()
@@ -85,6 +91,7 @@ def served(tmp_path_factory):
     manager = RunManager(root, evaluator_factory=lambda m: CancelsAtOnce(), max_concurrent=1)
     app = create_app(Settings(archive=root, token=TOKEN, allowed_hosts=["testserver", "localhost"]), manager=manager)
     app.dependency_overrides[get_frame_source] = lambda: fake_frames  # the frames' Ray task
+    app.dependency_overrides[get_export_source] = lambda: fake_export  # and the export's
     schema = schemathesis.openapi.from_asgi("/openapi.json", app).exclude(operation_id=["run_events", "all_events"])
     try:
         yield app, schema
