@@ -17,9 +17,13 @@ def _run_flags(s) -> None:
     # Upper bounds live in RunConfig (aiea_service.config.LIMITS): a flag past one gets its reason.
     from ..evolution.registry import NAMES as ALGORITHM_NAMES  # the algorithm registry (no Taichi)
 
-    s.add_argument("--algorithm", default="aiea", help=f"{' | '.join(ALGORITHM_NAMES)} (default aiea)")
+    s.add_argument("--algorithm", default="aiea", help=f"{' | '.join(ALGORITHM_NAMES)} (any case; default aiea)")
     s.add_argument("--seed", type=int, default=0, help="run seed; every evaluation derives its own (default 0)")
-    s.add_argument("--pop-size", type=int, default=20, help="population per generation (default 20, the paper's)")
+    s.add_argument("--preset", default=None, choices=["quick", "paper"],
+                   help="quick: population 8, 16 evaluations of 20 updates, generation 1 audited (minutes); "
+                        "paper (the default): the paper's settings (about an hour of CPU on Walker-v0); "
+                        "flags given override it")
+    s.add_argument("--pop-size", type=int, default=None, help="population per generation (default 20, the paper's)")
     s.add_argument("--max-evals", type=int, default=None, help="real evaluations (default: the task's paper budget)")
     s.add_argument("--ppo-updates", type=int, default=None, help="PPO updates per training (default: episode length)")
     s.add_argument("--ppo-envs", type=int, default=1, help="parallel copies of the body per training (default 1)")

@@ -38,5 +38,6 @@ class Progress:
             print(line, file=sys.stderr, flush=True)
 
     def close(self) -> None:
-        if self.enabled and self.tty:
+        if self.enabled and self.tty and not getattr(self, "closed", False):
             print(file=sys.stderr)
+        self.closed = True

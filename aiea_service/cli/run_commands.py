@@ -7,6 +7,7 @@ process's (``--local``); this is where the domain meets the Ray layer (see ``aie
 from __future__ import annotations
 
 import argparse
+import sys
 from pathlib import Path
 
 from .common import CliError, archive_errors, check_archive, print_json
@@ -22,15 +23,37 @@ def _int_list(text: str | None) -> tuple[int, ...]:
         raise CliError(f"--audit takes comma-separated generation numbers, got {text!r}") from None
 
 
+def _algorithm(name: str) -> str:
+    """The registry's name for ``name`` in any case (AIEA, Aiea-noE ...): the registry's names are lower case."""
+    from ..evolution.registry import NAMES
+
+    low = name.lower()
+    if low in NAMES:
+        return low
+    from difflib import get_close_matches
+
+    close = get_close_matches(low, NAMES, n=1)
+    hint = f" (did you mean {close[0]}?)" if close else ""
+    raise CliError(f"--algorithm: unknown algorithm {name!r}{hint}; one of {', '.join(NAMES)}")
+
+
 def _config_from_args(args):
     from pydantic import ValidationError
 
     from ..config import RunConfig
+    from ..presets import preset_fields
 
-    fields = dict(task=args.task, algorithm=args.algorithm, seed=args.seed, pop_size=args.pop_size,
-                  max_evals=args.max_evals, ppo_updates=args.ppo_updates, ppo_envs=args.ppo_envs,
-                  ppo_steps=args.ppo_steps, eval_every=args.eval_every, variant=args.variant, run_id=args.run_id,
-                  audit=_int_list(args.audit))
+    try:
+        preset = preset_fields(args.preset or "paper")
+    except ValueError as exc:
+        raise CliError(f"--preset: {exc}") from None
+    audit = _int_list(args.audit) if args.audit is not None else preset["audit"]
+    fields = dict(task=args.task, algorithm=_algorithm(args.algorithm), seed=args.seed,
+                  pop_size=preset["pop_size"] if args.pop_size is None else args.pop_size,
+                  max_evals=preset["max_evals"] if args.max_evals is None else args.max_evals,
+                  ppo_updates=preset["ppo_updates"] if args.ppo_updates is None else args.ppo_updates,
+                  ppo_envs=args.ppo_envs, ppo_steps=args.ppo_steps, eval_every=args.eval_every, variant=args.variant,
+                  run_id=args.run_id, audit=audit)
     if args.ppo_engine is not None:  # else RunConfig's default engine
         fields["ppo_engine"] = args.ppo_engine
     try:
@@ -81,14 +104,50 @@ def _close(evaluator) -> None:
         evaluator.close()
 
 
+def _say(args, line: str) -> None:
+    if not args.quiet:
+        print(f"aiea {args.command}: {line}", file=sys.stderr, flush=True)
+
+
+def _interrupted(run_id: str, archive: str) -> int:
+    """Ctrl-C: the run stays in its folder, resumable where its last generation ended."""
+    print(f"aiea: interrupted: run {run_id} stopped (stored generations kept); continue it with:  "
+          f"aiea resume {run_id} --archive {archive}", file=sys.stderr)
+    return 130
+
+
+def _starting_ray(args) -> None:
+    if not args.local:
+        _say(args, "starting the Ray evaluator (a private local instance unless RAY_ADDRESS is set; a Ray warning "
+                   "about token authentication concerns Ray's own cluster auth and is harmless here)")
+
+
 def cmd_run(args: argparse.Namespace) -> int:
-    from ..runs import start_run
+    from ..runs import create_run, drive_run
+    from ..study.estimate import estimate_run
 
     config = _config_from_args(args)
+    est = estimate_run(config)
+    _say(args, f"{config.task} {config.algorithm}, population {config.pop_size}, {config.budget()} real evaluations "
+               f"of {est['ppo_updates']} PPO updates: estimated {est['text']}")
+    if est["cpu_minutes"] > 15 and args.preset is None:
+        from ..presets import preset_fields
+
+        quick = estimate_run(config.model_copy(update=preset_fields("quick")))
+        _say(args, f"(these are the paper's settings; --preset quick would take ~{quick['cpu_minutes']:.1f} min CPU)")
+    _starting_ray(args)
     evaluator = _evaluator(args)
     progress = Progress(config.budget(), enabled=not args.quiet)
+    writer = None
     try:
-        summary = archive_errors(lambda: start_run(config, args.archive, evaluator=evaluator, on_progress=progress))
+        writer = archive_errors(lambda: create_run(config, args.archive))
+        _say(args, f"run {writer.run_id} in {Path(args.archive).resolve()}")
+        summary = archive_errors(lambda: drive_run(writer, evaluator, on_progress=progress))
+    except KeyboardInterrupt:
+        progress.close()
+        if writer is None:
+            raise
+        return _interrupted(writer.run_id, args.archive)
     finally:
         progress.close()
         _close(evaluator)
@@ -98,11 +157,15 @@ def cmd_run(args: argparse.Namespace) -> int:
 def cmd_resume(args: argparse.Namespace) -> int:
     from ..runs import resume_run
 
+    _starting_ray(args)
     evaluator = _evaluator(args)
     progress = Progress(0, enabled=not args.quiet)
     try:
         summary = archive_errors(lambda: resume_run(args.run_id, args.archive, evaluator=evaluator,
                                                      on_progress=progress))
+    except KeyboardInterrupt:
+        progress.close()
+        return _interrupted(args.run_id, args.archive)
     finally:
         progress.close()
         _close(evaluator)
@@ -162,18 +225,69 @@ def cmd_report(args: argparse.Namespace) -> int:
     return 0
 
 
+def _age(stamp: str | None) -> str:
+    """'3 min ago', '2 h ago', '4 d ago' from an ISO time (the manifest's), '-' if none."""
+    from datetime import UTC, datetime
+
+    if not stamp:
+        return "-"
+    try:
+        then = datetime.fromisoformat(stamp.replace("Z", "+00:00"))
+    except ValueError:
+        return "-"
+    if then.tzinfo is None:
+        then = then.replace(tzinfo=UTC)
+    s = max(0.0, (datetime.now(UTC) - then).total_seconds())
+    for unit, size in (("d", 86400), ("h", 3600), ("min", 60)):
+        if s >= size:
+            return f"{int(s // size)} {unit} ago"
+    return f"{int(s)} s ago"
+
+
+def _run_line(root: str, info) -> dict:
+    """One ``aiea runs`` row: the listing's fields and the run's task, algorithm, evaluations and best."""
+    import pyarrow.compute as pc
+
+    from ..archive import ArchiveError, RunReader
+    from ..archive.schema import columns
+
+    row = {"run_id": info.run_id, "status": info.status, "rows": info.rows, "writer_live": info.writer_live,
+           "updated_at": info.updated_at, "problem": info.problem, "task": None, "algorithm": None,
+           "evals_used": None, "budget": None, "best_reward": None}
+    if info.problem:
+        return row
+    try:
+        reader = RunReader(info.run_id, root=root)
+        config = reader.manifest().config
+        t = reader.table(columns("kind", "status", "real_reward"))
+        real = t.filter(pc.equal(t.column("kind"), "real"))
+        ok = real.filter(pc.equal(real.column("status"), "ok")).column("real_reward")
+        best = pc.max(ok).as_py() if len(ok) else None
+        from ..config import RunConfig
+
+        budget = RunConfig(**{k: v for k, v in config.items() if k in RunConfig.model_fields}).budget()
+    except (ArchiveError, OSError, ValueError, KeyError) as exc:
+        row["problem"] = str(exc)
+        return row
+    row.update(task=config.get("task"), algorithm=config.get("algorithm"), evals_used=real.num_rows, budget=budget,
+               best_reward=best)
+    return row
+
+
 def cmd_runs(args: argparse.Namespace) -> int:
     from ..archive import list_runs
 
     runs = archive_errors(lambda: list_runs(args.archive))
-    rows = [{"run_id": r.run_id, "status": r.status, "rows": r.rows, "writer_live": r.writer_live,
-             "updated_at": r.updated_at, "problem": r.problem} for r in runs]
+    rows = [_run_line(args.archive, r) for r in runs]
     if args.json:
         print_json(rows)
-    else:
-        for r in rows:
-            live = " (writer live)" if r["writer_live"] else ""
-            print(f"{r['run_id']:48s} {r['status'] or '?':10s} {r['rows']:6d} rows{live}"
-                  + (f"  {r['problem']}" if r["problem"] else ""))
+        return 0
+    for r in rows:
+        live = " (writer live)" if r["writer_live"] else ""
+        if r["problem"]:
+            print(f"{r['run_id']:44s} {r['status'] or '?':10s} {r['rows']:6d} rows{live}  {r['problem']}")
+            continue
+        best = "-" if r["best_reward"] is None else f"{r['best_reward']:.4f}"
+        print(f"{r['run_id']:44s} {r['status'] or '?':10s} {r['task']:16s} {r['algorithm']:8s} "
+              f"{r['evals_used']:4d}/{r['budget']:<4d} evals  best {best:>8s}  updated {_age(r['updated_at'])}{live}")
     return 0
-

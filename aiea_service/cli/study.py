@@ -60,8 +60,9 @@ def measured_update_cost(task: str = "Walker-v0", groups: tuple[int, ...] = (1, 
 
 
 def _update_cost(args, spec):
-    """--update-cost A,B, else --seconds-per-update S (flat), else a short measurement for the engine."""
-    from ..study.estimate import UpdateCost
+    """--update-cost A,B, else --seconds-per-update S (flat), else --measure (a short PPO bench of the
+    engine, kept for this machine), else this machine's last measurement or the reference figures."""
+    from ..study.estimate import UpdateCost, default_cost, store_cost
 
     if getattr(args, "update_cost", None):
         try:
@@ -70,12 +71,17 @@ def _update_cost(args, spec):
             raise CliError(f"--update-cost takes PER_BODY_S,PER_GROUP_S (two numbers), not {args.update_cost!r}") from None
         if a < 0 or b < 0 or a + b <= 0:
             raise CliError("--update-cost: seconds are >= 0 and not both 0")
-        return UpdateCost(a, b)
+        return UpdateCost(a, b), "given (--update-cost)"
     if args.seconds_per_update is not None:
         if args.seconds_per_update <= 0:
             raise CliError("--seconds-per-update must be positive")
-        return args.seconds_per_update
-    return measured_update_cost() if _engine(spec) == "batched" else measured_seconds_per_update()
+        return args.seconds_per_update, "given (--seconds-per-update)"
+    engine = _engine(spec)
+    if getattr(args, "measure", False):  # ~25 s: Taichi's kernels compile for two batch sizes, then 3 updates each
+        cost = measured_update_cost() if engine == "batched" else UpdateCost(measured_seconds_per_update())
+        path = store_cost(engine, cost)
+        return cost, f"measured now (kept in {path})"
+    return default_cost(engine)
 
 
 def _engine(spec) -> str:
@@ -87,6 +93,7 @@ def _engine(spec) -> str:
 def _estimate(args, spec) -> dict:
     import os
 
+    from ..study.estimate import REFERENCE_OVERHEAD_S, REFERENCE_ROLLOUT_S, REFERENCE_STARTUP_S
     from ..study.runner import estimate_cpu_hours
 
     cores, slots = getattr(args, "cores", None), getattr(args, "slots", None)
@@ -98,8 +105,13 @@ def _estimate(args, spec) -> dict:
     if overhead is not None and overhead < 0:
         raise CliError("--overhead-s must be >= 0")
     if overhead is None:  # measured: a 12-body batched generation's fixed share ~0.2 s/body; sb3 ~2 s
-        overhead = 0.25 if _engine(spec) == "batched" else 2.0
-    return estimate_cpu_hours(spec, _update_cost(args, spec), overhead_s=overhead, cores=cores, slots=slots)
+        overhead = REFERENCE_OVERHEAD_S[_engine(spec)]
+    cost, source = _update_cost(args, spec)
+    est = estimate_cpu_hours(spec, cost, overhead_s=overhead, cores=cores, slots=slots,
+                             rollout_s_per_step=REFERENCE_ROLLOUT_S, startup_s=REFERENCE_STARTUP_S)
+    est["cost_source"] = source
+    est["cpu_minutes"], est["wall_minutes"] = est["cpu_hours"] * 60, est["wall_hours"] * 60
+    return est
 
 
 def cmd_estimate(args: argparse.Namespace) -> int:
@@ -113,6 +125,8 @@ def cmd_estimate(args: argparse.Namespace) -> int:
 
 
 def _print_estimate(spec, est) -> None:
+    from ..study.estimate import minutes
+
     members = len(spec.members())
     c = est["update_cost"]
     if est["engine"] == "batched":
@@ -121,12 +135,14 @@ def _print_estimate(spec, est) -> None:
     else:
         how = f"{est['seconds_per_update'] * 1000:.0f} ms per PPO update of {spec.ppo_steps} steps (sb3 engine)"
     print(f"study {spec.name}: {members} runs, {est['trainings']} PPO trainings (budgets + audits), "
-          f"~{est['cpu_hours']:.1f} CPU-hours at {how}, evaluation episodes + {est['overhead_s']:.2f} s per training; "
-          f"~{est['wall_hours']:.1f} h wall-clock at {est['parallel']} member(s) at once on {est['cores']} core(s) "
-          f"(longest member {est['longest_member_h']:.1f} h)", file=sys.stderr)
+          f"~{minutes(est['cpu_hours'])} CPU, ~{minutes(est['wall_hours'])} wall-clock at {est['parallel']} "
+          f"member(s) at once on {est['cores']} core(s) (longest member {minutes(est['longest_member_h'])})",
+          file=sys.stderr)
+    print(f"  cost model: {how}, evaluation episodes + {est['overhead_s']:.2f} s per training; figures: "
+          f"{est['cost_source']}", file=sys.stderr)
     per = sorted({(v["updates"], round(v["cpu_h"] * 3600 / max(1, v["trainings"]))) for v in est["per_task"].values()})
     print("  seconds per training: " + ", ".join(f"{s:.0f} s ({u} updates)" for u, s in per), file=sys.stderr)
-    print("  per algorithm: " + ", ".join(f"{a} {v['trainings']} trainings {v['cpu_h']:.1f} CPU-h"
+    print("  per algorithm: " + ", ".join(f"{a} {v['trainings']} trainings {minutes(v['cpu_h'])} CPU"
                                         for a, v in est["per_algorithm"].items()), file=sys.stderr)
 
 
@@ -244,8 +260,8 @@ def add_parser(sub) -> None:
 
     def cost_options(s):
         s.add_argument("--seconds-per-update", type=float, default=None,
-                       help="cost estimate: flat seconds per PPO update per body (default: measured with a short "
-                            "PPO bench of the study's engine)")
+                       help="cost estimate: flat seconds per PPO update per body (default: this machine's "
+                            "--measure figures, else the reference figures)")
         s.add_argument("--update-cost", default=None, metavar="PER_BODY_S,PER_GROUP_S",
                        help="cost estimate, batched engine: seconds per body per update = PER_BODY_S + "
                             "PER_GROUP_S / group size")
@@ -253,6 +269,9 @@ def add_parser(sub) -> None:
                        "besides its updates and evaluation episodes (default: batched 0.25, sb3 2)")
         s.add_argument("--cores", type=int, default=None, help="cost estimate: wall-clock over this many cores "
                        "(default: this machine's)")
+        s.add_argument("--measure", action="store_true", help="cost estimate: time a short PPO bench of the "
+                       "study's engine on this machine first (~25 s: kernel compiles) and keep the figures for later "
+                       "estimates")
         s.add_argument("--slots", type=int, default=None, help="cost estimate: PPO groups one member's generation "
                        "is split into (default 1: one group, as on a 2-CPU machine)")
 

@@ -18,8 +18,13 @@ children for RFEA), in one more group.
 
 from __future__ import annotations
 
+import json
 import math
+import os
+import platform
+import time
 from dataclasses import dataclass
+from pathlib import Path
 
 from ..evolution.aiea import n_selected
 from ..evolution.ga import survivors
@@ -90,8 +95,22 @@ def split(n: int, slots: int) -> list[int]:
     return [n // parts + (1 if i < n % parts else 0) for i in range(parts)]
 
 
+def rollout_steps(algorithm: str, pop_size: int, budget: int, max_steps: int, audit: tuple[int, ...] = ()) -> int:
+    """Body-steps of a run's open-loop rollouts (the AIEA family's surrogate): each generation after
+    the first replays 2N candidates' inherited a* (up to an episode each), and each really evaluated
+    design matched once gets its error estimate (Eq. 7: one replay per actuator column and one
+    reference; ~8 for a random 5x5 body). Other algorithms' surrogates do not simulate."""
+    if algorithm not in INHERITANCE:
+        return 0
+    generations = sum(1 for _, audited in generation_groups(algorithm, pop_size, budget, audit) if not audited) - 1
+    return generations * 2 * pop_size * max_steps + budget * ERROR_REPLAYS * max_steps
+
+
+ERROR_REPLAYS = 8  # error-estimation replays per real design (measured: 4,400 body-steps per eval on Walker-v0)
+
+
 def estimate_study(spec: StudySpec, cost: UpdateCost | float, overhead_s: float = 2.0, cores: int = 1,
-                   slots: int = 1) -> dict:
+                   slots: int = 1, rollout_s_per_step: float = 0.0, startup_s: float = 0.0) -> dict:
     """CPU-hours and wall-clock of a study's trainings.
 
     ``cost``: an :class:`UpdateCost` (batched) or flat seconds per update (sb3: every group is one
@@ -120,7 +139,8 @@ def estimate_study(spec: StudySpec, cost: UpdateCost | float, overhead_s: float 
         per_update_steps = spec.ppo_steps * spec.ppo_envs
         n_task, s_task = 0, 0.0
         for a in spec.algorithms:
-            member_s, n = 0.0, 0
+            member_s, n = startup_s + rollout_s_per_step * rollout_steps(a, spec.pop_size, budget, task.max_steps,
+                                                                         spec.audit), 0
             for size, _ in generation_groups(a, spec.pop_size, budget, spec.audit):
                 for g in ([1] * size if engine == "sb3" else split(size, slots)):
                     s_body = cost.per_body(g) * (spec.ppo_envs * updates + eval_steps / per_update_steps)
@@ -141,3 +161,93 @@ def estimate_study(spec: StudySpec, cost: UpdateCost | float, overhead_s: float 
             "parallel": parallel, "engine": engine, "update_cost": cost.to_json(),
             "seconds_per_update": cost.per_body(1), "overhead_s": overhead_s, "longest_member_h": longest_s / 3600,
             "per_task": per_task, "per_algorithm": per_algorithm}
+
+
+# --------------------------------------------------------------------------- the cost model's figures
+
+# Reference figures: ``aiea study estimate --measure`` on a 2-vCPU x86 VM (CPU seconds, other
+# processes running beside it), 3 timed updates per point. The batched engine's fit over
+# G = 1 and 12; sb3: one body at one env. A machine that measured itself uses its own
+# (:func:`default_cost`); the estimate says which it used.
+REFERENCE_COST = {"batched": UpdateCost(0.0128, 0.176), "sb3": UpdateCost(0.19)}
+REFERENCE_OVERHEAD_S = {"batched": 0.25, "sb3": 2.0}  # per training: setup, the best policy's zip
+REFERENCE_ROLLOUT_S = 1.4e-4  # CPU s per body-step of batched open-loop replays (Walker-v0, batches of 8-16)
+REFERENCE_STARTUP_S = 5.0  # a run's start: imports, Taichi kernels (loaded from the offline cache, or compiled)
+
+
+def cost_cache_path() -> Path:
+    """Where ``--measure`` keeps this machine's figures (``$XDG_CACHE_HOME/aiea-service``, else ~/.cache)."""
+    base = os.environ.get("XDG_CACHE_HOME") or str(Path.home() / ".cache")
+    return Path(base) / "aiea-service" / "update-cost.json"
+
+
+def _machine() -> str:
+    return f"{platform.node()}/{os.cpu_count()}cpu/{platform.machine()}"
+
+
+def store_cost(engine: str, cost: UpdateCost) -> Path:
+    """Keep a measured cost model for this machine and engine (read back by :func:`default_cost`)."""
+    path = cost_cache_path()
+    try:
+        known = json.loads(path.read_text())
+    except (OSError, ValueError):
+        known = {}
+    known[f"{_machine()}/{engine}"] = {"per_body_s": cost.per_body_s, "per_group_s": cost.per_group_s,
+                                       "measured_at": time.strftime("%Y-%m-%dT%H:%M:%S")}
+    path.parent.mkdir(parents=True, exist_ok=True)
+    tmp = path.with_suffix(".tmp")
+    tmp.write_text(json.dumps(known, indent=2))
+    tmp.replace(path)
+    return path
+
+
+def default_cost(engine: str) -> tuple[UpdateCost, str]:
+    """(cost model, where it came from): this machine's measurement if it made one, else the reference."""
+    try:
+        mine = json.loads(cost_cache_path().read_text()).get(f"{_machine()}/{engine}")
+    except (OSError, ValueError, AttributeError):
+        mine = None
+    if isinstance(mine, dict) and isinstance(mine.get("per_body_s"), int | float):
+        return (UpdateCost(float(mine["per_body_s"]), float(mine.get("per_group_s") or 0.0)),
+                f"this machine's measurement of {mine.get('measured_at', '?')}")
+    return REFERENCE_COST[engine], "reference figures of a 2-vCPU machine (`aiea study estimate --measure` times this one)"
+
+
+def minutes(hours: float) -> str:
+    """A duration for people: '0.4 min', '12 min', '2 h 05 min' (never '0.0 h')."""
+    m = hours * 60
+    if m < 0.05:
+        return "<0.1 min"
+    if m < 10:
+        return f"{m:.1f} min"
+    if m < 90:
+        return f"{m:.0f} min"
+    return f"{int(m // 60)} h {int(round(m % 60)):02d} min"
+
+
+def run_as_study(config) -> StudySpec:
+    """One run (a RunConfig) as a one-member study, so that one cost model prices both."""
+    return StudySpec(name="run", tasks=(config.task,), algorithms=(config.algorithm,), seeds=(config.seed,),
+                     pop_size=config.pop_size, max_evals=config.max_evals, ppo_updates=config.ppo_updates,
+                     ppo_envs=config.ppo_envs, ppo_steps=config.ppo_steps, eval_every=config.eval_every,
+                     ppo_engine=config.ppo_engine, audit=config.audit, concurrent=1)
+
+
+def estimate_run(config, cost: UpdateCost | None = None, cores: int | None = None) -> dict:
+    """What one run costs: the study estimate of a one-member study, with minutes and a line to print.
+
+    ``cost``: default :func:`default_cost` of the run's engine (no measurement: instant)."""
+    spec = run_as_study(config)
+    engine = spec.ppo_engine or "batched"
+    source = "given"
+    if cost is None:
+        cost, source = default_cost(engine)
+    est = estimate_study(spec, cost, overhead_s=REFERENCE_OVERHEAD_S[engine], cores=cores or os.cpu_count() or 1,
+                         rollout_s_per_step=REFERENCE_ROLLOUT_S, startup_s=REFERENCE_STARTUP_S)
+    updates = est["per_task"][config.task]["updates"]
+    out = {"task": config.task, "algorithm": config.algorithm, "trainings": est["trainings"], "ppo_updates": updates,
+           "budget": config.budget(), "cpu_minutes": est["cpu_hours"] * 60, "wall_minutes": est["wall_hours"] * 60,
+           "engine": engine, "cost_source": source, "update_cost": est["update_cost"]}
+    out["text"] = (f"~{minutes(est['cpu_hours'])} CPU, ~{minutes(est['wall_hours'])} wall: {est['trainings']} PPO "
+                   f"trainings of {updates} updates and the surrogate's rollouts ({engine} engine)")
+    return out

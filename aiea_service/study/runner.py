@@ -101,7 +101,7 @@ def run_study(spec: StudySpec, root: str | Path, manager, on_member: Callable[[M
 
 
 def estimate_cpu_hours(spec: StudySpec, seconds_per_update, overhead_s: float = 2.0, cores: int = 1,
-                       slots: int = 1) -> dict:
+                       slots: int = 1, **kwargs) -> dict:
     """CPU-hours (and wall-clock over ``cores``) of a study's trainings; see :mod:`.estimate`.
 
     ``seconds_per_update``: flat seconds of one PPO update of one body, or an
@@ -109,4 +109,4 @@ def estimate_cpu_hours(spec: StudySpec, seconds_per_update, overhead_s: float = 
     """
     from .estimate import estimate_study
 
-    return estimate_study(spec, seconds_per_update, overhead_s=overhead_s, cores=cores, slots=slots)
+    return estimate_study(spec, seconds_per_update, overhead_s=overhead_s, cores=cores, slots=slots, **kwargs)

@@ -90,6 +90,11 @@ export function runHeader(root, runId, live, hooks) {
       ["failed", "cancelled"].includes(run.status) || (run.status === "running" && run.writer_live === false)
         ? h("button", { type: "button", id: "run-resume", onclick: resume }, "Resume")
         : null,
+      run.best_reward != null
+        ? h("a", { href: `/api/runs/${enc}/export`, class: "btn", id: "run-export", download: "",
+            title: "body.json, actions.npy, a plain SB3 policy.zip (PPO.load), its VecNormalize statistics, a GIF and run_in_evogym.py (as `aiea export`)" },
+          "Download best robot")
+        : null,
       h("a", { href: `#/compare?ids=${enc}`, class: "btn", id: "run-compare" }, "Compare…"),
     );
 
