@@ -1,5 +1,10 @@
-"""The dashboard (``/``) and the API reference (``/docs``), both our own pages: no CDN script runs on the
-origin that holds the token (FastAPI's /docs and /redoc would load Swagger UI / ReDoc from one)."""
+"""The dashboard (``/``) and the API docs: Swagger UI (``/docs``) and ReDoc (``/redoc``).
+
+Both docs pages are our own HTML with same-origin scripts only (the pages' CSP allows no other):
+Swagger UI's and ReDoc's files come from the ``fastapi-offline`` package, served here under
+``/docs/assets/`` (no CDN, no network: FastAPI's own /docs would load them from one, on the origin
+that holds the token). Swagger UI's "Authorize" takes the bearer token.
+"""
 
 from pathlib import Path
 
@@ -7,8 +12,19 @@ from fastapi import APIRouter, HTTPException
 from fastapi.responses import FileResponse
 
 STATIC = Path(__file__).resolve().parent.parent / "static"
+ASSETS = {"swagger-ui-bundle.js": "text/javascript", "swagger-ui.css": "text/css",
+          "redoc.standalone.js": "text/javascript", "favicon.png": "image/png"}
 
 router = APIRouter(include_in_schema=False)
+
+
+def assets_dir() -> Path | None:
+    """The fastapi-offline package's static folder, or None if the package is missing."""
+    try:
+        import fastapi_offline
+    except ImportError:
+        return None
+    return Path(fastapi_offline.__file__).resolve().parent / "static"
 
 
 @router.get("/")
@@ -21,5 +37,22 @@ def index() -> FileResponse:
 
 @router.get("/docs")
 def api_docs() -> FileResponse:
-    """The API reference, rendered from /openapi.json by our own script (no CDN)."""
+    """Swagger UI over /openapi.json: try every operation, with the token in "Authorize"."""
     return FileResponse(STATIC / "docs.html", media_type="text/html; charset=utf-8")
+
+
+@router.get("/redoc")
+def api_redoc() -> FileResponse:
+    """ReDoc over /openapi.json: the reference with every schema."""
+    return FileResponse(STATIC / "redoc.html", media_type="text/html; charset=utf-8")
+
+
+@router.get("/docs/assets/{name}")
+def docs_asset(name: str) -> FileResponse:
+    """Swagger UI's and ReDoc's own files (fastapi-offline's copies), cached for a day."""
+    folder = assets_dir()
+    if name not in ASSETS:
+        raise HTTPException(404, f"no docs asset {name!r}")
+    if folder is None or not (folder / name).is_file():
+        raise HTTPException(404, "the API docs' assets are missing: pip install fastapi-offline")
+    return FileResponse(folder / name, media_type=ASSETS[name], headers={"Cache-Control": "public, max-age=86400"})

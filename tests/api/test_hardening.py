@@ -522,10 +522,13 @@ def test_serve_configures_logging(tmp_path, capsys, monkeypatch, restore_loggers
 def test_docs_have_no_third_party_script_and_pages_have_security_headers(client):
     docs = client.get("/docs")
     assert docs.status_code == 200 and "cdn" not in docs.text.lower()
-    assert 'src="/static/docs.js"' in docs.text and "http" not in docs.text.split("<body>")[0]
-    assert client.get("/redoc").status_code == 404
-    assert client.get("/static/docs.js").status_code == 200
-    for path in ("/", "/docs"):
+    assert 'src="/docs/assets/swagger-ui-bundle.js"' in docs.text and "http" not in docs.text.split("<body>")[0]
+    redoc = client.get("/redoc")
+    assert redoc.status_code == 200 and "http" not in redoc.text.split("<body>")[0]  # served here, no CDN
+    assert client.get("/docs/assets/swagger-ui-bundle.js").status_code == 200
+    assert client.get("/docs/assets/redoc.standalone.js").status_code == 200
+    assert client.get("/docs/assets/..%2Fcore.py").status_code == 404
+    for path in ("/", "/docs", "/redoc"):
         h = client.get(path).headers
         assert "frame-ancestors 'none'" in h["content-security-policy"] and "script-src 'self'" in \
             h["content-security-policy"]

@@ -22,6 +22,14 @@ const FIELDS = [
   ["run_id", "run_id", "str?", "", "optional run id; blank = generated"],
 ];
 
+/** Minutes for people, never "0.0 h": "0.4 min", "12 min", "2 h 05 min" (as aiea_service.study.estimate.minutes). */
+export function minutesText(m) {
+  if (m < 0.05) return "<0.1 min";
+  if (m < 10) return `${m.toFixed(1)} min`;
+  if (m < 90) return `${Math.round(m)} min`;
+  return `${Math.floor(m / 60)} h ${String(Math.round(m % 60)).padStart(2, "0")} min`;
+}
+
 function cliFlag(name) {
   return "--" + name.replace(/_/g, "-");
 }
@@ -66,7 +74,13 @@ export function launchView(root) {
       errs[name],
     );
   });
-  const form = h("form", { id: "launch-form", "data-testid": "launch-form", novalidate: true }, rows, h("div", { class: "form-actions" }, submit, tokenHint), formError);
+  // Presets (GET /api/presets): quick is applied on load, paper is one click away; editing a preset's field makes it custom.
+  const presetBar = h("div", { id: "launch-presets", class: "presets", role: "group", "aria-label": "presets" }, h("span", { class: "muted small" }, "loading presets…"));
+  const presetHelp = h("p", { id: "launch-preset-help", class: "muted small" });
+  const estimateEl = h("p", { id: "launch-estimate", class: "estimate", "aria-live": "polite" }, "estimating…");
+  const form = h("form", { id: "launch-form", "data-testid": "launch-form", novalidate: true },
+    h("div", { class: "field preset-field" }, h("label", {}, "preset"), presetBar, presetHelp),
+    rows, estimateEl, h("div", { class: "form-actions" }, submit, tokenHint), formError);
   root.append(
     h("div", { class: "view-head" }, h("a", { href: "#/", class: "back" }, "‹ runs"), h("h1", {}, "Launch a run")),
     h("div", { class: "launch-grid" }, h("section", { class: "panel" }, form), h("section", { class: "panel" }, h("h3", {}, "Request"), preview)),
@@ -110,7 +124,63 @@ export function launchView(root) {
     for (const i of Object.values(inputs)) i.removeAttribute("aria-invalid");
   }
 
-  form.addEventListener("input", renderPreview);
+  let presets = [];
+  let presetName = "";
+  const PRESET_KEYS = ["pop_size", "max_evals", "ppo_updates", "audit"];
+  function showPresetButtons() {
+    presetBar.replaceChildren(
+      ...presets.map((p) =>
+        h("button", { type: "button", class: "preset" + (p.name === presetName ? " active" : ""), id: `launch-preset-${p.name}`,
+          "aria-pressed": String(p.name === presetName), title: p.description, onclick: () => applyPreset(p.name) },
+          p.name, p.estimate ? h("small", { class: "muted" }, ` ~${minutesText(p.estimate.cpu_minutes)} CPU`) : null),
+      ),
+      h("span", { class: "muted small", id: "launch-preset-state" }, presetName ? "" : "custom settings"),
+    );
+    const p = presets.find((x) => x.name === presetName);
+    presetHelp.textContent = p ? p.description : "your own settings (pick a preset to start again)";
+  }
+  function applyPreset(name) {
+    const p = presets.find((x) => x.name === name);
+    if (!p) return;
+    for (const k of PRESET_KEYS) {
+      const v = p.fields[k];
+      inputs[k].value = v == null ? "" : Array.isArray(v) ? v.join(",") : String(v);
+    }
+    presetName = name;
+    showPresetButtons();
+    renderPreview();
+    scheduleEstimate();
+  }
+  let estimateTimer = null;
+  let estimateSeq = 0;
+  function scheduleEstimate() {
+    clearTimeout(estimateTimer);
+    estimateTimer = setTimeout(runEstimate, 250);
+  }
+  async function runEstimate() {
+    const seq = ++estimateSeq;
+    try {
+      const e = await api("/api/estimate", { method: "POST", body: body() });
+      if (disposed || seq !== estimateSeq) return;
+      estimateEl.className = "estimate";
+      estimateEl.replaceChildren(h("b", {}, "Estimated: "), `~${minutesText(e.cpu_minutes)} CPU, ~${minutesText(e.wall_minutes)} wall on this server`,
+        h("br"), h("small", { class: "muted" }, `${e.trainings} PPO trainings of ${e.ppo_updates} updates and the surrogate's rollouts (${e.engine} engine; ${e.cost_source})`));
+      estimateEl.dataset.cpuMinutes = String(e.cpu_minutes);
+    } catch (err) {
+      if (disposed || seq !== estimateSeq) return;
+      estimateEl.className = "estimate muted";
+      estimateEl.textContent = "no estimate: " + describeError(err);
+      delete estimateEl.dataset.cpuMinutes;
+    }
+  }
+  form.addEventListener("input", (ev) => {
+    if (PRESET_KEYS.some((k) => ev.target === inputs[k]) && presetName) {
+      presetName = "";
+      showPresetButtons();
+    }
+    renderPreview();
+    scheduleEstimate();
+  });
   let registry = [];
   const showVariants = () => {
     // the chosen algorithm's own variants (the registry's order: its default first)
@@ -122,9 +192,23 @@ export function launchView(root) {
   };
   form.addEventListener("change", (ev) => {
     if (ev.target === inputs.algorithm) showVariants();
+    if (ev.target === inputs.task) loadPresets(false);
     showTaskInfo();
     renderPreview();
+    scheduleEstimate();
   });
+  function loadPresets(first) {
+    return api(`/api/presets?task=${encodeURIComponent(inputs.task.value || "Walker-v0")}`)
+      .then((list) => {
+        if (disposed) return;
+        presets = list || [];
+        if (first) applyPreset("quick");
+        else showPresetButtons();
+      })
+      .catch((err) => {
+        presetBar.replaceChildren(h("span", { class: "error-text small" }, "no presets: " + describeError(err)));
+      });
+  }
   window.addEventListener("aiea-token", renderPreview);
   form.addEventListener("submit", async (ev) => {
     ev.preventDefault();
@@ -195,6 +279,7 @@ export function launchView(root) {
       throw err;
     });
   Promise.all([taskList, algorithmList])
+    .then(() => loadPresets(true))
     .then(() => {
       if (!disposed) form.dataset.ready = "true";
     })
