@@ -41,10 +41,17 @@ def api_docs() -> FileResponse:
     return FileResponse(STATIC / "docs.html", media_type="text/html; charset=utf-8")
 
 
+# the pages' CSP (api.middleware.PAGE_CSP) with a blob: worker: ReDoc's search index runs in one it makes itself
+REDOC_CSP = ("default-src 'self'; script-src 'self'; worker-src 'self' blob:; style-src 'self' 'unsafe-inline'; "
+             "img-src 'self' data: blob:; connect-src 'self'; object-src 'none'; base-uri 'none'; form-action 'self'; "
+             "frame-ancestors 'none'")
+
+
 @router.get("/redoc")
 def api_redoc() -> FileResponse:
     """ReDoc over /openapi.json: the reference with every schema."""
-    return FileResponse(STATIC / "redoc.html", media_type="text/html; charset=utf-8")
+    return FileResponse(STATIC / "redoc.html", media_type="text/html; charset=utf-8",
+                        headers={"Content-Security-Policy": REDOC_CSP})
 
 
 @router.get("/docs/assets/{name}")
