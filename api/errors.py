@@ -60,9 +60,15 @@ async def _invalid(request: Request, exc: RequestValidationError) -> JSONRespons
     """FastAPI's 422 with every value JSON can encode (a body may hold NaN or Infinity, which the error's
     ``input`` echoes)."""
     errors = finite_json(jsonable_encoder(exc.errors(), custom_encoder={float: lambda x: x}))
+    ctype = request.headers.get("content-type", "")
     for e in errors:  # a ValueError's context object is not JSON: keep its message only
         if isinstance(e.get("ctx"), dict):
             e["ctx"] = {k: str(v) for k, v in e["ctx"].items()}
+        # curl -d without -H: the JSON arrived as form data, and pydantic's own words do not say so
+        if e.get("loc") in (["body"], ("body",)) and e.get("type") in ("model_attributes_type", "dict_type") \
+                and "json" not in ctype.lower():
+            e["msg"] = (f"the body must be JSON sent with 'Content-Type: application/json' (got "
+                        f"{ctype.split(';')[0] or 'no Content-Type'}); with curl add -H 'Content-Type: application/json'")
     return JSONResponse({"detail": errors}, status_code=422)
 
 

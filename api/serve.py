@@ -28,7 +28,8 @@ from aiea_service.config import RunConfig
 from .main import create_app
 from .settings import Settings, SettingsError, add_arguments, from_args
 
-DEMO_CONFIG = dict(task="Walker-v0", algorithm="aiea", pop_size=4, max_evals=8, ppo_updates=10)
+# audit generation 1: the demo shows the surrogate's Kendall tau too (4 more trainings off budget)
+DEMO_CONFIG = dict(task="Walker-v0", algorithm="aiea", pop_size=4, max_evals=8, ppo_updates=10, audit=(1,))
 
 
 WILDCARDS = ("", "0.0.0.0", "::")
@@ -122,6 +123,21 @@ def _is_loopback(host: str) -> bool:
         return False
 
 
+def run_lines(out: TextIO):
+    """A manager listener printing one line per generation and per finished run (the terminal is not silent)."""
+    def listener(run_id: str, event: dict) -> None:
+        kind = event.get("event")
+        if kind == "generation":
+            best = event.get("best_reward")
+            print(f"aiea serve: run {run_id}: generation {event.get('generation')}, {event.get('evals_used')}/"
+                  f"{event.get('budget')} real evaluations, best {'-' if best is None else f'{best:.4f}'}",
+                  file=out, flush=True)
+        elif kind == "status" and event.get("status") in ("completed", "failed", "cancelled"):
+            print(f"aiea serve: run {run_id} {event['status']}", file=out, flush=True)
+
+    return listener
+
+
 def make_server(settings: Settings, *, manager=None, out: TextIO | None = None,
                 log_level: str = "info") -> tuple[uvicorn.Server, socket.socket]:
     """The uvicorn server of :func:`serve` and its bound socket (``server.run(sockets=[sock])`` serves)."""
@@ -143,10 +159,13 @@ def make_server(settings: Settings, *, manager=None, out: TextIO | None = None,
         ray_conn = getattr(app.state.manager, "_connection", None)  # the default manager's (tests inject others)
         if ray_conn is not None and hasattr(ray_conn, "describe"):  # joined a cluster or private: say which
             print(f"aiea serve: Ray: {ray_conn.describe()}", file=out, flush=True)
+        app.state.manager.subscribe(run_lines(out))
         if settings.demo:
             run_id = app.state.manager.launch(RunConfig(**DEMO_CONFIG))
             print(f"aiea serve: demo run {run_id}: {dashboard_url(host, real_port, token_, run_id)}", file=out,
                   flush=True)
+            print("aiea serve: (its first trainings load or compile the simulator's kernels in each Ray worker: "
+                  "up to a minute or two on a machine's first start)", file=out, flush=True)
 
     app = create_app(settings.model_copy(update={"allowed_hosts": names}), manager=manager, on_startup=started)
     # access_log off by default (--access-log turns it on): event-stream URLs may carry ?token=. Open event
@@ -163,6 +182,8 @@ def serve(settings: Settings) -> None:
     if settings.ray_address:  # where workers.cluster (and Ray itself) look for the cluster to join
         os.environ["RAY_ADDRESS"] = settings.ray_address
     server, sock = make_server(settings)
+    print("aiea serve: starting: Ray (a private local instance unless RAY_ADDRESS is set; a minute or so on a "
+          "machine's first start) and the run manager ...", file=sys.stdout, flush=True)
     try:
         server.run(sockets=[sock])
     except KeyboardInterrupt:  # uvicorn re-raises the Ctrl-C it already handled (graceful shutdown done)

@@ -129,7 +129,7 @@ def estimate_study(spec: StudySpec, cost: UpdateCost | float, overhead_s: float 
     if engine == "sb3":
         cost = UpdateCost(cost.per_body(1))  # one body per group: the single-body cost
     per_task, per_algorithm = {}, {}
-    total_s, trainings, longest_s = 0.0, 0, 0.0
+    total_s, trainings, longest_s, extra_total_s = 0.0, 0, 0.0, 0.0
     for t in spec.tasks:
         task = get_task(t)
         budget = spec.max_evals or task.budget
@@ -137,28 +137,32 @@ def estimate_study(spec: StudySpec, cost: UpdateCost | float, overhead_s: float 
         every = min(spec.eval_every, updates)
         eval_steps = (updates // every + (1 if updates % every else 0)) * task.max_steps
         per_update_steps = spec.ppo_steps * spec.ppo_envs
-        n_task, s_task = 0, 0.0
+        n_task, s_task, extra_task = 0, 0.0, 0.0
         for a in spec.algorithms:
-            member_s, n = startup_s + rollout_s_per_step * rollout_steps(a, spec.pop_size, budget, task.max_steps,
-                                                                         spec.audit), 0
+            member_s, n = 0.0, 0
+            extra_s = startup_s + rollout_s_per_step * rollout_steps(a, spec.pop_size, budget, task.max_steps, spec.audit)
             for size, _ in generation_groups(a, spec.pop_size, budget, spec.audit):
                 for g in ([1] * size if engine == "sb3" else split(size, slots)):
                     s_body = cost.per_body(g) * (spec.ppo_envs * updates + eval_steps / per_update_steps)
                     member_s += g * (s_body + overhead_s)
                     n += g
-            longest_s = max(longest_s, member_s)
+            longest_s = max(longest_s, member_s + extra_s)
+            extra_task += extra_s * len(spec.seeds)
             n_task += n * len(spec.seeds)
             s_task += member_s * len(spec.seeds)
             pa = per_algorithm.setdefault(a, {"trainings": 0, "cpu_h": 0.0})
             pa["trainings"] += n * len(spec.seeds)
-            pa["cpu_h"] += member_s * len(spec.seeds) / 3600
-        per_task[t] = {"trainings": n_task, "updates": updates, "cpu_h": s_task / 3600}
-        total_s += s_task
+            pa["cpu_h"] += (member_s + extra_s) * len(spec.seeds) / 3600
+        # cpu_h: the trainings (what "seconds per training" divides); rollouts_cpu_h: rollouts and starts
+        per_task[t] = {"trainings": n_task, "updates": updates, "cpu_h": s_task / 3600,
+                       "rollouts_cpu_h": extra_task / 3600}
+        total_s += s_task + extra_task
+        extra_total_s += extra_task
         trainings += n_task
     parallel = max(1, min(cores, spec.concurrent))
     wall_s = max(total_s / parallel, longest_s)
-    return {"trainings": trainings, "cpu_hours": total_s / 3600, "wall_hours": wall_s / 3600, "cores": cores,
-            "parallel": parallel, "engine": engine, "update_cost": cost.to_json(),
+    return {"trainings": trainings, "cpu_hours": total_s / 3600, "rollouts_cpu_hours": extra_total_s / 3600,
+            "wall_hours": wall_s / 3600, "cores": cores, "parallel": parallel, "engine": engine, "update_cost": cost.to_json(),
             "seconds_per_update": cost.per_body(1), "overhead_s": overhead_s, "longest_member_h": longest_s / 3600,
             "per_task": per_task, "per_algorithm": per_algorithm}
 

@@ -138,7 +138,8 @@ function route() {
 setupToken();
 loadReports();
 loadHealth();
-setInterval(loadHealth, 15000);
+setInterval(loadHealth, 5000);
+window.addEventListener("aiea-runs-changed", () => setTimeout(loadHealth, 300)); // a run ended or started: recount now
 document.getElementById("reports-menu").addEventListener("toggle", (ev) => {
   if (ev.target.open) loadReports();
 });

@@ -76,6 +76,22 @@ function fmtNum(v) {
 
 const finite = (v) => typeof v === "number" && Number.isFinite(v);
 
+/** A centred message wrapped into lines that fit the chart's width (one <text>, a <tspan> per line). */
+export function emptyText(message, W, H) {
+  const perLine = Math.max(12, Math.floor((W - 24) / 7)); // ~7 px per character at the chart's 13 px font
+  const lines = [];
+  for (const word of String(message).split(/\s+/)) {
+    const last = lines[lines.length - 1];
+    if (last !== undefined && (last + " " + word).length <= perLine) lines[lines.length - 1] = last + " " + word;
+    else lines.push(word);
+  }
+  const lineH = 17;
+  const y0 = H / 2 - ((lines.length - 1) * lineH) / 2;
+  const text = el("text", { x: W / 2, y: y0, "text-anchor": "middle", class: "chart-empty" });
+  lines.forEach((line, i) => text.appendChild(el("tspan", { x: W / 2, y: y0 + i * lineH }, line)));
+  return text;
+}
+
 /**
  * Draw a chart into `container` (its content is replaced).
  * opts: { width, height, xLabel, yLabel, series, xDomain, yDomain, diagonal, xInteger, empty, ariaLabel }
@@ -135,9 +151,7 @@ export function drawChart(container, opts) {
   const ph = H - m.top - m.bottom;
 
   if (!xs.length || !ys.length) {
-    svg.appendChild(
-      el("text", { x: W / 2, y: H / 2, "text-anchor": "middle", class: "chart-empty" }, opts.empty || "no data yet"),
-    );
+    svg.appendChild(emptyText(opts.empty || "no data yet", W, H));
     container.replaceChildren(svg);
     return svg;
   }

@@ -76,6 +76,31 @@ export function setProgress(bar, used, budget) {
   bar.firstChild.style.width = `${(frac * 100).toFixed(1)}%`;
 }
 
+/** Seconds for people: "45 s", "12 min", "2 h 05 min". */
+export function duration(s) {
+  if (!Number.isFinite(s) || s < 0) return "–";
+  if (s < 90) return `${Math.round(s)} s`;
+  const m = s / 60;
+  if (m < 90) return `${Math.round(m)} min`;
+  return `${Math.floor(m / 60)} h ${String(Math.round(m % 60)).padStart(2, "0")} min`;
+}
+
+/** Elapsed time of a run and, while it runs, its ETA from the evaluations' pace: "elapsed 3 min · ETA ~5 min".
+ *  ``run``: created_at, updated_at, status and (optional) history; the clock starts at the first "running". */
+export function runTiming(run, used, budget) {
+  if (!run || !run.created_at) return "";
+  const started = ((run.history || []).find((e) => e.status === "running") || {}).at || run.created_at;
+  const t0 = Date.parse(started);
+  const terminal = ["completed", "failed", "cancelled"].includes(run.status);
+  const t1 = terminal && run.updated_at ? Date.parse(run.updated_at) : Date.now();
+  if (!Number.isFinite(t0) || !Number.isFinite(t1)) return "";
+  const elapsed = Math.max(0, (t1 - t0) / 1000);
+  if (terminal) return `took ${duration(elapsed)}`;
+  if (run.status !== "running") return "";
+  const eta = used > 0 && budget > used ? ` · ETA ~${duration((elapsed / used) * (budget - used))}` : "";
+  return `elapsed ${duration(elapsed)}${eta}`;
+}
+
 export function message(kind, text) {
   return h("div", { class: `msg msg-${kind}`, role: kind === "error" ? "alert" : "status" }, text);
 }

@@ -80,6 +80,10 @@ export class RobotPlayer {
 
   load(data) {
     this.data = data && Array.isArray(data.frames) && data.frames.length ? data : null;
+    // where the world starts: the camera stops there instead of showing empty space left of it
+    let lo = Infinity;
+    for (const p of (this.data && this.data.world) || []) for (const q of p.corners || []) lo = Math.min(lo, q[0]);
+    this.worldMinX = Number.isFinite(lo) ? lo : null;
     this.i = 0;
     if (this.scrub) {
       this.scrub.max = String(this.data ? this.data.frames.length - 1 : 0);
@@ -188,7 +192,8 @@ export class RobotPlayer {
     const f = frames[this.i];
     const com = f.robot_com || [0, 0];
     const scale = cw / this.span;
-    const cx = com[0];
+    const half = cw / 2 / scale;
+    const cx = this.worldMinX == null ? com[0] : Math.max(com[0], this.worldMinX + half - 0.05);
     const cy = com[1] + 0.25;
     const X = (x) => (x - cx) * scale + cw / 2;
     const Y = (y) => ch / 2 - (y - cy) * scale;

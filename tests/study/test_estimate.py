@@ -82,7 +82,8 @@ def test_cli_estimate_with_a_cost_model_and_cores(capsys):
     assert est["update_cost"]["per_group_s"] == 0.3 and est["wall_hours"] == pytest.approx(est["longest_member_h"])
     assert main(["study", "estimate", "walker6", "--update-cost", "0.02,0.3", "--cores", "1"]) == 0
     err = capsys.readouterr().err
-    assert "20 ms + 300 ms / G per body" in err and "h wall-clock at 1 member(s) at once on 1 core(s)" in err
+    assert "20 ms + 300 ms / G per body" in err and "min wall-clock at 1 member(s) at once on 1 core(s)" in err
+    assert "0.0 h" not in err and "CPU-hours" not in err  # minutes, however small (issue 31)
 
 
 @pytest.mark.parametrize("bad", [["--update-cost", "x"], ["--update-cost", "0,0"], ["--cores", "0"],
@@ -91,3 +92,48 @@ def test_cli_estimate_bad_cost_is_one_line(bad, capsys):
     assert main(["study", "estimate", "walker6", *bad]) == 2
     err = capsys.readouterr().err.strip().splitlines()
     assert len(err) == 1 and err[0].startswith("aiea: error:")
+
+
+def test_minutes_never_print_zero_hours():
+    from aiea_service.study.estimate import minutes
+
+    assert [minutes(h) for h in (0.0, 0.004, 0.1, 0.5, 1.0, 2.51)] == \
+        ["<0.1 min", "0.2 min", "6.0 min", "30 min", "60 min", "2 h 31 min"]
+
+
+def test_cli_estimate_is_instant_and_uses_the_reference_or_measured_figures(tmp_path, monkeypatch, capsys):
+    """No Taichi, no bench by default (it took 26 s): this machine's --measure figures if kept, else the reference."""
+    import sys
+
+    from aiea_service.study.estimate import REFERENCE_COST, UpdateCost, store_cost
+
+    monkeypatch.setenv("XDG_CACHE_HOME", str(tmp_path))
+    had_taichi = "taichi" in sys.modules
+    assert main(["study", "estimate", "small", "--json"]) == 0
+    est = json.loads(capsys.readouterr().out)
+    assert est["update_cost"]["per_body_s"] == REFERENCE_COST["batched"].per_body_s
+    assert "reference" in est["cost_source"] and est["cpu_minutes"] == pytest.approx(est["cpu_hours"] * 60)
+    assert est["rollouts_cpu_hours"] > 0  # AIEA's surrogate replays and error estimates are priced too
+    if not had_taichi:
+        assert "taichi" not in sys.modules  # nothing was simulated or compiled
+    store_cost("batched", UpdateCost(0.05, 0.5))
+    assert main(["study", "estimate", "small", "--json"]) == 0
+    est = json.loads(capsys.readouterr().out)
+    assert est["update_cost"]["per_body_s"] == 0.05 and "this machine's measurement" in est["cost_source"]
+
+
+def test_run_estimate_is_the_study_estimate_of_one_member():
+    from aiea_service.config import RunConfig
+    from aiea_service.study.estimate import REFERENCE_COST, estimate_run, rollout_steps
+
+    config = RunConfig(task="Walker-v0", pop_size=8, max_evals=16, ppo_updates=20, audit=(1,))
+    est = estimate_run(config, cores=2)
+    assert est["trainings"] == 16 + 16 and est["ppo_updates"] == 20  # budget + generation 1's 2N audited
+    spec = StudySpec(name="run", tasks=("Walker-v0",), algorithms=("aiea",), seeds=(0,), pop_size=8, max_evals=16,
+                     ppo_updates=20, audit=(1,), concurrent=1)
+    study = estimate_study(spec, REFERENCE_COST["batched"], overhead_s=0.25, cores=2, rollout_s_per_step=1.4e-4,
+                           startup_s=5.0)
+    assert est["cpu_minutes"] == pytest.approx(study["cpu_hours"] * 60)
+    assert rollout_steps("ga", 8, 16, 500) == 0 and rollout_steps("aiea", 8, 16, 500) > 16 * 500
+    paper = estimate_run(RunConfig(task="Walker-v0"))
+    assert paper["trainings"] == 100 and 20 < paper["cpu_minutes"] < 120 and "min CPU" in paper["text"]

@@ -3,6 +3,7 @@
 import { ACTIVE, api, debounced, describeError, liveStream } from "../api.js";
 import { algoColor, drawChart } from "../charts.js";
 import { fmt, h, statusBadge } from "../dom.js";
+import { compareStats } from "./compare_stats.js";
 import { liveBadge, setLive } from "./runs.js";
 
 /** Mean and s.d. over runs at each x = 1..max (runs that reached x). */
@@ -32,6 +33,7 @@ export function compareView(root, params) {
   const chartBox = h("div", { id: "compare-chart", class: "chart-box", "data-testid": "compare-chart" });
   const err = h("div", { id: "compare-error", class: "error-box", hidden: true });
   const table = h("table", { id: "compare-table", class: "data" });
+  const statsBox = h("div", { id: "compare-stats-box" });
   const picker = h("div", { id: "compare-picker", class: "picker" });
   root.append(
     h("div", { class: "view-head" }, h("a", { href: "#/", class: "back" }, "‹ runs"), h("h1", {}, "Compare runs"), live),
@@ -47,6 +49,7 @@ export function compareView(root, params) {
       ),
       chartBox,
     ),
+    h("section", { class: "panel" }, h("h3", {}, "Final reward by task and algorithm"), statsBox),
     h("section", { class: "panel" }, h("h3", {}, "Runs"), h("div", { class: "table-wrap" }, table)),
     h("details", { class: "panel", open: ids.length ? null : true }, h("summary", {}, "Choose runs"), picker),
   );
@@ -153,6 +156,7 @@ export function compareView(root, params) {
     });
     chartBox.dataset.series = String(series.length);
 
+    statsBox.replaceChildren(compareStats(ok));
     table.replaceChildren(
       h("thead", {}, h("tr", {}, ["run", "task", "algorithm", "seed", "status", "evals", "best reward"].map((t) => h("th", {}, t)))),
       h(

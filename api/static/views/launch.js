@@ -218,6 +218,7 @@ export function launchView(root) {
     try {
       const run = await api("/api/runs", { method: "POST", body: body() });
       if (disposed) return;
+      window.dispatchEvent(new CustomEvent("aiea-runs-changed"));
       window.location.hash = `#/runs/${encodeURIComponent(run.run_id)}`;
     } catch (err) {
       if (disposed) return;

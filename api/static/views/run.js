@@ -69,6 +69,7 @@ export function runView(root, runId) {
         status: (d) => {
           header.applyStatus(d, state.run);
           if (d && TERMINAL.has(d.status)) {
+            window.dispatchEvent(new CustomEvent("aiea-runs-changed")); // the header's active-runs count
             // the server ends the stream once everything was sent; fetch the final state once
             if (stream) {
               stream.close();

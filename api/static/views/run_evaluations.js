@@ -116,7 +116,7 @@ export function evaluationsTable(root, runId, state, viewer, disposed) {
 
   function cell(r, k) {
     const v = r[k];
-    if (k === "body") return h("td", { class: "body-cell" }, Array.isArray(v) ? voxelGrid(v, 30) : "—");
+    if (k === "body") return h("td", { class: "body-cell" }, Array.isArray(v) ? voxelGrid(v, 44) : "—");
     if (k === "status")
       return h(
         "td",

@@ -1,7 +1,7 @@
 // Run page header: status, progress, best reward, generations, actions, errors, config and history.
 
 import { ACTIVE, api, describeError } from "../api.js";
-import { fill, fmt, h, notify, progressBar, relTime, setProgress, statusBadge } from "../dom.js";
+import { fill, fmt, h, notify, progressBar, relTime, runTiming, setProgress, statusBadge } from "../dom.js";
 import { cancelButton } from "./runs.js";
 
 /** Build the header into ``root``; ``hooks.schedule(ms)`` refreshes the page, ``hooks.resumed()`` follows the run again. */
@@ -10,6 +10,8 @@ export function runHeader(root, runId, live, hooks) {
   const statusEl = h("span", { id: "run-status", "data-testid": "run-status", class: "badge" }, "…");
   const bar = progressBar(0, 0, { id: "run-progress" });
   const evalsEl = h("span", { id: "run-evals", class: "num", "data-testid": "run-evals" }, "– / –");
+  const timingEl = h("div", { id: "run-timing", class: "muted small" });
+  let lastRun = null;
   const bestEl = h("span", { id: "run-best", class: "num" }, "—");
   const gensEl = h("span", { id: "run-generations", class: "num" }, "—");
   const metaEl = h("span", { id: "run-meta", class: "muted" });
@@ -25,7 +27,7 @@ export function runHeader(root, runId, live, hooks) {
     h(
       "section",
       { class: "run-header panel", id: "run-header" },
-      h("div", { class: "stat" }, h("label", {}, "real evaluations"), h("div", { class: "stat-evals" }, bar, evalsEl)),
+      h("div", { class: "stat" }, h("label", {}, "real evaluations"), h("div", { class: "stat-evals" }, bar, evalsEl), timingEl),
       h("div", { class: "stat" }, h("label", {}, "best reward"), bestEl),
       h("div", { class: "stat" }, h("label", {}, "generations"), gensEl),
       h("div", { class: "stat grow" }, h("label", {}, "run"), metaEl),
@@ -55,6 +57,9 @@ export function runHeader(root, runId, live, hooks) {
     evalsEl.dataset.used = String(used);
     setProgress(bar, used, budget);
     if ("best_reward" in s) bestEl.textContent = fmt(s.best_reward);
+    if (run) lastRun = run;
+    const shown = lastRun ? { ...lastRun, status: s.status || lastRun.status } : null;
+    timingEl.textContent = shown ? runTiming(shown, used, budget) : "";
   }
 
   async function resume() {

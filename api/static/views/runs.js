@@ -1,7 +1,7 @@
 // Runs list: filters, live table (SSE /api/events, polling fallback), pick runs to compare, cancel.
 
 import { ACTIVE, RUN_STATUSES, algorithms, api, debounced, describeError, liveStream, qs } from "../api.js";
-import { fmt, h, notify, progressBar, relTime, statusBadge } from "../dom.js";
+import { fmt, h, notify, progressBar, relTime, runTiming, statusBadge } from "../dom.js";
 
 const PAGE = 50;
 const state = { task: "", algorithm: "", status: "", offset: 0, selected: new Set() };
@@ -139,7 +139,8 @@ export function runsView(root, params) {
         statusBadge(r.status, { "data-testid": "run-status-badge" }),
         r.error ? h("div", { class: "error-text small", title: r.error }, r.error.length > 80 ? r.error.slice(0, 80) + "…" : r.error) : null,
       ),
-      h("td", { class: "evals" }, progressBar(used, budget), h("span", { class: "evals-text num" }, `${used} / ${budget}`)),
+      h("td", { class: "evals" }, progressBar(used, budget), h("span", { class: "evals-text num" }, `${used} / ${budget}`),
+        h("div", { class: "muted small run-timing" }, runTiming(r, used, budget))),
       h("td", { class: "num" }, fmt(r.best_reward)),
       h("td", { title: r.updated_at || "", class: "updated", "data-at": r.updated_at || "" }, relTime(r.updated_at)),
       h("td", {}, r.managed && ACTIVE.has(r.status) ? cancelButton(r, () => schedule(200)) : null),
