@@ -404,7 +404,8 @@ def test_reports_and_dashboard(client, archive):
     ops = {op["operationId"] for methods in spec["paths"].values() for op in methods.values()}
     assert ops == {"health", "list_tasks", "list_algorithms", "validate_body", "create_run", "list_runs", "get_run", "cancel_run",
                    "resume_run", "list_evaluations", "get_best", "list_generations", "get_frames",
-                   "download_archive", "run_events", "all_events", "list_reports"}
+                   "download_archive", "run_events", "all_events", "list_reports", "export_run", "estimate_run",
+                   "list_presets"}
 
 
 def test_serve_on_a_real_socket(archive, manager, capsys):
