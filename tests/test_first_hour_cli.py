@@ -81,3 +81,9 @@ def test_bad_preset_is_argparse_one_line(flags, capsys):
     with pytest.raises(SystemExit) as exc:
         main(["run", "--task", "Walker-v0", *flags])
     assert exc.value.code == 2 and "invalid choice: 'nope'" in capsys.readouterr().err
+
+
+def test_a_mistyped_study_preset_gets_did_you_mean(capsys):
+    assert main(["study", "run", "smal", "--dry-run"]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and err[0].endswith("did you mean small?")

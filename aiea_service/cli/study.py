@@ -22,6 +22,14 @@ def _spec(args):
             err = exc.errors()[0]
             where = ".".join(str(x) for x in err.get("loc", ())) or "study"
             raise CliError(f"{args.study}: {where}: {err['msg'].removeprefix('Value error, ')}") from None
+        if isinstance(exc, FileNotFoundError):
+            from difflib import get_close_matches
+
+            from ..study.spec import PRESETS
+
+            close = get_close_matches(str(args.study), list(PRESETS), n=1)
+            if close:  # `study run smal`: a preset's name mistyped, not a missing file
+                raise CliError(f"{exc}; did you mean {close[0]}?") from None
         raise CliError(str(exc)) from None
 
 
