@@ -125,9 +125,16 @@ def test_dashboard_launch_watch_animate(server, tmp_path):
             page.wait_for_selector("#launch-form[data-ready=true]")
             page.select_option("#launch-task", "Walker-v0")
             page.select_option("#launch-algorithm", "aiea")
+            # the form opens on the quick preset with its estimate; paper is one click away
+            sync_api.expect(page.locator("#launch-preset-quick")).to_have_attribute("aria-pressed", "true")
+            sync_api.expect(page.locator("#launch-estimate")).to_contain_text("min CPU")
+            page.click("#launch-preset-paper")
+            sync_api.expect(page.locator("#launch-max_evals")).to_have_value("")
+            sync_api.expect(page.locator("#launch-estimate")).to_contain_text("100 PPO trainings of 500 updates")
             for name, value in {"seed": "0", "pop_size": "2", "max_evals": "4", "ppo_updates": "1",
-                                "ppo_steps": "16", "eval_every": "1"}.items():
+                                "ppo_steps": "16", "eval_every": "1", "audit": ""}.items():
                 page.fill(f"#launch-{name}", value)
+            sync_api.expect(page.locator("#launch-preset-state")).to_have_text("custom settings")
             page.click("#launch-submit")
             page.wait_for_url(re.compile(r".*#/runs/.+"), timeout=30_000)
             run_id = unquote(page.url.split("#/runs/", 1)[1])
@@ -193,6 +200,15 @@ def test_dashboard_launch_watch_animate(server, tmp_path):
             page.click("#robot-show-best")  # back to the best design for the picture
             page.wait_for_selector(f'#robot-canvas[data-eval-id="{best_eval}"][data-state=playing]', timeout=60_000)
             page.wait_for_timeout(1500)
+
+            # the best robot leaves as a zip of `aiea export`'s files
+            with page.expect_download(timeout=120_000) as download:
+                page.click("#run-export")
+            import zipfile
+
+            with zipfile.ZipFile(download.value.path()) as z:
+                names = {n.split("/", 1)[1] for n in z.namelist()}
+            assert {"policy.zip", "vecnormalize.json", "body.json", "actions.npy", "robot.gif"} <= names, names
 
             shot = artifacts / "dashboard.png"
             page.screenshot(path=str(shot), full_page=True)
