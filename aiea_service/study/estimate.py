@@ -252,6 +252,7 @@ def estimate_run(config, cost: UpdateCost | None = None, cores: int | None = Non
     out = {"task": config.task, "algorithm": config.algorithm, "trainings": est["trainings"], "ppo_updates": updates,
            "budget": config.budget(), "cpu_minutes": est["cpu_hours"] * 60, "wall_minutes": est["wall_hours"] * 60,
            "engine": engine, "cost_source": source, "update_cost": est["update_cost"]}
+    rollouts = " and the surrogate's rollouts" if config.algorithm in INHERITANCE else ""
     out["text"] = (f"~{minutes(est['cpu_hours'])} CPU, ~{minutes(est['wall_hours'])} wall: {est['trainings']} PPO "
-                   f"trainings of {updates} updates and the surrogate's rollouts ({engine} engine)")
+                   f"trainings of {updates} updates{rollouts} ({engine} engine)")
     return out

@@ -164,7 +164,7 @@ export function launchView(root) {
       if (disposed || seq !== estimateSeq) return;
       estimateEl.className = "estimate";
       estimateEl.replaceChildren(h("b", {}, "Estimated: "), `~${minutesText(e.cpu_minutes)} CPU, ~${minutesText(e.wall_minutes)} wall on this server`,
-        h("br"), h("small", { class: "muted" }, `${e.trainings} PPO trainings of ${e.ppo_updates} updates and the surrogate's rollouts (${e.engine} engine; ${e.cost_source})`));
+        h("br"), h("small", { class: "muted" }, `${e.text.split(": ").slice(1).join(": ")}; ${e.cost_source}`));
       estimateEl.dataset.cpuMinutes = String(e.cpu_minutes);
     } catch (err) {
       if (disposed || seq !== estimateSeq) return;
