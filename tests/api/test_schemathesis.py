@@ -187,7 +187,7 @@ def test_no_server_errors_nan_included(served):
             seen.setdefault(case.operation.label, set()).add(response.status_code)
 
         on_run()
-    assert len(seen) == 15, sorted(seen)  # every operation but the two event streams
+    assert len(seen) == 18, sorted(seen)  # every operation but the two event streams
     answered = {op for op, codes in seen.items() if any(200 <= c < 300 for c in codes)}
     # a generated config rarely passes every cross-field rule, and run "0" is finished (cancel/resume: 409)
     assert set(seen) - answered <= {"POST /api/runs", "POST /api/runs/{run_id}/cancel",
