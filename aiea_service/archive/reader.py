@@ -136,7 +136,9 @@ class RunReader:
         return p if p.is_file() else None
 
     def read_policy(self, eval_id: int) -> bytes:
-        """The stored SB3 policy zip of ``eval_id`` (load it with ``PPO.load(io.BytesIO(...))``)."""
+        """The stored policy zip of ``eval_id``: the SB3 model as ``model.zip`` with ``obs_norm.npz`` and
+        ``settings.json`` beside it (``control.ppo.load_policy`` reads it; ``aiea export`` writes a plain
+        SB3 zip that ``stable_baselines3.PPO.load`` reads)."""
         p = self.policy_path(eval_id)
         if p is None:
             raise ArchiveError(f"run {self.run_id!r} has no policy for eval id {eval_id!r}")
