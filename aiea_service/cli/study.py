@@ -278,7 +278,7 @@ def add_parser(sub) -> None:
         s.add_argument("--cores", type=int, default=None, help="cost estimate: wall-clock over this many cores "
                        "(default: this machine's)")
         s.add_argument("--measure", action="store_true", help="cost estimate: time a short PPO bench of the "
-                       "study's engine on this machine first (~25 s: kernel compiles) and keep the figures for later "
+                       "study's engine on this machine first (25 s to 2 min: kernel compiles) and keep the figures for later "
                        "estimates")
         s.add_argument("--slots", type=int, default=None, help="cost estimate: PPO groups one member's generation "
                        "is split into (default 1: one group, as on a 2-CPU machine)")
