@@ -55,14 +55,15 @@ def measured_seconds_per_update(task: str = "Walker-v0", updates: int = 4) -> fl
     return 128 / out["env_steps_per_s"]
 
 
-def measured_update_cost(task: str = "Walker-v0", groups: tuple[int, ...] = (1, 12), updates: int = 3):
+def measured_update_cost(task: str = "Walker-v0", groups: tuple[int, ...] = (1, 12), updates: int = 3,
+                         rollout: str = "kernel"):
     """The batched engine's cost per body per update at a few group sizes, fitted to a + b / G."""
     from ..bench import bench_ppo_batched
     from ..study.estimate import UpdateCost
 
     points = {}
     for g in groups:
-        out = bench_ppo_batched(task, bodies=g, updates=updates)
+        out = bench_ppo_batched(task, bodies=g, updates=updates, rollout=rollout)
         points[g] = out["cpu_s"] / (updates * g)  # CPU seconds: the study's own, whatever else loads the machine
     return UpdateCost.fit(points)
 
@@ -86,16 +87,20 @@ def _update_cost(args, spec):
         return args.seconds_per_update, "given (--seconds-per-update)"
     engine = _engine(spec)
     if getattr(args, "measure", False):  # ~25 s: Taichi's kernels compile for two batch sizes, then 3 updates each
-        cost = measured_update_cost() if engine == "batched" else UpdateCost(measured_seconds_per_update())
+        cost = (UpdateCost(measured_seconds_per_update()) if engine == "sb3" else
+                measured_update_cost(rollout="numpy" if engine == "batched-numpy" else "kernel"))
         path = store_cost(engine, cost)
         return cost, f"measured now (kept in {path})"
     return default_cost(engine)
 
 
 def _engine(spec) -> str:
+    """The cost model's name of the study's engine and rollout (estimate.cost_key)."""
     from ..config import RunConfig
+    from ..study.estimate import cost_key
 
-    return spec.ppo_engine or RunConfig.model_fields["ppo_engine"].default
+    return cost_key(spec.ppo_engine or RunConfig.model_fields["ppo_engine"].default,
+                    spec.ppo_rollout or RunConfig.model_fields["ppo_rollout"].default)
 
 
 def _estimate(args, spec) -> dict:

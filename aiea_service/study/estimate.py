@@ -173,8 +173,16 @@ def estimate_study(spec: StudySpec, cost: UpdateCost | float, overhead_s: float 
 # processes running beside it), 3 timed updates per point. The batched engine's fit over
 # G = 1 and 12; sb3: one body at one env. A machine that measured itself uses its own
 # (:func:`default_cost`); the estimate says which it used.
-REFERENCE_COST = {"batched": UpdateCost(0.0128, 0.176), "sb3": UpdateCost(0.19)}
-REFERENCE_OVERHEAD_S = {"batched": 0.25, "sb3": 2.0}  # per training: setup, the best policy's zip
+# "batched" is the batched engine with its default kernel rollout (``RunConfig.ppo_rollout``),
+# "batched-numpy" the same learner with the Python step loop (cost_key).
+REFERENCE_COST = {"batched": UpdateCost(0.0160, 0.049), "batched-numpy": UpdateCost(0.0128, 0.176),
+                  "sb3": UpdateCost(0.19)}
+REFERENCE_OVERHEAD_S = {"batched": 0.25, "batched-numpy": 0.25, "sb3": 2.0}  # per training: setup, the best policy's zip
+
+
+def cost_key(engine: str, rollout: str | None = None) -> str:
+    """The cost model's name for an engine and rollout collection (None: RunConfig's default)."""
+    return "batched-numpy" if engine == "batched" and rollout == "numpy" else engine
 REFERENCE_ROLLOUT_S = 1.4e-4  # CPU s per body-step of batched open-loop replays (Walker-v0, batches of 8-16)
 REFERENCE_STARTUP_S = 5.0  # a run's start: imports, Taichi kernels (loaded from the offline cache, or compiled)
 
@@ -234,7 +242,7 @@ def run_as_study(config) -> StudySpec:
     return StudySpec(name="run", tasks=(config.task,), algorithms=(config.algorithm,), seeds=(config.seed,),
                      pop_size=config.pop_size, max_evals=config.max_evals, ppo_updates=config.ppo_updates,
                      ppo_envs=config.ppo_envs, ppo_steps=config.ppo_steps, eval_every=config.eval_every,
-                     ppo_engine=config.ppo_engine, audit=config.audit, concurrent=1)
+                     ppo_engine=config.ppo_engine, ppo_rollout=config.ppo_rollout, audit=config.audit, concurrent=1)
 
 
 def estimate_run(config, cost: UpdateCost | None = None, cores: int | None = None) -> dict:
@@ -242,7 +250,7 @@ def estimate_run(config, cost: UpdateCost | None = None, cores: int | None = Non
 
     ``cost``: default :func:`default_cost` of the run's engine (no measurement: instant)."""
     spec = run_as_study(config)
-    engine = spec.ppo_engine or "batched"
+    engine = cost_key(spec.ppo_engine or "batched", spec.ppo_rollout)
     source = "given"
     if cost is None:
         cost, source = default_cost(engine)
