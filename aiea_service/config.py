@@ -54,6 +54,13 @@ class RunConfig(BaseModel):
     ppo_engine: Literal["batched", "sb3"] = Field(
         "batched", description="PPO learner: batched (a generation's bodies trained together) or sb3 (one by one); "
                            "a stored config without it was made with sb3 (see stored_config)")
+    ppo_flavor: Literal["sb3", "evogym"] = Field(
+        "sb3", description="the batched learner's PPO: sb3 (SB3 2.x's loss and init) or evogym (EvoGym 1.0's "
+                           "a2c-ppo-acktr port: docs/ppo-flavors.md); a stored config without it is sb3")
+    error_reading: Literal["column", "additive"] = Field(
+        "column", description="Eq. 7's a*_m + r_j: column (column j replaced by random actions, the authors' "
+                              "code) or additive (random numbers added to column j, as the paper writes it); "
+                              "a stored config without it is column")
     run_id: str | None = None
 
     @field_validator(*LIMITS, mode="before")
@@ -98,6 +105,13 @@ class RunConfig(BaseModel):
         return tuple(sorted(set(v)))
 
     @model_validator(mode="after")
+    def _flavor_of_engine(self) -> RunConfig:
+        if self.ppo_flavor != "sb3" and self.ppo_engine != "batched":
+            raise ValueError(f"ppo_flavor {self.ppo_flavor!r} needs ppo_engine 'batched' "
+                             "(the sb3 engine is SB3's own PPO, which has only the sb3 flavour)")
+        return self
+
+    @model_validator(mode="after")
     def _budget_fits(self) -> RunConfig:
         if self.budget() < self.pop_size:
             raise ValueError(f"max_evals ({self.budget()}) must be at least pop_size ({self.pop_size}): "
@@ -118,12 +132,13 @@ class RunConfig(BaseModel):
         from .control.ppo import PPOSettings
 
         return PPOSettings(updates=self.updates(), n_envs=self.ppo_envs, n_steps=self.ppo_steps,
-                           eval_every=min(self.eval_every, self.updates()), engine=self.ppo_engine)
+                           eval_every=min(self.eval_every, self.updates()), engine=self.ppo_engine,
+                           flavor=self.ppo_flavor)
 
 
 # Fields added after runs were first stored, with the value their absence in a stored config
 # means: the setting those runs were made with (a resumed old run must give the same results).
-STORED_DEFAULTS = {"ppo_engine": "sb3"}
+STORED_DEFAULTS = {"ppo_engine": "sb3", "ppo_flavor": "sb3", "error_reading": "column"}
 
 
 def stored_config(config: dict) -> RunConfig:

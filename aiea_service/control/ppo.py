@@ -30,6 +30,7 @@ from dataclasses import asdict, dataclass, field
 import numpy as np
 
 ACTION_OFFSET = 1.0
+PPO_FLAVORS = ("sb3", "evogym")
 
 
 @dataclass(frozen=True)
@@ -58,6 +59,10 @@ class PPOSettings:
     fast_collect: bool = True  # numpy-policy rollout collection (FastPPO) + LeanVecNormalize; False: SB3's own
     fused_adam: bool = True  # torch's fused CPU Adam (same update rule, one kernel); False: torch's default Adam
     engine: str = "sb3"  # who trains: "sb3" (train_body, one body at a time) | "batched" (control.engine)
+    # The batched learner's PPO: "sb3" (SB3 2.x's loss and init) or "evogym" (EvoGym 1.0's port of
+    # pytorch-a2c-ppo-acktr: control/batched/learner.py lists the differences). Only the batched
+    # engine has both; train_body is SB3's own.
+    flavor: str = "sb3"
 
     def updates_for(self, task_max_steps: int) -> int:
         return int(self.updates) if self.updates else int(task_max_steps)
@@ -71,6 +76,8 @@ class PPOSettings:
             raise ValueError("n_envs * n_steps must be divisible by n_minibatches")
         if self.eval_every < 1:
             raise ValueError("eval_every must be >= 1")
+        if self.flavor not in PPO_FLAVORS:
+            raise ValueError(f"ppo flavor must be one of {', '.join(PPO_FLAVORS)}, not {self.flavor!r}")
 
 
 @dataclass
@@ -145,6 +152,8 @@ def train_body(task: str, body: np.ndarray, settings: PPOSettings = PPOSettings(
     from ..tasks import get_task
 
     settings.validate()
+    if settings.flavor != "sb3":  # SB3's own PPO.train() has only SB3's loss
+        raise ValueError(f"ppo flavor {settings.flavor!r} needs the batched engine (the sb3 engine is SB3's own PPO)")
     spec = get_task(task)
     updates = settings.updates_for(spec.max_steps)
     w0, c0 = time.perf_counter(), time.process_time()

@@ -75,12 +75,12 @@ def test_policy_zip_opens_in_sb3_and_reproduces_the_fitness(alone):
     assert ret == alone.fitness and np.array_equal(acts, alone.actions)
 
 
-def _learner_run(g: int, slot: int) -> list:
+def _learner_run(g: int, slot: int, flavor: str = "sb3") -> list:
     """Two batched updates of random data; body ``slot`` gets the target's data and weights."""
-    from aiea_service.control.batched.learner import make_optimizer, ppo_update
+    from aiea_service.control.batched.learner import learning_rate, make_optimizer, ppo_update, set_learning_rate
     from aiea_service.control.batched.nets import GroupDims, StackedActorCritic
 
-    s = PPOSettings(n_steps=40, n_minibatches=4, n_epochs=2)  # minibatches of 10: no vector-width multiple
+    s = PPOSettings(n_steps=40, n_minibatches=4, n_epochs=2, flavor=flavor)  # minibatches of 10: no vector-width multiple
     n, d, a = s.n_steps, 34, 7
     dims = GroupDims((d,) * g, (a,) * g, 80, 32, s.hidden)
     net = StackedActorCritic(dims)
@@ -105,7 +105,9 @@ def _learner_run(g: int, slot: int) -> list:
         batch[key] = torch.as_tensor(arr - (10 if key == "log_probs" else 0))
     orders = [np.stack([gens[k].permutation(n) for k in range(g)]) for _ in range(s.n_epochs)]
     opt = make_optimizer(net.parameters(), s)
-    for _ in range(2):
+    for u in range(2):
+        if flavor == "evogym":
+            set_learning_rate(opt, learning_rate(s, u))
         ppo_update(net, opt, torch.as_tensor(dims.action_mask()[:, None, :]), batch, orders, s)
     return [p[slot].detach().clone() for p in net.parameters()]
 
@@ -116,6 +118,27 @@ def test_learner_is_bit_identical_for_any_group_size_and_slot():
     for g, slot in ((34, 33), (5, 2)):
         got = _learner_run(g, slot)
         assert all(torch.equal(x, y) for x, y in zip(alone, got)), (g, slot)
+
+
+def test_evogym_learner_is_bit_identical_for_any_group_size_and_slot():
+    """The evogym flavour's whole-batch advantage normalisation, max value loss and LR schedule
+    are per body too."""
+    alone = _learner_run(1, 0, "evogym")
+    assert not all(torch.equal(x, y) for x, y in zip(alone, _learner_run(1, 0)))  # the flavours differ
+    for g, slot in ((34, 33), (5, 2)):
+        got = _learner_run(g, slot, "evogym")
+        assert all(torch.equal(x, y) for x, y in zip(alone, got)), (g, slot)
+
+
+def test_evogym_flavour_group_slot_and_companions_do_not_change_a_body():
+    """A whole training (init gains, rollouts, updates, evaluations) under ``evogym``: alone and
+    in a group of five in another slot, bit for bit; and not the sb3 flavour's result."""
+    evo = PPOSettings(updates=2, eval_every=1, n_steps=32, n_minibatches=2, flavor="evogym")
+    alone = train_bodies("Walker-v0", [TARGET], [7], evo)[0]
+    moved = train_bodies("Walker-v0", OTHERS[:3] + [TARGET] + OTHERS[3:4], [200, 201, 202, 7, 203], evo)
+    _same(alone, moved[3])
+    sb3 = train_bodies("Walker-v0", [TARGET], [7], SETTINGS)[0]
+    assert not np.array_equal(sb3.actions, alone.actions)
 
 
 def test_sb3_predict_gives_the_learners_deterministic_actions():

@@ -18,7 +18,7 @@ from collections.abc import Callable
 import numpy as np
 
 from ..ppo import ACTION_OFFSET, PPOSettings, TrainingResult, _normalise, _policy_bytes
-from .learner import make_optimizer, ppo_update
+from .learner import learning_rate, make_optimizer, ppo_update, set_learning_rate
 from .nets import StackedActorCritic, group_dims
 from .rollout import GroupBuffer, GroupEnv, collect
 
@@ -52,7 +52,23 @@ def template_model(obs_dim: int, n_actions: int, settings: PPOSettings, seed: in
         random.setstate(py_state)
         np.random.set_state(np_state)
     model.set_logger(Logger(folder=None, output_formats=[]))
+    if settings.flavor == "evogym":
+        evogym_head_gains(model.policy)
     return model
+
+
+def evogym_head_gains(policy) -> None:
+    """a2c-ppo-acktr's head gains on SB3's init: SB3 draws each head orthogonal (Q) and scales
+    it by 0.01 (action) and 1 (value); EvoGym 1.0 used gain 1 (``DiagGaussian.fc_mean``) and
+    sqrt(2) (``MLPBase.critic_linear``). Rescaling keeps the body's own draw (its seed's), so
+    the init still depends on nothing but the seed. Biases are 0 in both."""
+    import math
+
+    import torch
+
+    with torch.no_grad():
+        policy.action_net.weight.div_(0.01)
+        policy.value_net.weight.mul_(math.sqrt(2.0))
 
 
 class GroupTrainer:
@@ -124,6 +140,8 @@ class GroupTrainer:
         dev = self.device
         batch = {k: torch.as_tensor(self.buf.flat(k), device=dev)
                  for k in ("obs", "actions", "values", "log_probs", "advantages", "returns")}
+        if self.settings.flavor == "evogym":  # linear decay, set before each update as a2c-ppo-acktr does
+            set_learning_rate(self.optimizer, learning_rate(self.settings, self.updates_done))
         ppo_update(self.net, self.optimizer, self.mask, batch, orders, self.settings)
         self.updates_done += 1
         self.clock["learner"] += time.perf_counter() - t1
