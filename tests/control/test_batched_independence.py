@@ -81,6 +81,7 @@ def _learner_run(g: int, slot: int, flavor: str = "sb3") -> list:
     from aiea_service.control.batched.nets import GroupDims, StackedActorCritic
 
     s = PPOSettings(n_steps=40, n_minibatches=4, n_epochs=2, flavor=flavor)  # minibatches of 10: no vector-width multiple
+    torch.set_num_threads(s.torch_threads)  # as GroupTrainer does: a multi-threaded reduction splits by group size
     n, d, a = s.n_steps, 34, 7
     dims = GroupDims((d,) * g, (a,) * g, 80, 32, s.hidden)
     net = StackedActorCritic(dims)

@@ -123,7 +123,8 @@ def ppo_update(net, optimizer, mask, batch: dict, orders: list[np.ndarray], sett
     rows = torch.arange(g, device=mask.device)[:, None]
     params = net.parameters()
     if settings.flavor == "evogym":  # once over each body's whole batch (a2c-ppo-acktr's PPO.update)
-        adv = batch["advantages"]
+        # contiguous first: a strided (G, N) view would be reduced in another order than one body's row
+        adv = batch["advantages"].contiguous()
         batch = {**batch, "advantages": (adv - adv.mean(dim=1, keepdim=True)) / (adv.std(dim=1, keepdim=True) + 1e-5)}
     for order in orders:
         idx_all = torch.as_tensor(order, device=mask.device)
