@@ -46,7 +46,8 @@ class ArchiveStore:
         if s is not None:
             row.update(matched_eval_id=s.matched_eval_id, match_distance=s.distance,
                        inherited_columns=_ids(s.inherited_columns), filled_columns=_ids(s.filled_columns),
-                       surrogate_reward=s.r_hat, error_estimate=s.error, score=s.score, rf_score=c.rf_score)
+                       surrogate_reward=s.r_hat, error_estimate=s.error, score=s.score, rf_score=c.rf_score,
+                       error_column=c.error_column, error_additive=c.error_additive)
         elif c.predicted is not None:
             row.update(surrogate_reward=c.predicted, score=c.predicted)
         return row

@@ -8,7 +8,7 @@ import pyarrow as pa
 import pyarrow.parquet as pq
 import pytest
 
-from aiea_service.archive import RunReader
+from aiea_service.archive import SCHEMA_VERSION, RunReader
 from aiea_service.cli import main
 from aiea_service.evolution.designs import EvaluatedDesign
 from aiea_service.evolution.error_estimation import estimate_errors
@@ -62,6 +62,6 @@ def test_schema_1_archive_reads_verifies_and_resumes(tmp_path, capsys):
     real = reader.real_evaluations()
     assert len(real) == 4 and real.reset_seeds[:3] == [None] * 3 and real.reset_seeds[3] == eval_seed(0, 3)
     versions = {pq.read_schema(f).metadata[b"aiea.schema_version"] for f in reader.files()}
-    assert versions == {b"1", b"2"} and reader.check() == []
+    assert versions == {b"1", str(SCHEMA_VERSION).encode()} and reader.check() == []
     assert main(["verify", "old", "--archive", str(tmp_path)]) == 0
     assert isinstance(reader.table(), pa.Table)

@@ -247,6 +247,12 @@ class EvaluationRow(BaseModel):
     rf_score: Annotated[Float | None, Col(
         pa.float64(), "surrogate rows of audited AIEA generations: the RFEA forest's prediction of the same "
         "candidate, fitted on the run's real evaluations so far (Fig. 13's comparison)", added_in=2)] = None
+    error_column: Annotated[Float | None, Col(
+        pa.float64(), "surrogate rows of audited AIEA-family generations: e of the matched design under Eq. 7's "
+        "column reading (column j replaced by random actions), from its own error stream", added_in=3)] = None
+    error_additive: Annotated[Float | None, Col(
+        pa.float64(), "surrogate rows of audited AIEA-family generations: e of the matched design under Eq. 7's "
+        "additive reading (random numbers added to column j), from the same stream", added_in=3)] = None
     ppo_timesteps: Annotated[Count | None, Col(pa.int64(), "PPO training timesteps")] = None
     ppo_env_steps: Annotated[Count | None, Col(pa.int64(), "env steps of the PPO phase (training + evaluation "
                                                            "episodes)")] = None

@@ -53,12 +53,13 @@ __all__ = [
     "row_key",
 ]
 
-SCHEMA_VERSION = 2
+SCHEMA_VERSION = 3
 """Version of the evaluation schema; stored in every file's key-value metadata and in the manifest.
 
-Version 2 added ``reset_seed`` and ``rf_score`` (their ``Col.added_in``). Version-1 files and
-manifests still read, resume and verify: a reader sees the new columns as null there."""
-READABLE_SCHEMA_VERSIONS = (1, 2)
+Version 2 added ``reset_seed`` and ``rf_score``, version 3 ``error_column`` and ``error_additive``
+(their ``Col.added_in``). Older files and manifests still read, resume and verify: a reader sees
+the new columns as null there."""
+READABLE_SCHEMA_VERSIONS = (1, 2, 3)
 
 META_VERSION = b"aiea.schema_version"
 META_TABLE = b"aiea.table"

@@ -9,6 +9,10 @@ audited AIEA generation the run also stores the forest's prediction of every can
 (``rf_score``, fitted on the run's real evaluations so far, as RFEA fits it), so both taus come
 from one candidate set. An RFEA run's own tau is over its own offspring, another set: its
 ``tau_rf`` is not comparable with an AIEA run's ``tau_inheritance``.
+
+Eq. 7 on the same candidates: tau of r-hat alone, of r-hat + e under the column reading and of
+r-hat + e under the additive reading (``error_column`` / ``error_additive``, stored on the
+surrogate rows of audited generations from schema version 3 on).
 """
 
 from __future__ import annotations
@@ -48,6 +52,10 @@ class GenerationAccuracy:
     tau_rf: float | None = None
     survivor_rank_inheritance: list[int] | None = None  # true ranks of the candidates it selected
     survivor_rank_rf: list[int] | None = None  # true ranks of the forest's top k (k = the selected count)
+    # Eq. 7's readings on the same candidates (evolution/readings.py; None where not stored):
+    tau_r_hat: float | None = None  # r-hat alone (no error term)
+    tau_error_column: float | None = None  # r-hat + e, column j replaced (the authors' code)
+    tau_error_additive: float | None = None  # r-hat + e, noise added to column j (the paper's a*_m + r_j)
 
     def as_json(self) -> dict:
         """The ``aiea accuracy --json`` record (NaN as None)."""
@@ -57,7 +65,9 @@ class GenerationAccuracy:
         return {"generation": self.generation, "candidates": self.candidates,
                 "tau_inheritance": clean(self.tau_inheritance), "tau_rf": clean(self.tau_rf),
                 "survivor_rank_inheritance": self.survivor_rank_inheritance,
-                "survivor_rank_rf": self.survivor_rank_rf}
+                "survivor_rank_rf": self.survivor_rank_rf,
+                "tau_r_hat": clean(self.tau_r_hat), "tau_error_column": clean(self.tau_error_column),
+                "tau_error_additive": clean(self.tau_error_additive)}
 
 
 def _ranks(truth: np.ndarray) -> np.ndarray:
@@ -84,10 +94,11 @@ def accuracy_from_rows(rows: list[dict], algorithm: str | None = None) -> list[G
         if r["kind"] == "surrogate" and r.get("score") is not None and r["candidate_id"] in truth:
             inherited = r.get("matched_eval_id") is not None or algorithm in INHERITANCE_ALGORITHMS
             by_gen.setdefault(r["generation"], []).append(
-                (r["score"], truth[r["candidate_id"]], bool(r["selected"]), inherited, r.get("rf_score")))
+                (r["score"], truth[r["candidate_id"]], bool(r["selected"]), inherited, r.get("rf_score"),
+                 r.get("surrogate_reward"), r.get("error_column"), r.get("error_additive")))
     out = []
     for g in sorted(by_gen):
-        s, t, sel, inh, rf = zip(*by_gen[g])
+        s, t, sel, inh, rf, r_hat, e_col, e_add = zip(*by_gen[g])
         s, t, sel = np.array(s, float), np.array(t, float), np.array(sel, bool)
         rank = _ranks(t)
         own_tau, own_ranks = kendall_tau(s, t), sorted(rank[sel].tolist())
@@ -98,6 +109,12 @@ def accuracy_from_rows(rows: list[dict], algorithm: str | None = None) -> list[G
                 rf = np.array(rf, float)
                 acc.tau_rf = kendall_tau(rf, t)
                 acc.survivor_rank_rf = sorted(rank[_top_k(rf, int(sel.sum()))].tolist())
+            if all(v is not None for v in r_hat):
+                r_hat = np.array(r_hat, float)
+                acc.tau_r_hat = kendall_tau(r_hat, t)
+                if all(v is not None for v in e_col + e_add):
+                    acc.tau_error_column = kendall_tau(r_hat + np.array(e_col, float), t)
+                    acc.tau_error_additive = kendall_tau(r_hat + np.array(e_add, float), t)
         elif algorithm == "rfea":
             acc.tau_rf, acc.survivor_rank_rf = own_tau, own_ranks
         out.append(acc)

@@ -47,6 +47,7 @@ class Params:
     variant: str = "paper"  # paper | code (docs/authors-code.md)
     with_error: bool = True  # False: AIEA-noE
     use_crossover: bool = False  # True: AIEAC
+    error_reading: str = "column"  # Eq. 7's a*_m + r_j: column replaced (authors' code) | additive (paper)
 
 
 @dataclass(frozen=True)
@@ -88,7 +89,8 @@ def ask(state: State, params: Params, rng: np.random.Generator) -> tuple[Proposa
     errors = dict(state.errors)
     scored = score_generation(params.task, [c.body for c in out], state.surrogate_designs(), rng, errors,
                               variant=params.variant, with_error=params.with_error, rollout_fn=params.rollout,
-                              error_rng=lambda eval_id: error_rng(params.seed, eval_id))
+                              error_rng=lambda eval_id: error_rng(params.seed, eval_id),
+                              error_reading=params.error_reading)
     scores = scored.scores
 
     # ALGO LOGIC: environmental selection, the top k = min(N_max - N_cur, max(1, ceil(lambda N))) (lines 28-29)

@@ -15,6 +15,11 @@ and cached by eval_id.
 reference is the PPO-reported fitness f_m (no baseline replay); only columns with F_j > f_m / 3
 are kept (the authors' filter, inverted in meaning when f_m < 0, kept as they wrote it); e_m is the
 mean of f_m - F_j over the kept columns, or 0 when none is kept.
+
+``reading`` (``RunConfig.error_reading``, noise.py): ``column`` replaces column j as above;
+``additive`` takes a*_m + r_j literally, zero-centred noise added to column j (clipped to the
+env's range). Both draw the same numbers from a stream, so one design's two estimates differ
+only by the reading.
 """
 
 from __future__ import annotations
@@ -24,8 +29,9 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from ..body import ACTION_HIGH, ACTION_LOW
 from .designs import EvaluatedDesign
-from .noise import CODE, PAPER, check_variant, random_actions
+from .noise import ADDITIVE, CODE, COLUMN, PAPER, additive_noise, check_reading, check_variant, random_actions
 from .replay import RolloutFn, replay_batch
 
 
@@ -39,29 +45,38 @@ class ErrorEstimate:
     reference: float  # F(s_m, a*_m) replayed (paper) or the PPO-reported f_m (code)
     column_returns: np.ndarray  # (l_m,) F_j, column j perturbed
     kept: np.ndarray  # (l_m,) bool: columns in the mean (all in the paper variant)
+    reading: str = COLUMN  # Eq. 7's a*_m + r_j: column replaced (column) or noise added (additive)
 
 
-def perturbed_actions(actions: np.ndarray, rng: np.random.Generator, variant: str = PAPER) -> list[np.ndarray]:
-    """a*_m with column j replaced by random actions, for j = 0..l_m-1 (one (T,) draw per column, in order)."""
+def perturbed_actions(actions: np.ndarray, rng: np.random.Generator, variant: str = PAPER,
+                      reading: str = COLUMN) -> list[np.ndarray]:
+    """a*_m + r_j for j = 0..l_m-1 (one (T,) draw per column, in order): column j replaced by
+    random actions (``column``) or random numbers added to it (``additive``)."""
     check_variant(variant)
+    check_reading(reading)
     a = np.asarray(actions, dtype=np.float64)
     if a.ndim != 2 or a.size == 0:
         raise ValueError(f"a* must be a non-empty 2-D (T, l) matrix, got shape {a.shape}")
     out = []
     for j in range(a.shape[1]):
         p = a.copy()
-        p[:, j] = random_actions(rng, (len(a),), variant)
+        if reading == ADDITIVE:
+            p[:, j] = np.clip(a[:, j] + additive_noise(rng, (len(a),), variant), ACTION_LOW, ACTION_HIGH)
+        else:
+            p[:, j] = random_actions(rng, (len(a),), variant)
         out.append(p)
     return out
 
 
-def error_replays(design: EvaluatedDesign, rng: np.random.Generator, variant: str = PAPER) -> list[np.ndarray]:
+def error_replays(design: EvaluatedDesign, rng: np.random.Generator, variant: str = PAPER,
+                  reading: str = COLUMN) -> list[np.ndarray]:
     """The action matrices to replay on s_m: [a*_m] + perturbed (paper) or perturbed only (code)."""
-    perturbed = perturbed_actions(design.actions, rng, variant)
+    perturbed = perturbed_actions(design.actions, rng, variant, reading)
     return [np.array(design.actions)] + perturbed if variant == PAPER else perturbed
 
 
-def error_from_returns(design: EvaluatedDesign, returns: Sequence[float], variant: str = PAPER) -> ErrorEstimate:
+def error_from_returns(design: EvaluatedDesign, returns: Sequence[float], variant: str = PAPER,
+                       reading: str = COLUMN) -> ErrorEstimate:
     """e_m from the returns of ``error_replays(design, ...)`` (in the same order)."""
     check_variant(variant)
     r = np.asarray(returns, dtype=np.float64)
@@ -77,7 +92,7 @@ def error_from_returns(design: EvaluatedDesign, returns: Sequence[float], varian
         reference, f_j = design.fitness, r
         kept = f_j > reference / 3.0
         error = float(np.mean(reference - f_j[kept])) if kept.any() else 0.0
-    return ErrorEstimate(design.eval_id, variant, error, reference, f_j.copy(), kept)
+    return ErrorEstimate(design.eval_id, variant, error, reference, f_j.copy(), kept, reading)
 
 
 @dataclass(frozen=True)
@@ -94,7 +109,7 @@ class ErrorBatch:
 def estimate_errors(task: str, designs: Sequence[EvaluatedDesign],
                     rng: np.random.Generator | Callable[[int], np.random.Generator],
                     variant: str = PAPER, rollout_fn: RolloutFn | None = None, on_short: str = "stop",
-                    seed: int | None = 0) -> ErrorBatch:
+                    seed: int | None = 0, reading: str = COLUMN) -> ErrorBatch:
     """e_m of every design in one ``rollout_fn`` call (none when ``designs`` is empty).
 
     Perturbations are drawn design by design in the order given, columns in order, from
@@ -111,15 +126,16 @@ def estimate_errors(task: str, designs: Sequence[EvaluatedDesign],
         return ErrorBatch({}, 0, 0.0, 0.0, 0)
     bodies, actions, spans, seeds = [], [], [], []
     for d in designs:
-        mats = error_replays(d, rng(d.eval_id) if callable(rng) else rng, variant)
+        mats = error_replays(d, rng(d.eval_id) if callable(rng) else rng, variant, reading)
         spans.append((len(actions), len(actions) + len(mats)))
         bodies += [d.body] * len(mats)
         actions += mats
         seeds += [d.reset_seed] * len(mats)
     batch = replay_batch(rollout_fn, task, bodies, actions, on_short=on_short, seed=seed, seeds=seeds)
-    estimates = {d.eval_id: error_from_returns(d, batch.returns[a:b], variant) for d, (a, b) in zip(designs, spans)}
+    estimates = {d.eval_id: error_from_returns(d, batch.returns[a:b], variant, reading)
+                 for d, (a, b) in zip(designs, spans)}
     return ErrorBatch(estimates, batch.env_steps, batch.wall_s, batch.cpu_s, len(actions))
 
 
-__all__ = ["CODE", "PAPER", "ErrorBatch", "ErrorEstimate", "error_from_returns", "error_replays",
+__all__ = ["ADDITIVE", "CODE", "COLUMN", "PAPER", "ErrorBatch", "ErrorEstimate", "error_from_returns", "error_replays",
            "estimate_errors", "perturbed_actions"]

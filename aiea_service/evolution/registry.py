@@ -42,7 +42,7 @@ class Algorithm:
 def _aiea(**switches) -> Callable[[RunConfig, RolloutFn], aiea.Params]:
     def params(config: RunConfig, rollout: RolloutFn) -> aiea.Params:
         return aiea.Params(config.task, config.pop_size, config.budget(), config.seed, rollout, config.variant,
-                           **switches)
+                           error_reading=getattr(config, "error_reading", "column"), **switches)
     return params
 
 

@@ -23,6 +23,7 @@ from dataclasses import dataclass
 from typing import Any, Protocol, runtime_checkable
 
 from .evaluator import Evaluator, RealRequest, RealResult, eval_seed
+from .readings import reading_audit_errors
 from .registry import ALGORITHMS, Algorithm, check_variant
 from .rfea import rf_audit_scores
 from .state import Candidate, Generation, History, Proposal, Proposer, RealDesign, generation_rng
@@ -104,6 +105,8 @@ def run_search(config, store: Store, evaluator: Evaluator, run_id: str,
         audited = generation in getattr(config, "audit", ()) and generation > 0
         if audited and algorithm.scored_by_inheritance:
             cands = rf_audit_scores(state, cands, config.seed, generation)  # Fig. 13: RF on the same candidates
+            cands = reading_audit_errors(config.task, state, cands, config.seed, config.variant,  # Eq. 7, both readings
+                                         evaluator.rollout)
         if not store.candidates_written(generation):
             store.write_candidates(generation, list(cands), dict(proposal.costs))
         selected = [c for c in cands if c.selected]

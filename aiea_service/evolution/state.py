@@ -36,6 +36,8 @@ class Candidate:
     eval_id: int | None = None  # set by the run loop when selected for a real evaluation
     parent2_eval_id: int | None = None  # the other parent of a crossover child
     rf_score: float | None = None  # audited AIEA generations: the RFEA forest's prediction (Fig. 13)
+    error_column: float | None = None  # audited AIEA generations: e_m under Eq. 7's column reading
+    error_additive: float | None = None  # ... and under its additive reading (evolution/readings.py)
 
 
 @dataclass(frozen=True)

@@ -22,7 +22,7 @@ from .designs import EvaluatedDesign
 from .error_estimation import ErrorEstimate, estimate_errors
 from .inheritance import inherit_actions
 from .matching import match_all
-from .noise import PAPER, check_variant
+from .noise import COLUMN, PAPER, check_variant
 from .replay import RolloutFn, replay_batch
 
 
@@ -59,7 +59,8 @@ class GenerationScores:
 def score_generation(task: str, candidates: Sequence[object], designs: Sequence[EvaluatedDesign],
                      rng: np.random.Generator, error_cache: MutableMapping[int, ErrorEstimate] | None = None, *,
                      variant: str = PAPER, with_error: bool = True, rollout_fn: RolloutFn | None = None,
-                     on_short: str = "stop", seed: int | None = 0, error_rng=None) -> GenerationScores:
+                     on_short: str = "stop", seed: int | None = 0, error_rng=None,
+                     error_reading: str = COLUMN) -> GenerationScores:
     """Surrogate scores of all candidates of a generation against the really evaluated ``designs``.
 
     :param error_cache: e_m by eval_id; estimates computed here are added to it (pass the run's
@@ -75,6 +76,7 @@ def score_generation(task: str, candidates: Sequence[object], designs: Sequence[
         position or goal sequence the matched a* was recorded against.
     :param error_rng: optional ``eval_id -> Generator`` for the error perturbations (each
         matched design's own stream); default: ``rng``.
+    :param error_reading: Eq. 7's a*_m + r_j, ``column`` (replaced) or ``additive`` (noise added).
 
     Random draws, in order: the fill columns of each candidate (candidate order), then the
     perturbations of each uncached matched design (ascending eval_id; from ``error_rng`` if given).
@@ -93,13 +95,14 @@ def score_generation(task: str, candidates: Sequence[object], designs: Sequence[
         seen: dict[int, EvaluatedDesign] = {}
         for m in matches:
             cached = error_cache.get(m.eval_id)
-            if cached is not None and cached.variant != variant:
-                raise ValueError(f"cached error estimate of design {m.eval_id} is variant {cached.variant!r}, "
-                                 f"asked for {variant!r}: use one cache per variant")
+            if cached is not None and (cached.variant, cached.reading) != (variant, error_reading):
+                raise ValueError(f"cached error estimate of design {m.eval_id} is variant {cached.variant!r} "
+                                 f"reading {cached.reading!r}, asked for {variant!r} {error_reading!r}: "
+                                 "use one cache per variant and reading")
             if cached is None:
                 seen.setdefault(m.eval_id, m.design)
         todo = [seen[k] for k in sorted(seen)]
-    errors = estimate_errors(task, todo, error_rng or rng, variant, rollout_fn, on_short, seed)
+    errors = estimate_errors(task, todo, error_rng or rng, variant, rollout_fn, on_short, seed, error_reading)
     error_cache.update(errors.estimates)
 
     cand = replay_batch(rollout_fn, task, bodies, [h.actions for h in inherited], on_short=on_short, seed=seed,

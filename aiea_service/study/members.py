@@ -25,7 +25,7 @@ from .stats import best_so_far, final_values
 
 CPU_PHASES = ("ppo_cpu_s", "record_cpu_s", "surrogate_cpu_s", "error_cpu_s")
 _COLUMNS = columns("kind", "eval_id", "candidate_id", "generation", "status", "real_reward", "surrogate_reward",
-                   "score", "selected", "matched_eval_id", "rf_score", *CPU_PHASES, "wall_s", "created_at")
+                   "score", "selected", "matched_eval_id", "rf_score", "error_column", "error_additive", *CPU_PHASES, "wall_s", "created_at")
 
 Key = tuple[str, str]  # (task, algorithm)
 

@@ -549,11 +549,45 @@ def _accuracy_section(st: dict, out_dir: Path, figures: list[str]) -> list[str]:
     lines += _table(["task", "algorithm", "generation", "seeds", "candidates", "tau: inheritance", "tau: RF",
                      "survivors' rank: inheritance", "survivors' rank: RF"], rows)
     lines += [f"![{t} accuracy](accuracy-{_slug(t)}.png)" for t in acc] + [""]
+    lines += _eq7_section(acc)
     missing = [a for a in st["settings"]["algorithms"] if not any(a in per for per in acc.values())]
     if missing:
         lines += ["No accuracy for " + ", ".join(_n(a) for a in missing)
                   + " (no surrogate scores joined to audit rows: no surrogate, or no audited generation).", ""]
     return lines
+
+
+def _eq7_section(acc: dict) -> list[str]:
+    """Eq. 7's two readings on the same audited candidates: tau of r-hat alone and of r-hat + e
+    under each reading, per (seed, generation), with how often adding e helps or hurts."""
+    rows, per_seed = [], []
+    for t, per_alg in acc.items():
+        for a, gens in per_alg.items():
+            for g in gens:
+                trip = list(zip(g["seeds"], g.get("tau_r_hat", []), g.get("tau_error_column", []),
+                                g.get("tau_error_additive", [])))
+                for seed, r, c, d in trip:
+                    if r is None or c is None or d is None:
+                        continue
+                    per_seed.append((r, c, d))
+                    rows.append([t, _n(a), str(g["generation"]), str(seed), _f(r, 3), _f(c, 3), _f(d, 3)])
+    if not rows:
+        return []
+
+    def count(k: int) -> str:
+        better = sum(x[k] > x[0] for x in per_seed)
+        worse = sum(x[k] < x[0] for x in per_seed)
+        return f"higher than r-hat's in {better}, lower in {worse}, equal in {len(per_seed) - better - worse}"
+
+    return ["### Eq. 7's two readings on the same candidates", "",
+            "r-hat is the inherited actions' reward; e is the matched design's error estimate under the "
+            "column reading (column j of a*_m replaced by random actions, the authors' code) and the "
+            "additive one (random numbers added to column j, a*_m + r_j as the paper writes it), both "
+            "from the design's own error stream (replays only). Kendall tau-b against the audited reward.",
+            "", *_table(["task", "algorithm", "generation", "seed", "tau: r-hat", "tau: r-hat + e (column)",
+                         "tau: r-hat + e (additive)"], rows),
+            f"Over {len(per_seed)} (seed, generation) pairs: tau with e (column) {count(1)}; with e (additive) "
+            f"{count(2)}.", ""]
 
 
 def write_report(spec: StudySpec, root: str | Path, out_dir: str | Path) -> Path:

@@ -178,6 +178,9 @@ def _mean_or_none(values: list[float]) -> float | None:
     return float(np.mean(ok)) if ok else None
 
 
+EQ7_TAUS = ("tau_r_hat", "tau_error_column", "tau_error_additive")  # Eq. 7's readings on the same candidates
+
+
 def surrogate_accuracy(data: StudyData) -> dict:
     """Per task, algorithm and audited generation: Kendall tau of the surrogate's score against the
     audited real reward, and the survivors' mean true rank (1 = best), each averaged over seeds.
@@ -191,7 +194,7 @@ def surrogate_accuracy(data: StudyData) -> dict:
     """
     out: dict[str, dict[str, list[dict]]] = {}
     audited_members = 0
-    keys = ("tau", "rank", "tau_inheritance", "tau_rf", "rank_inheritance", "rank_rf")
+    keys = ("tau", "rank", "tau_inheritance", "tau_rf", "rank_inheritance", "rank_rf", *EQ7_TAUS)
 
     def mean_rank(ranks):
         return float(np.mean(ranks)) if ranks else None
@@ -209,6 +212,8 @@ def surrogate_accuracy(data: StudyData) -> dict:
                 e["tau_rf"].append(g.tau_rf)
                 e["rank_inheritance"].append(mean_rank(g.survivor_rank_inheritance))
                 e["rank_rf"].append(mean_rank(g.survivor_rank_rf))
+                for k in EQ7_TAUS:
+                    e[k].append(getattr(g, k))
                 e["candidates"].append(g.candidates)
                 e["seeds"].append(m.seed)
         if gens:
@@ -220,7 +225,8 @@ def surrogate_accuracy(data: StudyData) -> dict:
                  "tau_inheritance_mean": _mean_or_none(e["tau_inheritance"]),
                  "tau_rf_mean": _mean_or_none(e["tau_rf"]),
                  "rank_inheritance_mean": _mean_or_none(e["rank_inheritance"]),
-                 "rank_rf_mean": _mean_or_none(e["rank_rf"])}
+                 "rank_rf_mean": _mean_or_none(e["rank_rf"]),
+                 **{k: e[k] for k in EQ7_TAUS}, **{f"{k}_mean": _mean_or_none(e[k]) for k in EQ7_TAUS}}
                 for g, e in sorted(gens.items())]
     return {"audited_members": audited_members, "per_task": out}
 

@@ -26,14 +26,15 @@ from tests.archive.helpers import real_row, surrogate_row
 # sha256 of the serialized Arrow schema of each version, as the hand-written column table produced them
 # (names, types, nullability, order, descriptions and version metadata): a changed byte fails here
 SCHEMA_SHA256 = {1: "d9cf8d759fde9f83bc60b267cabda87ed121022f3a9551d52b512bc23dcd7632",
-                 2: "382911c84c30dcd2c59bdae91584003c9176a81a62366256b2d42d8c1051b9de"}
+                 2: "382911c84c30dcd2c59bdae91584003c9176a81a62366256b2d42d8c1051b9de",
+                 3: "fbea535c37386250e48f03420d03a551afe35a66f895d0a3a0a63eda7700fcda"}
 
 
 def test_schemas_are_byte_for_byte_unchanged():
     assert set(_READABLE) == set(SCHEMA_SHA256)
     for version, schema in _READABLE.items():
         assert hashlib.sha256(schema.serialize().to_pybytes()).hexdigest() == SCHEMA_SHA256[version], version
-    assert len(_READABLE[1]) == 37 and len(EVALUATION_SCHEMA) == 39
+    assert len(_READABLE[1]) == 37 and len(_READABLE[2]) == 39 and len(EVALUATION_SCHEMA) == 41
     assert [f.name for f in EVALUATION_SCHEMA] == list(COLUMN_NAMES) == list(EvaluationRow.model_fields)
 
 

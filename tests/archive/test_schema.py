@@ -25,7 +25,8 @@ def full_rows() -> list[dict]:
                     worker="w-3", node_id="node-a", task_id="task-9", reset_seed=123, created_at=t0)
     n = actuator_count(real["body"])
     sur = surrogate_row(1, generation=2, selected=True, surrogate_env_steps=500, surrogate_cpu_s=0.1,
-                        error_env_steps=5000, error_cpu_s=1.0, seed=-5, wall_s=0.0, rf_score=0.25,
+                        error_env_steps=5000, error_cpu_s=1.0, seed=-5, wall_s=0.0, rf_score=0.25, error_column=0.5,
+                        error_additive=0.125,
                         created_at=t0 + timedelta(seconds=1))
     failed = real_row(2, generation=2, kind="audit", status="failed", error="RuntimeError: boom", real_reward=None,
                       actions=None, origin="local_search", parent_eval_id=0, created_at=t0)

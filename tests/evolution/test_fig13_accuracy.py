@@ -59,7 +59,8 @@ def test_accuracy_has_both_taus_and_both_survivor_ranks():
     assert g.survivor_rank_inheritance == [4, 5]  # AIEA chose the two truly worst
     assert g.survivor_rank_rf == [1, 2]  # the forest's top 2 (as many as were selected)
     assert set(g.as_json()) == {"generation", "candidates", "tau_inheritance", "tau_rf",
-                                "survivor_rank_inheritance", "survivor_rank_rf"}
+                                "survivor_rank_inheritance", "survivor_rank_rf",
+                                "tau_r_hat", "tau_error_column", "tau_error_additive"}
     old = accuracy_from_rows(rows_of([1, 2, 3, 4, 5], [None] * 5, truth, [False] * 3 + [True] * 2), "aiea")
     assert old[0].tau_rf is None and old[0].tau_inheritance == -1.0  # archives without rf_score
     rfea = accuracy_from_rows([{**r, "matched_eval_id": None} for r in rows_of([5, 4, 3, 2, 1], [None] * 5, truth,
