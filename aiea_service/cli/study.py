@@ -25,11 +25,35 @@ def _spec(args):
         raise CliError(str(exc)) from None
 
 
-def _status(spec, archive):
+def _seeds(args):
+    """``--seeds`` (a shard) as a tuple, checked against the study; None when not given."""
+    from ..study.export import ShardError, parse_seeds
+
+    text = getattr(args, "seeds", None)
+    if text is None:
+        return None
+    try:
+        return parse_seeds(text)
+    except ShardError as exc:
+        raise CliError(str(exc)) from None
+
+
+def _shard_seeds(args, spec):
+    seeds = _seeds(args)
+    if seeds is not None:
+        unknown = sorted(set(seeds) - set(spec.seeds))
+        if unknown:
+            raise CliError(f"--seeds: study {spec.name} has no seed {', '.join(map(str, unknown))} "
+                           f"(its seeds: {min(spec.seeds)}-{max(spec.seeds)})" if len(spec.seeds) > 1 else
+                           f"--seeds: study {spec.name} has no seed {', '.join(map(str, unknown))}")
+    return seeds
+
+
+def _status(spec, archive, seeds=None):
     from ..study.runner import StudyConfigMismatch, study_status
 
     try:
-        return study_status(spec, archive)
+        return study_status(spec, archive, seeds)
     except StudyConfigMismatch as exc:
         raise CliError(str(exc)) from None
 
@@ -137,7 +161,8 @@ def cmd_run(args: argparse.Namespace) -> int:
 
     spec = _spec(args)
     check_archive(args.archive)
-    statuses = _status(spec, args.archive)
+    seeds = _shard_seeds(args, spec)
+    statuses = _status(spec, args.archive, seeds)
     todo = [s for s in statuses if s.status != "completed"]
     _print_estimate(spec, _estimate(args, spec))
     print(f"{len(statuses) - len(todo)} of {len(statuses)} members already completed; running {len(todo)}",
@@ -163,7 +188,7 @@ def cmd_run(args: argparse.Namespace) -> int:
     manager = RunManager(args.archive, evaluator_factory=factory, max_concurrent=spec.concurrent,
                          ray_options={k: v for k, v in options.items() if v is not None})
     try:
-        final = run_study(spec, args.archive, manager, on_member=member_done)
+        final = run_study(spec, args.archive, manager, on_member=member_done, seeds=seeds)
     finally:
         manager.close(cancel=True)
         if broker:
@@ -206,7 +231,7 @@ def _brokered(factory, local: bool):
 
 def cmd_status(args: argparse.Namespace) -> int:
     spec = _spec(args)
-    statuses = _status(spec, args.archive)
+    statuses = _status(spec, args.archive, _shard_seeds(args, spec))
     if args.json:
         print(json.dumps([s.to_json() for s in statuses], indent=2))
         return 0
@@ -221,13 +246,45 @@ def cmd_status(args: argparse.Namespace) -> int:
 def cmd_report(args: argparse.Namespace) -> int:
     from pathlib import Path
 
+    from ..study.export import ShardError
     from ..study.report import write_report
 
     spec = _spec(args)
+    if args.data:  # the committed shards alone, no archive
+        out = Path(args.out) if args.out else Path(args.data).parent
+        try:
+            path = write_report(spec, None, out, data_dir=args.data)
+        except (ShardError, OSError) as exc:
+            raise CliError(str(exc)) from None
+        print(str(path))
+        return 0
     _status(spec, args.archive)  # refuses a changed study
     out = Path(args.out) if args.out else Path(args.archive) / "reports" / spec.name
     path = write_report(spec, args.archive, out)
     print(str(path))
+    return 0
+
+
+def cmd_export(args: argparse.Namespace) -> int:
+    from pathlib import Path
+
+    from ..study.export import ShardError, export_shard
+
+    spec = _spec(args)
+    check_archive(args.archive)
+    seeds = _shard_seeds(args, spec)
+    if seeds is None:
+        raise CliError("study export needs --seeds (the shard's seeds, e.g. 0-3)")
+    out = Path(args.out) if args.out else Path("docs") / "studies" / spec.name / "data"
+    try:
+        parquet, meta = export_shard(spec, args.archive, seeds, out)
+    except ShardError as exc:
+        raise CliError(str(exc)) from None
+    size = parquet.stat().st_size + meta.stat().st_size
+    print(f"{parquet} ({parquet.stat().st_size / 1024:.0f} KiB), {meta} ({meta.stat().st_size / 1024:.0f} KiB): "
+          f"{size / 1024:.0f} KiB in all", file=sys.stderr)
+    if args.json:
+        print(json.dumps({"parquet": str(parquet), "meta": str(meta), "bytes": size}))
     return 0
 
 
@@ -236,7 +293,8 @@ def add_parser(sub) -> None:
     ss = p.add_subparsers(dest="study_command", required=True)
 
     def common(s, concurrent=False):
-        s.add_argument("study", help="a study file (YAML/JSON) or a preset: small | walker6 | paper | paper-walker")
+        s.add_argument("study", help="a study file (YAML/JSON) or a preset: small | walker6 | paper | paper-walker | "
+                                      "paper-walker16")
         s.add_argument("--archive", default="aiea-runs")
         s.add_argument("--json", action="store_true")
         if concurrent:
@@ -256,8 +314,13 @@ def add_parser(sub) -> None:
         s.add_argument("--slots", type=int, default=None, help="cost estimate: PPO groups one member's generation "
                        "is split into (default 1: one group, as on a 2-CPU machine)")
 
+    def shard(s, what):
+        s.add_argument("--seeds", default=None, metavar="SEEDS",
+                       help=f"{what} only the members of these seeds, a shard (e.g. 0-3 or 0,2,5)")
+
     s = ss.add_parser("run", help="run every member not yet completed (resumes interrupted ones)")
     common(s, concurrent=True)
+    shard(s, "run")
     s.add_argument("--local", action="store_true", help="train in this process (no Ray)")
     s.add_argument("--broker", action="store_true", help="train the generations of members running at once in "
                    "shared batched groups (one evaluator for all; results as without)")
@@ -269,12 +332,21 @@ def add_parser(sub) -> None:
 
     s = ss.add_parser("status", help="each member's status, evaluations and best reward")
     common(s)
+    shard(s, "show")
     s.set_defaults(fn=cmd_status)
 
     s = ss.add_parser("report", help="Markdown report with PNG figures (default: ARCHIVE/reports/NAME)")
     common(s)
-    s.add_argument("--out", default=None)
+    s.add_argument("--out", default=None, help="default: ARCHIVE/reports/NAME, or with --data the folder above it")
+    s.add_argument("--data", default=None, metavar="DIR",
+                   help="build from a study's committed shards in DIR (e.g. docs/studies/NAME/data), not the archive")
     s.set_defaults(fn=cmd_report)
+
+    s = ss.add_parser("export", help="a finished shard's compact results as committed data (Parquet + JSON)")
+    common(s)
+    shard(s, "export")
+    s.add_argument("--out", default=None, help="default: docs/studies/NAME/data")
+    s.set_defaults(fn=cmd_export)
 
     s = ss.add_parser("estimate", help="CPU-hours and wall-clock of a study's trainings")
     common(s, concurrent=True)

@@ -352,15 +352,36 @@ def _header(st: dict, generated: str) -> list[str]:
     lines += _table(["setting", "value"], [
         ["tasks", ", ".join(s["tasks"])],
         ["algorithms", ", ".join(_n(a) for a in s["algorithms"])],
-        ["seeds", ", ".join(map(str, s["seeds"]))],
+        ["seeds", _seed_text(s["seeds"]) + "".join(
+            f"; {_n(a)} only {_seed_text(v)}" for a, v in (s.get("algorithm_seeds") or {}).items() if v != s["seeds"])],
         ["population", str(s["pop_size"])],
         ["budget (real evaluations)", budgets],
         ["PPO updates per training", f"{updates} ({s['ppo_envs']} env(s) × {s['ppo_steps']} steps per update)"],
-        ["audited generations", ", ".join(map(str, s["audit"])) or "none"],
+        ["audited generations", (", ".join(map(str, s["audit"])) or "none") + (
+            " (on " + "; ".join(f"{_n(a)} seeds {_seed_text(v)}" for a, v in s["audit_seeds"].items()) + ")"
+            if s.get("audit_seeds") and s["audit"] else "")],
+        *([["PPO engine / flavour", f"{s.get('ppo_engine') or 'default'} / {s.get('ppo_flavor') or 'default'}"]]
+          if s.get("ppo_engine") or s.get("ppo_flavor") else []),
+        *([["Eq. 7 reading", s["error_reading"]]] if s.get("error_reading") else []),
         ["baseline (tests) / target (evaluations-to-target)", f"{_n(s['baseline'])} / {_n(s['target'])}"],
     ])
     lines += [f"Notes: {s['notes']}" if s["notes"] else "Notes: none given (settings as above).", ""]
+    committed = st.get("committed")
+    if committed:
+        seeds_in = ", ".join(f"{_n(a)} {len(committed['seeds_in'][a])} of {len(committed['seeds_planned'][a])}"
+                             for a in committed["seeds_planned"])
+        lines += [f"Built from the committed data alone ({len(committed['shards'])} shard(s): "
+                  + ", ".join(f"seeds {_seed_text(sh['seeds'])}" for sh in committed["shards"])
+                  + f"; engine {committed['engine']}, code {committed['code_version']}). Seeds in: {seeds_in}.", ""]
     return lines
+
+
+def _seed_text(seeds: list[int]) -> str:
+    from .export import shard_name
+
+    if not seeds:
+        return "none"
+    return shard_name(seeds).removeprefix("shard-s").replace("_", ", ")
 
 
 def _members_section(st: dict) -> list[str]:
@@ -590,9 +611,20 @@ def _eq7_section(acc: dict) -> list[str]:
             f"{count(2)}.", ""]
 
 
-def write_report(spec: StudySpec, root: str | Path, out_dir: str | Path) -> Path:
-    """Write ``out_dir/report.md`` (+ PNGs, relative links), ``report.html``, ``report.json``; return the .md path."""
-    return render_report(study_stats(spec, root), out_dir)
+def write_report(spec: StudySpec, root: str | Path | None, out_dir: str | Path, data_dir: str | Path | None = None) -> Path:
+    """Write ``out_dir/report.md`` (+ PNGs, relative links), ``report.html``, ``report.json``; return the .md path.
+
+    ``data_dir``: build from a study's committed shards there (``export.read_committed``), not the archive."""
+    if data_dir is None:
+        return render_report(study_stats(spec, root), out_dir)
+    from .export import read_committed
+
+    data, provenance = read_committed(spec, data_dir)
+    st = study_stats(spec, data_dir, data=data)
+    st["committed"] = {**provenance, "seeds_in": {a: sorted(m.seed for m in data.members if m.algorithm == a)
+                                                  for a in spec.algorithms},
+                       "seeds_planned": {a: list(spec.seeds_of(a)) for a in spec.algorithms}}
+    return render_report(st, out_dir)
 
 
 def render_report(st: dict, out_dir: str | Path, generated: str | None = None) -> Path:

@@ -60,17 +60,19 @@ def member_status(config: RunConfig, info, root: str | Path, study: str) -> Memb
                         bool(info and info.writer_live))
 
 
-def study_status(spec: StudySpec, root: str | Path) -> list[MemberStatus]:
-    """One line per member: its status in the archive (``missing`` if never started)."""
+def study_status(spec: StudySpec, root: str | Path, seeds: tuple[int, ...] | None = None) -> list[MemberStatus]:
+    """One line per member (``seeds``: of those seeds only, a shard): its status in the archive
+    (``missing`` if never started)."""
     infos = {i.run_id: i for i in list_runs(root)}
-    return [member_status(cfg, infos.get(cfg.run_id), root, spec.name) for cfg in spec.members()]
+    return [member_status(cfg, infos.get(cfg.run_id), root, spec.name) for cfg in spec.members(seeds)]
 
 
 def run_study(spec: StudySpec, root: str | Path, manager, on_member: Callable[[MemberStatus], None] | None = None,
-              poll_s: float = 2.0) -> list[MemberStatus]:
-    """Drive every unfinished member to its end with ``manager`` (launch/resume/wait/handle)."""
-    statuses = study_status(spec, root)  # refuses a changed study before anything starts
-    configs = {c.run_id: c for c in spec.members()}
+              poll_s: float = 2.0, seeds: tuple[int, ...] | None = None) -> list[MemberStatus]:
+    """Drive every unfinished member (``seeds``: of a shard) to its end with ``manager``
+    (launch/resume/wait/handle)."""
+    statuses = study_status(spec, root, seeds)  # refuses a changed study before anything starts
+    configs = {c.run_id: c for c in spec.members(seeds)}
     mine, elsewhere = [], []
     for st in statuses:
         if st.status == "completed":
@@ -97,7 +99,7 @@ def run_study(spec: StudySpec, root: str | Path, manager, on_member: Callable[[M
                     done.add(rid)
         if len(done) < len(mine) + len(elsewhere):
             manager.wait([r for r in mine if r not in done][:1], timeout=poll_s) if mine else time.sleep(poll_s)
-    return study_status(spec, root)
+    return study_status(spec, root, seeds)
 
 
 def estimate_cpu_hours(spec: StudySpec, seconds_per_update, overhead_s: float = 2.0, cores: int = 1,

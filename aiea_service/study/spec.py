@@ -51,8 +51,16 @@ class StudySpec(BaseModel):
     ppo_steps: int = Field(128, ge=2)
     eval_every: int = Field(50, ge=1)
     ppo_engine: Literal["batched", "sb3"] | None = Field(None, description="PPO learner; None: RunConfig's default")
+    ppo_flavor: Literal["sb3", "evogym"] | None = Field(None, description="the batched learner's PPO; None: "
+                                                        "RunConfig's default")
+    error_reading: Literal["column", "additive"] | None = Field(None, description="Eq. 7's reading; None: "
+                                                                "RunConfig's default (column)")
+    algorithm_seeds: dict[Algorithm, tuple[int, ...]] = Field(
+        default_factory=dict, description="seeds of an algorithm that runs on fewer than all of `seeds` (a subset)")
     audit: tuple[int, ...] = Field((), description="generations whose every candidate is also trained (tau, ranks); "
                                    "surrogate algorithms only (GA has nothing to measure)")
+    audit_seeds: dict[Algorithm, tuple[int, ...]] | None = Field(
+        None, description="audited members: algorithm -> seeds (None: every surrogate member)")
     concurrent: int = Field(2, ge=1, description="members run at once")
     notes: str = ""
 
@@ -83,21 +91,44 @@ class StudySpec(BaseModel):
         return tuple(dict.fromkeys(v))
 
     @model_validator(mode="after")
+    def _seed_subsets(self) -> StudySpec:
+        for what, table in (("algorithm_seeds", self.algorithm_seeds), ("audit_seeds", self.audit_seeds or {})):
+            for a, seeds in table.items():
+                if a not in self.algorithms:
+                    raise ValueError(f"{what}: {a} is not one of the study's algorithms")
+                extra = sorted(set(seeds) - set(self.seeds_of(a) if what == "audit_seeds" else self.seeds))
+                if extra:
+                    raise ValueError(f"{what}: {a} seeds {extra} are not among its seeds")
+        return self
+
+    @model_validator(mode="after")
     def _members_valid(self) -> StudySpec:
         for t in self.tasks:  # surface a bad shared setting (e.g. budget < population) once, up front
             self.config(t, self.algorithms[0], self.seeds[0])
         return self
 
+    def seeds_of(self, algorithm: str) -> tuple[int, ...]:
+        """The seeds ``algorithm`` runs on (``seeds`` unless ``algorithm_seeds`` names a subset)."""
+        own = self.algorithm_seeds.get(algorithm)
+        return self.seeds if own is None else tuple(s for s in self.seeds if s in own)
+
+    def audited(self, algorithm: str, seed: int) -> bool:
+        if algorithm not in SURROGATE_ALGORITHMS or not self.audit:
+            return False
+        return self.audit_seeds is None or seed in self.audit_seeds.get(algorithm, ())
+
     def config(self, task: str, algorithm: str, seed: int) -> RunConfig:
+        optional = {k: getattr(self, k) for k in ("ppo_engine", "ppo_flavor", "error_reading") if getattr(self, k)}
         return RunConfig(task=task, algorithm=algorithm, seed=seed, pop_size=self.pop_size, max_evals=self.max_evals,
                          ppo_updates=self.ppo_updates, ppo_envs=self.ppo_envs, ppo_steps=self.ppo_steps,
-                         eval_every=self.eval_every, audit=self.audit if algorithm in SURROGATE_ALGORITHMS else (),
-                         run_id=member_id(self.name, task, algorithm, seed),
-                         **({"ppo_engine": self.ppo_engine} if self.ppo_engine else {}))
+                         eval_every=self.eval_every, audit=self.audit if self.audited(algorithm, seed) else (),
+                         run_id=member_id(self.name, task, algorithm, seed), **optional)
 
-    def members(self) -> list[RunConfig]:
-        """Every run of the grid, task-major (so each task's comparison completes early)."""
-        return [self.config(t, a, s) for t in self.tasks for s in self.seeds for a in self.algorithms]
+    def members(self, seeds: tuple[int, ...] | None = None) -> list[RunConfig]:
+        """Every run of the grid, task-major (so each task's comparison completes early); ``seeds``:
+        only the members of those seeds (a shard)."""
+        return [self.config(t, a, s) for t in self.tasks for s in self.seeds for a in self.algorithms
+                if s in self.seeds_of(a) and (seeds is None or s in seeds)]
 
 
 def config_differences(stored: dict, config: RunConfig) -> list[str]:
@@ -111,6 +142,9 @@ def config_differences(stored: dict, config: RunConfig) -> list[str]:
 def member_id(study: str, task: str, algorithm: str, seed: int) -> str:
     return f"{study}--{task}--{algorithm}--s{seed}".lower()
 
+
+# The batched learner's PPO for the paper presets (docs/ppo-flavors.md: the comparison it rests on).
+PAPER_PPO_FLAVOR = "sb3"
 
 PRESETS: dict[str, dict] = {
     # The paper's settings (Section IV-A): population 20, budgets 100/150/200 by difficulty,
@@ -138,6 +172,20 @@ PRESETS: dict[str, dict] = {
                     notes="reduced: 64 PPO updates of 128 steps per training (paper: 500), one task (paper 31), "
                           "no BO or RFEA; the paper's population 20 and 100 real evaluations; 6 seeds (paper 5); "
                           "generation 1 audited (every candidate also trained, off budget)"),
+    # Issue 28: the paper's claim in its own regime. Walker-v0 at the paper's exact settings, AIEA and
+    # GA on 16 seeds (about what an effect of the paper's size needs), AIEA-noE on 8; generations 1
+    # and 6 audited on AIEA seeds 0-3 (inheritance, both Eq. 7 readings and the forest on the same
+    # candidates). Run in shards of seeds (`aiea study run paper-walker16 --seeds 0-3`), each
+    # exported into docs/studies/paper-walker16/data/ when it finishes. The PPO flavour is
+    # docs/ppo-flavors.md's choice, fixed before the first shard.
+    "paper-walker16": dict(name="paper-walker16", tasks=("Walker-v0",), algorithms=("aiea", "ga", "aiea-noe"),
+                           seeds=tuple(range(16)), algorithm_seeds={"aiea-noe": tuple(range(8))},
+                           pop_size=20, max_evals=100, ppo_updates=500, eval_every=50, audit=(1, 6),
+                           audit_seeds={"aiea": (0, 1, 2, 3)}, ppo_engine="batched", ppo_flavor=PAPER_PPO_FLAVOR,
+                           concurrent=2,
+                           notes="the paper's settings for Walker-v0 (population 20, 100 real evaluations, 500 PPO "
+                                 "updates of 128 steps, evaluations every 50 updates); AIEA and GA seeds 0-15, "
+                                 "AIEA-noE seeds 0-7; generations 1 and 6 audited on AIEA seeds 0-3"),
     # Walker-v0 at the paper's exact settings (population 20, 100 evaluations, 500 updates of 128
     # steps, evaluations every 50 updates), AIEA vs GA, 6 seeds: the full-scale estimate's unit.
     "paper-walker": dict(name="paper-walker", tasks=("Walker-v0",), algorithms=("aiea", "ga"),
@@ -146,8 +194,32 @@ PRESETS: dict[str, dict] = {
 }
 
 
+# Fields a preset's notes may describe; `name` and `concurrent` change no number of the study.
+_NOTELESS = ("name", "concurrent", "notes")
+
+
+def _from_preset(base: str, data: dict) -> dict:
+    """A study file's fields over its preset's. The preset's notes describe the preset's numbers
+    (seeds, budget, PPO updates...): when the file changes any of them and gives no notes of its
+    own, the notes say so instead of quoting numbers the Settings table contradicts."""
+    preset = dict(PRESETS[base])
+    def norm(v):  # a YAML list is the preset's tuple
+        if isinstance(v, list | tuple):
+            return tuple(norm(x) for x in v)
+        if isinstance(v, dict):
+            return {k: norm(x) for k, x in v.items()}
+        return v
+
+    changed = sorted(k for k, v in data.items() if k not in _NOTELESS and norm(preset.get(k)) != norm(v))
+    out = preset | data
+    if changed and "notes" not in data and preset.get("notes"):
+        out["notes"] = (f"preset {base} with {', '.join(changed)} changed by the study file (the Settings table "
+                        "above is what ran; the preset's own notes described its settings, not these)")
+    return out
+
+
 def load_study(source: str | Path, **overrides) -> StudySpec:
-    """A preset name (``paper``, ``small``, ``walker6``, ``paper-walker``) or a YAML/JSON file; ``overrides`` replace fields."""
+    """A preset name (``PRESETS``) or a YAML/JSON file; ``overrides`` replace fields."""
     text = str(source)
     if text in PRESETS:
         data = dict(PRESETS[text])
@@ -171,7 +243,7 @@ def load_study(source: str | Path, **overrides) -> StudySpec:
             base = data.pop("preset")
             if base not in PRESETS:
                 raise ValueError(f"{path}: unknown preset {base!r}; use one of {', '.join(PRESETS)}")
-            data = dict(PRESETS[base]) | data
+            data = _from_preset(base, data)
     data |= {k: v for k, v in overrides.items() if v is not None}
     if data.get("tasks") is None:
         data["tasks"] = paper_tasks()

@@ -263,6 +263,9 @@ def settings(spec: StudySpec) -> dict:
             "seeds": list(spec.seeds), "baseline": spec.baseline, "target": spec.target,
             "pop_size": spec.pop_size, "max_evals": spec.max_evals, "ppo_updates": spec.ppo_updates,
             "ppo_envs": spec.ppo_envs, "ppo_steps": spec.ppo_steps, "audit": list(spec.audit),
+            "ppo_engine": spec.ppo_engine, "ppo_flavor": spec.ppo_flavor, "error_reading": spec.error_reading,
+            "algorithm_seeds": {a: list(spec.seeds_of(a)) for a in spec.algorithms},
+            "audit_seeds": None if spec.audit_seeds is None else {a: list(v) for a, v in spec.audit_seeds.items()},
             "notes": spec.notes, "per_task": per_task}
 
 
