@@ -611,6 +611,86 @@ def _eq7_section(acc: dict) -> list[str]:
             f"{count(2)}.", ""]
 
 
+def _km_figure(task: str, claim: dict, path: Path) -> None:
+    """Kaplan-Meier curves of evaluations and CPU to the target (fraction of seeds not yet there)."""
+    fig = Figure(figsize=(9.0, 3.6), layout="constrained")
+    axes = fig.subplots(1, 2)
+    for ax, what, label in ((axes[0], "evaluations", "real evaluations"), (axes[1], "cpu_s", "CPU hours paid")):
+        scale = 3600.0 if what == "cpu_s" else 1.0
+        for a, sv in claim[what].items():
+            km = sv["kaplan_meier"]
+            x = [0.0] + [t / scale for t in km["times"]]
+            y = [1.0] + km["survival"]
+            longest = max((v["time"] for v in sv["per_seed"].values()), default=0.0) / scale
+            ax.step(x + [max(longest, x[-1])], y + [y[-1]], where="post",
+                    label=f"{_n(a)} ({sv['reached']}/{sv['n']} reached)")
+        ax.set_xlabel(label)
+        ax.set_ylabel("seeds not yet at the target")
+        ax.set_ylim(-0.02, 1.02)
+        ax.grid(alpha=0.3)
+        if ax.get_legend_handles_labels()[0]:
+            ax.legend(fontsize="small")
+    fig.suptitle(f"{task}: Kaplan-Meier, time to {_f(claim['target'], 3)} ({claim['target_rule']})", fontsize="medium")
+    fig.savefig(path, dpi=110)
+
+
+def _claim_section(st: dict, out_dir: Path, figures: list[str]) -> list[str]:
+    claim = st.get("claim")
+    if not claim:
+        return []
+    lines = ["## The claim's statistics: per-seed finals, rank tests, effect sizes, time to target", "",
+             "Finals of every seed; the baseline against each algorithm by the Wilcoxon rank-sum test (the "
+             "paper's Table IV, all seeds of each) and the signed-rank test paired by seed; the mean paired "
+             "difference and Cliff's delta with 95 % bootstrap intervals (10,000 resamples, fixed seed). Time to "
+             "the target per seed is censored data: a seed that never reaches it is censored at its last "
+             "evaluation (or the CPU it had paid), not dropped; Kaplan-Meier medians and the log-rank test. CPU "
+             "is what each run paid up to that evaluation (its trainings' group shares, a* recording, and "
+             "every generation's surrogate and error-estimation CPU so far), not an average.", ""]
+    for t, c in claim.items():
+        algs = list(c["finals"])
+        finals = {a: {int(s): v for s, v in c["finals"][a].items()} for a in algs}  # JSON keys are strings
+        seeds = sorted({s for v in finals.values() for s in v})
+        lines += [f"### {t}", "", "Per-seed finals:", ""]
+        lines += _table(["seed", *[_n(a) for a in algs]],
+                        [[str(s), *[_f(finals[a].get(s), 3) for a in algs]] for s in seeds])
+        if c["target"] is None:
+            lines += ["No target (the target algorithm has no final yet).", ""]
+            continue
+        lines += [f"Target: {_f(c['target'], 3)}, {c['target_rule']}.", ""]
+        rows = []
+        for a, vs in c["versus"].items():
+            rs, sr = vs["rank_sum"], vs["signed_rank"]
+            md, cd = vs["mean_paired_difference"], vs["cliffs_delta"]
+
+            def ci(e):
+                return f"{_f(e['estimate'], 3)} [{_f(e['low'], 3)}, {_f(e['high'], 3)}]"
+
+            lr_e, lr_c = vs.get("log_rank_evaluations"), vs.get("log_rank_cpu_s")
+            rows.append([f"{_n(st['settings']['baseline'])} vs {_n(a)}", f"{rs['n_a']} / {rs['n_b']}", _p(rs["p"]),
+                         f"{len(vs['seeds_paired'])}", _p(sr["p"]), ci(md), ci(cd),
+                         _p(lr_e["p"]) if lr_e else "—", _p(lr_c["p"]) if lr_c else "—"])
+        if rows:
+            lines += _table(["comparison", "seeds", "rank-sum p", "pairs", "signed-rank p",
+                             "mean paired difference [95 % CI]", "Cliff's delta [95 % CI]",
+                             "log-rank p (evaluations)", "log-rank p (CPU)"], rows)
+        rows = []
+        for a in algs:
+            ev, cpu = c["evaluations"].get(a), c["cpu_s"].get(a)
+            if not ev:
+                continue
+            med_e, med_c = ev["kaplan_meier"]["median"], cpu["kaplan_meier"]["median"]
+            rows.append([_n(a), f"{ev['reached']}/{ev['n']}", "—" if med_e is None else f"{med_e:.0f}",
+                         _dur(med_c), ", ".join(f"{s}: {v['time']:.0f}{'' if v['reached'] else '+'}"
+                                                for s, v in sorted(ev["per_seed"].items(), key=lambda x: int(x[0])))])
+        lines += _table(["algorithm", "seeds reaching the target", "median evaluations (KM)", "median CPU (KM)",
+                         "evaluations per seed (+ = censored)"], rows)
+        name = f"time-to-target-{_slug(t)}.png"
+        _km_figure(t, c, out_dir / name)
+        figures.append(name)
+        lines += [f"![{t} time to target]({name})", ""]
+    return lines
+
+
 def write_report(spec: StudySpec, root: str | Path | None, out_dir: str | Path, data_dir: str | Path | None = None) -> Path:
     """Write ``out_dir/report.md`` (+ PNGs, relative links), ``report.html``, ``report.json``; return the .md path.
 
@@ -642,6 +722,7 @@ def render_report(st: dict, out_dir: str | Path, generated: str | None = None) -
     lines += _target_section(st)
     lines += _cost_section(st, out_dir, figures)
     lines += _accuracy_section(st, out_dir, figures)
+    lines += _claim_section(st, out_dir, figures)
     md = out_dir / "report.md"
     text = "\n".join(lines)
     md.write_text(text, encoding="utf-8")

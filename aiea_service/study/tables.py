@@ -15,6 +15,7 @@ from typing import Any
 import numpy as np
 
 from ..evolution.accuracy import accuracy_from_rows
+from .claim import claim_table
 from .members import COST_FIELDS, Curves, Key, Member, StudyData, member_cost, read_study, study_budget, study_curves
 from .spec import StudySpec
 from .stats import (
@@ -311,4 +312,5 @@ def study_stats(spec: StudySpec, root: str | Path, alpha: float = ALPHA, data: S
         "evaluations_to_target": evaluations_to_target(spec, curves),
         "cost": cost_table(data),
         "accuracy": surrogate_accuracy(data),
+        "claim": claim_table(spec, data, alpha),
     })

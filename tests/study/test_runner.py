@@ -25,7 +25,7 @@ def test_presets_load_and_paper_has_the_papers_settings():
     small = load_study("small")
     assert {"Walker-v0", "Carrier-v0"} <= set(small.tasks) and {"aiea", "ga", "rfea"} <= set(small.algorithms)
     assert len(small.seeds) >= 3
-    assert set(PRESETS) == {"paper", "small", "walker6", "paper-walker"}
+    assert set(PRESETS) == {"paper", "small", "walker6", "paper-walker", "paper-walker16"}
 
 
 def test_study_file_yaml_and_json(tmp_path):
