@@ -34,9 +34,13 @@ def test_tiny_run_on_a_task_that_draws_at_reset_verifies(tmp_path, capsys, task)
 
 
 def downgrade_to_schema_1(run_dir):
-    """Rewrite a run as the code before reset_seed / rf_score wrote it (schema version 1)."""
+    """Rewrite a run as the code before reset_seed / rf_score wrote it (schema version 1): every
+    column added since dropped."""
+    from aiea_service.archive.schema import COLUMNS
+
+    later = [c.name for c in COLUMNS if c.added_in > 1]
     for f in sorted((run_dir / "evaluations").glob("*.parquet")):
-        t = pq.read_table(f).drop_columns(["reset_seed", "rf_score"])
+        t = pq.read_table(f).drop_columns(later)
         meta = dict(t.schema.metadata) | {b"aiea.schema_version": b"1"}
         pq.write_table(t.replace_schema_metadata(meta), f)
     m = json.loads((run_dir / "manifest.json").read_text())
