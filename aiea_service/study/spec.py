@@ -143,7 +143,9 @@ def member_id(study: str, task: str, algorithm: str, seed: int) -> str:
     return f"{study}--{task}--{algorithm}--s{seed}".lower()
 
 
-# The batched learner's PPO for the paper presets (docs/ppo-flavors.md: the comparison it rests on).
+# The batched learner's PPO for the paper presets. docs/ppo-flavors.md: on 8 Walker-v0 bodies x 3
+# seeds x 500 updates the flavours were indistinguishable (evogym higher on 11 of 24 pairs,
+# signed-rank p = 0.66), so sb3, the learner of every earlier result here, stays.
 PAPER_PPO_FLAVOR = "sb3"
 
 PRESETS: dict[str, dict] = {
