@@ -393,7 +393,8 @@ def _members_section(st: dict) -> list[str]:
                         [[f"`{r['run_id']}`", r["status"], f"{r['evals_used']} / {r['budget']}"]
                          for r in m["not_completed"]])
     if m["missing"]:
-        lines += ["Missing (never started): " + ", ".join(f"`{r}`" for r in m["missing"]), ""]
+        label = "Not in the committed data yet" if st.get("committed") else "Missing (never started)"
+        lines += [f"{label}: " + ", ".join(f"`{r}`" for r in m["missing"]), ""]
     for rid, why in m["skipped"].items():
         lines += [f"Skipped `{rid}`: {why}.", ""]
     return lines

@@ -100,7 +100,9 @@ def test_shards_run_export_and_report_from_committed_data_alone(tmp_path, capsys
     # one seed in: the report says so
     (fresh / "data" / "shard-s1.json").unlink()
     assert main(["study", "report", str(study), "--data", str(fresh / "data")]) == 0
-    assert "Seeds in: AIEA 1 of 2, GA 1 of 2, AIEA-noE 1 of 1" in (fresh / "report.md").read_text()
+    md = (fresh / "report.md").read_text()
+    assert "Seeds in: AIEA 1 of 2, GA 1 of 2, AIEA-noE 1 of 1" in md
+    assert "Not in the committed data yet: `tinyshards--walker-v0--aiea--s1`, `tinyshards--walker-v0--ga--s1`" in md
     # a shard of another code version (or engine) is not mixed in
     shutil.copy(data / "shard-s1.json", fresh / "data")
     other = json.loads((fresh / "data" / "shard-s1.json").read_text()) | {"code_version": "aiea-service 0+gdeadbeef"}
