@@ -8,7 +8,7 @@ import pyarrow as pa
 import pyarrow.parquet as pq
 import pytest
 
-from aiea_service.archive import RunReader
+from aiea_service.archive import SCHEMA_VERSION, RunReader
 from aiea_service.cli import main
 from aiea_service.evolution.designs import EvaluatedDesign
 from aiea_service.evolution.error_estimation import estimate_errors
@@ -34,9 +34,13 @@ def test_tiny_run_on_a_task_that_draws_at_reset_verifies(tmp_path, capsys, task)
 
 
 def downgrade_to_schema_1(run_dir):
-    """Rewrite a run as the code before reset_seed / rf_score wrote it (schema version 1)."""
+    """Rewrite a run as the code before reset_seed / rf_score wrote it (schema version 1): every
+    column added since dropped."""
+    from aiea_service.archive.schema import COLUMNS
+
+    later = [c.name for c in COLUMNS if c.added_in > 1]
     for f in sorted((run_dir / "evaluations").glob("*.parquet")):
-        t = pq.read_table(f).drop_columns(["reset_seed", "rf_score"])
+        t = pq.read_table(f).drop_columns(later)
         meta = dict(t.schema.metadata) | {b"aiea.schema_version": b"1"}
         pq.write_table(t.replace_schema_metadata(meta), f)
     m = json.loads((run_dir / "manifest.json").read_text())
@@ -62,6 +66,6 @@ def test_schema_1_archive_reads_verifies_and_resumes(tmp_path, capsys):
     real = reader.real_evaluations()
     assert len(real) == 4 and real.reset_seeds[:3] == [None] * 3 and real.reset_seeds[3] == eval_seed(0, 3)
     versions = {pq.read_schema(f).metadata[b"aiea.schema_version"] for f in reader.files()}
-    assert versions == {b"1", b"2"} and reader.check() == []
+    assert versions == {b"1", str(SCHEMA_VERSION).encode()} and reader.check() == []
     assert main(["verify", "old", "--archive", str(tmp_path)]) == 0
     assert isinstance(reader.table(), pa.Table)

@@ -352,15 +352,36 @@ def _header(st: dict, generated: str) -> list[str]:
     lines += _table(["setting", "value"], [
         ["tasks", ", ".join(s["tasks"])],
         ["algorithms", ", ".join(_n(a) for a in s["algorithms"])],
-        ["seeds", ", ".join(map(str, s["seeds"]))],
+        ["seeds", _seed_text(s["seeds"]) + "".join(
+            f"; {_n(a)} only {_seed_text(v)}" for a, v in (s.get("algorithm_seeds") or {}).items() if v != s["seeds"])],
         ["population", str(s["pop_size"])],
         ["budget (real evaluations)", budgets],
         ["PPO updates per training", f"{updates} ({s['ppo_envs']} env(s) × {s['ppo_steps']} steps per update)"],
-        ["audited generations", ", ".join(map(str, s["audit"])) or "none"],
+        ["audited generations", (", ".join(map(str, s["audit"])) or "none") + (
+            " (on " + "; ".join(f"{_n(a)} seeds {_seed_text(v)}" for a, v in s["audit_seeds"].items()) + ")"
+            if s.get("audit_seeds") and s["audit"] else "")],
+        *([["PPO engine / flavour", f"{s.get('ppo_engine') or 'default'} / {s.get('ppo_flavor') or 'default'}"]]
+          if s.get("ppo_engine") or s.get("ppo_flavor") else []),
+        *([["Eq. 7 reading", s["error_reading"]]] if s.get("error_reading") else []),
         ["baseline (tests) / target (evaluations-to-target)", f"{_n(s['baseline'])} / {_n(s['target'])}"],
     ])
     lines += [f"Notes: {s['notes']}" if s["notes"] else "Notes: none given (settings as above).", ""]
+    committed = st.get("committed")
+    if committed:
+        seeds_in = ", ".join(f"{_n(a)} {len(committed['seeds_in'][a])} of {len(committed['seeds_planned'][a])}"
+                             for a in committed["seeds_planned"])
+        lines += [f"Built from the committed data alone ({len(committed['shards'])} shard(s): "
+                  + ", ".join(f"seeds {_seed_text(sh['seeds'])}" for sh in committed["shards"])
+                  + f"; engine {committed['engine']}, code {committed['code_version']}). Seeds in: {seeds_in}.", ""]
     return lines
+
+
+def _seed_text(seeds: list[int]) -> str:
+    from .export import shard_name
+
+    if not seeds:
+        return "none"
+    return shard_name(seeds).removeprefix("shard-s").replace("_", ", ")
 
 
 def _members_section(st: dict) -> list[str]:
@@ -372,7 +393,8 @@ def _members_section(st: dict) -> list[str]:
                         [[f"`{r['run_id']}`", r["status"], f"{r['evals_used']} / {r['budget']}"]
                          for r in m["not_completed"]])
     if m["missing"]:
-        lines += ["Missing (never started): " + ", ".join(f"`{r}`" for r in m["missing"]), ""]
+        label = "Not in the committed data yet" if st.get("committed") else "Missing (never started)"
+        lines += [f"{label}: " + ", ".join(f"`{r}`" for r in m["missing"]), ""]
     for rid, why in m["skipped"].items():
         lines += [f"Skipped `{rid}`: {why}.", ""]
     return lines
@@ -549,6 +571,7 @@ def _accuracy_section(st: dict, out_dir: Path, figures: list[str]) -> list[str]:
     lines += _table(["task", "algorithm", "generation", "seeds", "candidates", "tau: inheritance", "tau: RF",
                      "survivors' rank: inheritance", "survivors' rank: RF"], rows)
     lines += [f"![{t} accuracy](accuracy-{_slug(t)}.png)" for t in acc] + [""]
+    lines += _eq7_section(acc)
     missing = [a for a in st["settings"]["algorithms"] if not any(a in per for per in acc.values())]
     if missing:
         lines += ["No accuracy for " + ", ".join(_n(a) for a in missing)
@@ -556,9 +579,133 @@ def _accuracy_section(st: dict, out_dir: Path, figures: list[str]) -> list[str]:
     return lines
 
 
-def write_report(spec: StudySpec, root: str | Path, out_dir: str | Path) -> Path:
-    """Write ``out_dir/report.md`` (+ PNGs, relative links), ``report.html``, ``report.json``; return the .md path."""
-    return render_report(study_stats(spec, root), out_dir)
+def _eq7_section(acc: dict) -> list[str]:
+    """Eq. 7's two readings on the same audited candidates: tau of r-hat alone and of r-hat + e
+    under each reading, per (seed, generation), with how often adding e helps or hurts."""
+    rows, per_seed = [], []
+    for t, per_alg in acc.items():
+        for a, gens in per_alg.items():
+            for g in gens:
+                trip = list(zip(g["seeds"], g.get("tau_r_hat", []), g.get("tau_error_column", []),
+                                g.get("tau_error_additive", [])))
+                for seed, r, c, d in trip:
+                    if r is None or c is None or d is None:
+                        continue
+                    per_seed.append((r, c, d))
+                    rows.append([t, _n(a), str(g["generation"]), str(seed), _f(r, 3), _f(c, 3), _f(d, 3)])
+    if not rows:
+        return []
+
+    def count(k: int) -> str:
+        better = sum(x[k] > x[0] for x in per_seed)
+        worse = sum(x[k] < x[0] for x in per_seed)
+        return f"higher than r-hat's in {better}, lower in {worse}, equal in {len(per_seed) - better - worse}"
+
+    return ["### Eq. 7's two readings on the same candidates", "",
+            "r-hat is the inherited actions' reward; e is the matched design's error estimate under the "
+            "column reading (column j of a*_m replaced by random actions, the authors' code) and the "
+            "additive one (random numbers added to column j, a*_m + r_j as the paper writes it), both "
+            "from the design's own error stream (replays only). Kendall tau-b against the audited reward.",
+            "", *_table(["task", "algorithm", "generation", "seed", "tau: r-hat", "tau: r-hat + e (column)",
+                         "tau: r-hat + e (additive)"], rows),
+            f"Over {len(per_seed)} (seed, generation) pairs: tau with e (column) {count(1)}; with e (additive) "
+            f"{count(2)}.", ""]
+
+
+def _km_figure(task: str, claim: dict, path: Path) -> None:
+    """Kaplan-Meier curves of evaluations and CPU to the target (fraction of seeds not yet there)."""
+    fig = Figure(figsize=(9.0, 3.6), layout="constrained")
+    axes = fig.subplots(1, 2)
+    for ax, what, label in ((axes[0], "evaluations", "real evaluations"), (axes[1], "cpu_s", "CPU hours paid")):
+        scale = 3600.0 if what == "cpu_s" else 1.0
+        for a, sv in claim[what].items():
+            km = sv["kaplan_meier"]
+            x = [0.0] + [t / scale for t in km["times"]]
+            y = [1.0] + km["survival"]
+            longest = max((v["time"] for v in sv["per_seed"].values()), default=0.0) / scale
+            ax.step(x + [max(longest, x[-1])], y + [y[-1]], where="post",
+                    label=f"{_n(a)} ({sv['reached']}/{sv['n']} reached)")
+        ax.set_xlabel(label)
+        ax.set_ylabel("seeds not yet at the target")
+        ax.set_ylim(-0.02, 1.02)
+        ax.grid(alpha=0.3)
+        if ax.get_legend_handles_labels()[0]:
+            ax.legend(fontsize="small")
+    fig.suptitle(f"{task}: Kaplan-Meier, time to {_f(claim['target'], 3)} ({claim['target_rule']})", fontsize="medium")
+    fig.savefig(path, dpi=110)
+
+
+def _claim_section(st: dict, out_dir: Path, figures: list[str]) -> list[str]:
+    claim = st.get("claim")
+    if not claim:
+        return []
+    lines = ["## The claim's statistics: per-seed finals, rank tests, effect sizes, time to target", "",
+             "Finals of every seed; the baseline against each algorithm by the Wilcoxon rank-sum test (the "
+             "paper's Table IV, all seeds of each) and the signed-rank test paired by seed; the mean paired "
+             "difference and Cliff's delta with 95 % bootstrap intervals (10,000 resamples, fixed seed). Time to "
+             "the target per seed is censored data: a seed that never reaches it is censored at its last "
+             "evaluation (or the CPU it had paid), not dropped; Kaplan-Meier medians and the log-rank test. CPU "
+             "is what each run paid up to that evaluation (its trainings' group shares, a* recording, and "
+             "every generation's surrogate and error-estimation CPU so far), not an average.", ""]
+    for t, c in claim.items():
+        algs = list(c["finals"])
+        finals = {a: {int(s): v for s, v in c["finals"][a].items()} for a in algs}  # JSON keys are strings
+        seeds = sorted({s for v in finals.values() for s in v})
+        lines += [f"### {t}", "", "Per-seed finals:", ""]
+        lines += _table(["seed", *[_n(a) for a in algs]],
+                        [[str(s), *[_f(finals[a].get(s), 3) for a in algs]] for s in seeds])
+        if c["target"] is None:
+            lines += ["No target (the target algorithm has no final yet).", ""]
+            continue
+        lines += [f"Target: {_f(c['target'], 3)}, {c['target_rule']}.", ""]
+        rows = []
+        for a, vs in c["versus"].items():
+            rs, sr = vs["rank_sum"], vs["signed_rank"]
+            md, cd = vs["mean_paired_difference"], vs["cliffs_delta"]
+
+            def ci(e):
+                return f"{_f(e['estimate'], 3)} [{_f(e['low'], 3)}, {_f(e['high'], 3)}]"
+
+            lr_e, lr_c = vs.get("log_rank_evaluations"), vs.get("log_rank_cpu_s")
+            rows.append([f"{_n(st['settings']['baseline'])} vs {_n(a)}", f"{rs['n_a']} / {rs['n_b']}", _p(rs["p"]),
+                         f"{len(vs['seeds_paired'])}", _p(sr["p"]), ci(md), ci(cd),
+                         _p(lr_e["p"]) if lr_e else "—", _p(lr_c["p"]) if lr_c else "—"])
+        if rows:
+            lines += _table(["comparison", "seeds", "rank-sum p", "pairs", "signed-rank p",
+                             "mean paired difference [95 % CI]", "Cliff's delta [95 % CI]",
+                             "log-rank p (evaluations)", "log-rank p (CPU)"], rows)
+        rows = []
+        for a in algs:
+            ev, cpu = c["evaluations"].get(a), c["cpu_s"].get(a)
+            if not ev:
+                continue
+            med_e, med_c = ev["kaplan_meier"]["median"], cpu["kaplan_meier"]["median"]
+            rows.append([_n(a), f"{ev['reached']}/{ev['n']}", "—" if med_e is None else f"{med_e:.0f}",
+                         _dur(med_c), ", ".join(f"{s}: {v['time']:.0f}{'' if v['reached'] else '+'}"
+                                                for s, v in sorted(ev["per_seed"].items(), key=lambda x: int(x[0])))])
+        lines += _table(["algorithm", "seeds reaching the target", "median evaluations (KM)", "median CPU (KM)",
+                         "evaluations per seed (+ = censored)"], rows)
+        name = f"time-to-target-{_slug(t)}.png"
+        _km_figure(t, c, out_dir / name)
+        figures.append(name)
+        lines += [f"![{t} time to target]({name})", ""]
+    return lines
+
+
+def write_report(spec: StudySpec, root: str | Path | None, out_dir: str | Path, data_dir: str | Path | None = None) -> Path:
+    """Write ``out_dir/report.md`` (+ PNGs, relative links), ``report.html``, ``report.json``; return the .md path.
+
+    ``data_dir``: build from a study's committed shards there (``export.read_committed``), not the archive."""
+    if data_dir is None:
+        return render_report(study_stats(spec, root), out_dir)
+    from .export import read_committed
+
+    data, provenance = read_committed(spec, data_dir)
+    st = study_stats(spec, data_dir, data=data)
+    st["committed"] = {**provenance, "seeds_in": {a: sorted(m.seed for m in data.members if m.algorithm == a)
+                                                  for a in spec.algorithms},
+                       "seeds_planned": {a: list(spec.seeds_of(a)) for a in spec.algorithms}}
+    return render_report(st, out_dir)
 
 
 def render_report(st: dict, out_dir: str | Path, generated: str | None = None) -> Path:
@@ -576,6 +723,7 @@ def render_report(st: dict, out_dir: str | Path, generated: str | None = None) -
     lines += _target_section(st)
     lines += _cost_section(st, out_dir, figures)
     lines += _accuracy_section(st, out_dir, figures)
+    lines += _claim_section(st, out_dir, figures)
     md = out_dir / "report.md"
     text = "\n".join(lines)
     md.write_text(text, encoding="utf-8")

@@ -15,6 +15,7 @@ from typing import Any
 import numpy as np
 
 from ..evolution.accuracy import accuracy_from_rows
+from .claim import claim_table
 from .members import COST_FIELDS, Curves, Key, Member, StudyData, member_cost, read_study, study_budget, study_curves
 from .spec import StudySpec
 from .stats import (
@@ -178,6 +179,9 @@ def _mean_or_none(values: list[float]) -> float | None:
     return float(np.mean(ok)) if ok else None
 
 
+EQ7_TAUS = ("tau_r_hat", "tau_error_column", "tau_error_additive")  # Eq. 7's readings on the same candidates
+
+
 def surrogate_accuracy(data: StudyData) -> dict:
     """Per task, algorithm and audited generation: Kendall tau of the surrogate's score against the
     audited real reward, and the survivors' mean true rank (1 = best), each averaged over seeds.
@@ -191,7 +195,7 @@ def surrogate_accuracy(data: StudyData) -> dict:
     """
     out: dict[str, dict[str, list[dict]]] = {}
     audited_members = 0
-    keys = ("tau", "rank", "tau_inheritance", "tau_rf", "rank_inheritance", "rank_rf")
+    keys = ("tau", "rank", "tau_inheritance", "tau_rf", "rank_inheritance", "rank_rf", *EQ7_TAUS)
 
     def mean_rank(ranks):
         return float(np.mean(ranks)) if ranks else None
@@ -209,6 +213,8 @@ def surrogate_accuracy(data: StudyData) -> dict:
                 e["tau_rf"].append(g.tau_rf)
                 e["rank_inheritance"].append(mean_rank(g.survivor_rank_inheritance))
                 e["rank_rf"].append(mean_rank(g.survivor_rank_rf))
+                for k in EQ7_TAUS:
+                    e[k].append(getattr(g, k))
                 e["candidates"].append(g.candidates)
                 e["seeds"].append(m.seed)
         if gens:
@@ -220,7 +226,8 @@ def surrogate_accuracy(data: StudyData) -> dict:
                  "tau_inheritance_mean": _mean_or_none(e["tau_inheritance"]),
                  "tau_rf_mean": _mean_or_none(e["tau_rf"]),
                  "rank_inheritance_mean": _mean_or_none(e["rank_inheritance"]),
-                 "rank_rf_mean": _mean_or_none(e["rank_rf"])}
+                 "rank_rf_mean": _mean_or_none(e["rank_rf"]),
+                 **{k: e[k] for k in EQ7_TAUS}, **{f"{k}_mean": _mean_or_none(e[k]) for k in EQ7_TAUS}}
                 for g, e in sorted(gens.items())]
     return {"audited_members": audited_members, "per_task": out}
 
@@ -257,6 +264,9 @@ def settings(spec: StudySpec) -> dict:
             "seeds": list(spec.seeds), "baseline": spec.baseline, "target": spec.target,
             "pop_size": spec.pop_size, "max_evals": spec.max_evals, "ppo_updates": spec.ppo_updates,
             "ppo_envs": spec.ppo_envs, "ppo_steps": spec.ppo_steps, "audit": list(spec.audit),
+            "ppo_engine": spec.ppo_engine, "ppo_flavor": spec.ppo_flavor, "error_reading": spec.error_reading,
+            "algorithm_seeds": {a: list(spec.seeds_of(a)) for a in spec.algorithms},
+            "audit_seeds": None if spec.audit_seeds is None else {a: list(v) for a, v in spec.audit_seeds.items()},
             "notes": spec.notes, "per_task": per_task}
 
 
@@ -302,4 +312,5 @@ def study_stats(spec: StudySpec, root: str | Path, alpha: float = ALPHA, data: S
         "evaluations_to_target": evaluations_to_target(spec, curves),
         "cost": cost_table(data),
         "accuracy": surrogate_accuracy(data),
+        "claim": claim_table(spec, data, alpha),
     })
