@@ -36,9 +36,33 @@ def _compile_here(arch: str, threads: int, layout: str) -> None:
         raise RuntimeError(f"asked for the {layout} layout, got {sim.layout}")
     sim.step(np.ones((n, sim.max_actuators)))
     sim.replace([0], worlds[:1])  # set_rows_kernel, and reset
-    from .policy_rollout import compile_rollout
-
     compile_rollout(sim)  # the PPO rollout kernel of this layout (policy_rollout, policy_rollout_lanes)
+
+
+def compile_rollout(sim) -> None:
+    """Launch the rollout kernel of ``sim``'s layout once, for two steps of a 64-64 policy with
+    the argument types the PPO learner passes, so Taichi compiles it (``warmup``'s child fills
+    the offline cache with it)."""
+    import numpy as np
+
+    from .policy_rollout import N_R, rollout_kernel
+    from .simulator import SUBSTEPS
+
+    b, op, ap, h, n = sim.batch, 8 * 12, 32, 64, 2
+    n_w = op * h + h + h * h + h + h * ap + ap + ap
+    rest = (np.zeros((b, n_w), np.float32), np.zeros((b, 2), np.int32), np.zeros((n, b, ap), np.float32),
+            np.zeros((b, N_R)), np.zeros((b, 2 * op + 4)), np.zeros((b, 2 * op)), np.zeros((b, 2 * h + ap), np.float32),
+            np.zeros((n + 1, b, op), np.float32), np.zeros((n, b, ap), np.float32), np.zeros((n, b, ap), np.float32),
+            np.zeros((n, b), np.float32), np.zeros((n, b), np.int32), np.zeros((n, b, op), np.float32),
+            np.array([-1.0, 1.0, 0.6, 0.99, 10.0, 1e9, 1.0]), np.array([op, ap, h, h, 1000, 1, 1], np.int32))
+    if sim.layout == "simd":
+        from .policy_rollout_lanes import lanes_rollout_kernel
+
+        lanes_rollout_kernel(n, 1, SUBSTEPS, sim._sF, sim._sI, sim._sS, sim.io, sim._st_i, sim._st_f, sim._st_r,
+                             sim._O, sim._I, 0, sim._n_blocks, *rest)
+    else:
+        rollout_kernel(n, 1, SUBSTEPS, sim._F, sim._I, sim._O, sim.io, sim._st_i, sim._st_f, *rest)
+    sim.reset()
 
 
 def main(argv: list[str] | None = None) -> int:
