@@ -144,9 +144,11 @@ def _estimate(args, spec) -> dict:
     if overhead is None:  # measured: a 12-body batched generation's fixed share ~0.2 s/body; sb3 ~2 s
         overhead = REFERENCE_OVERHEAD_S[_engine(spec)]
     cost, source = _update_cost(args, spec)
+    seeds = _shard_seeds(args, spec)
     est = estimate_cpu_hours(spec, cost, overhead_s=overhead, cores=cores, slots=slots,
-                             rollout_s_per_step=REFERENCE_ROLLOUT_S, startup_s=REFERENCE_STARTUP_S)
+                             rollout_s_per_step=REFERENCE_ROLLOUT_S, startup_s=REFERENCE_STARTUP_S, seeds=seeds)
     est["cost_source"] = source
+    est["seeds"] = list(seeds) if seeds is not None else None
     est["cpu_minutes"], est["wall_minutes"] = est["cpu_hours"] * 60, est["wall_hours"] * 60
     return est
 
@@ -164,7 +166,7 @@ def cmd_estimate(args: argparse.Namespace) -> int:
 def _print_estimate(spec, est) -> None:
     from ..study.estimate import minutes
 
-    members = len(spec.members())
+    members = len(spec.members(tuple(est["seeds"])) if est.get("seeds") is not None else spec.members())
     c = est["update_cost"]
     if est["engine"] == "batched":
         how = (f"{c['per_body_s'] * 1000:.0f} ms + {c['per_group_s'] * 1000:.0f} ms / G per body per PPO update of "
@@ -383,4 +385,5 @@ def add_parser(sub) -> None:
     s = ss.add_parser("estimate", help="CPU-hours and wall-clock of a study's trainings")
     common(s, concurrent=True)
     cost_options(s)
+    shard(s, "price")
     s.set_defaults(fn=cmd_estimate)

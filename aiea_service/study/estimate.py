@@ -110,7 +110,8 @@ ERROR_REPLAYS = 8  # error-estimation replays per real design (measured: 4,400 b
 
 
 def estimate_study(spec: StudySpec, cost: UpdateCost | float, overhead_s: float = 2.0, cores: int = 1,
-                   slots: int = 1, rollout_s_per_step: float = 0.0, startup_s: float = 0.0) -> dict:
+                   slots: int = 1, rollout_s_per_step: float = 0.0, startup_s: float = 0.0,
+                   seeds: tuple[int, ...] | None = None) -> dict:
     """CPU-hours and wall-clock of a study's trainings.
 
     ``cost``: an :class:`UpdateCost` (batched) or flat seconds per update (sb3: every group is one
@@ -118,7 +119,8 @@ def estimate_study(spec: StudySpec, cost: UpdateCost | float, overhead_s: float 
     last, one episode of at most the task's length), priced per body-step like its updates (an
     upper bound: they do not learn), plus ``overhead_s``. Wall-clock: ``concurrent`` members at
     once over ``cores`` (each member's groups one after the other), never less than the longest
-    member. Surrogate rollouts and the forest come on top (a few % of AIEA's PPO time).
+    member. Surrogate rollouts and the forest come on top (a few % of AIEA's PPO time). Members
+    are the study's own (``StudySpec.seeds_of``, ``audited``); ``seeds``: only those (a shard).
     """
     from ..config import RunConfig
     from ..tasks import get_task
@@ -139,20 +141,24 @@ def estimate_study(spec: StudySpec, cost: UpdateCost | float, overhead_s: float 
         per_update_steps = spec.ppo_steps * spec.ppo_envs
         n_task, s_task, extra_task = 0, 0.0, 0.0
         for a in spec.algorithms:
-            member_s, n = 0.0, 0
-            extra_s = startup_s + rollout_s_per_step * rollout_steps(a, spec.pop_size, budget, task.max_steps, spec.audit)
-            for size, _ in generation_groups(a, spec.pop_size, budget, spec.audit):
-                for g in ([1] * size if engine == "sb3" else split(size, slots)):
-                    s_body = cost.per_body(g) * (spec.ppo_envs * updates + eval_steps / per_update_steps)
-                    member_s += g * (s_body + overhead_s)
-                    n += g
-            longest_s = max(longest_s, member_s + extra_s)
-            extra_task += extra_s * len(spec.seeds)
-            n_task += n * len(spec.seeds)
-            s_task += member_s * len(spec.seeds)
             pa = per_algorithm.setdefault(a, {"trainings": 0, "cpu_h": 0.0})
-            pa["trainings"] += n * len(spec.seeds)
-            pa["cpu_h"] += (member_s + extra_s) * len(spec.seeds) / 3600
+            for seed in spec.seeds_of(a):  # each member: its algorithm's seeds, audits where it is audited
+                if seeds is not None and seed not in seeds:
+                    continue
+                audit = spec.audit if spec.audited(a, seed) else ()
+                member_s, n = 0.0, 0
+                extra_s = startup_s + rollout_s_per_step * rollout_steps(a, spec.pop_size, budget, task.max_steps, audit)
+                for size, _ in generation_groups(a, spec.pop_size, budget, audit):
+                    for g in ([1] * size if engine == "sb3" else split(size, slots)):
+                        s_body = cost.per_body(g) * (spec.ppo_envs * updates + eval_steps / per_update_steps)
+                        member_s += g * (s_body + overhead_s)
+                        n += g
+                longest_s = max(longest_s, member_s + extra_s)
+                extra_task += extra_s
+                n_task += n
+                s_task += member_s
+                pa["trainings"] += n
+                pa["cpu_h"] += (member_s + extra_s) / 3600
         # cpu_h: the trainings (what "seconds per training" divides); rollouts_cpu_h: rollouts and starts
         per_task[t] = {"trainings": n_task, "updates": updates, "cpu_h": s_task / 3600,
                        "rollouts_cpu_h": extra_task / 3600}
