@@ -25,6 +25,21 @@ from .nets import StackedActorCritic, group_dims
 from .rollout import GroupBuffer, GroupEnv, collect
 
 
+# From this many instances on the kernel rollout runs on the lanes, however empty the last block:
+# measured CPU seconds per body-update (Walker-v0, random bodies, 2 Taichi threads) lanes against
+# packed: 1 instance 0.094 vs 0.067, 3: 0.040 vs 0.054, 5: 0.029 vs 0.054, 10: 0.024 vs 0.051.
+# (The numpy collection keeps the simulator's own rule, simulator.auto_layout.)
+KERNEL_LANES_FROM = 3
+
+
+def kernel_layout(g: int, e: int) -> str:
+    """The kernel rollout's layout for g bodies of e envs: both give the same bits, so this is speed
+    only. The lanes need every block to hold whole bodies (one thread steps and normalises a body)."""
+    from ...sim.simd_layout import LANES
+
+    return "simd" if g * e >= KERNEL_LANES_FROM and LANES % e == 0 else "packed"
+
+
 @functools.cache
 def _blas_controller():
     """threadpoolctl's view of the loaded BLAS libraries, made once (it reads /proc/self/maps:
@@ -107,13 +122,8 @@ class GroupTrainer:
         self.arch = arch
         self.g, self.e = len(bodies), settings.n_envs
         self.kernel = kernel_supported(task, settings, arch)
-        # The kernel rollout runs on either layout (the same bits); the lanes only when every block
-        # holds whole bodies (a body's envs are stepped and normalised by one thread).
-        from ...sim.simd_layout import LANES
-
-        lanes_ok = not self.kernel or LANES % self.e == 0
         self.env = GroupEnv(task, self.bodies, self.seeds, settings, arch=arch,
-                            layout=None if lanes_ok else "packed")
+                            layout=kernel_layout(self.g, self.e) if self.kernel else None)
         self.dims = group_dims(self.spec, self.bodies, self.env.obs_dims, self.env.n_actions, settings.hidden)
         self.env.set_padding(self.dims.obs_pad, self.dims.act_pad)
         self.models = [template_model(d, a, settings, s)
