@@ -24,7 +24,6 @@ from .learner import learning_rate, make_optimizer, ppo_update, set_learning_rat
 from .nets import StackedActorCritic, group_dims
 from .rollout import GroupBuffer, GroupEnv, collect
 
-
 # From this many instances on the kernel rollout runs on the lanes, however empty the last block:
 # measured CPU seconds per body-update (Walker-v0, random bodies, 2 Taichi threads) lanes against
 # packed: 1 instance 0.094 vs 0.067, 3: 0.040 vs 0.054, 5: 0.029 vs 0.054, 10: 0.024 vs 0.051.
