@@ -79,11 +79,12 @@ def shard_name(seeds: Iterable[int]) -> str:
 
 
 def engine_of(config: dict) -> str:
-    """The PPO engine a member ran (a stored config without the fields: ``config.STORED_DEFAULTS``)."""
+    """The PPO engine a member ran: learner, flavour and rollout collection, each of which changes
+    results (a stored config without the fields: ``config.STORED_DEFAULTS``)."""
     from ..config import STORED_DEFAULTS
 
     c = {**STORED_DEFAULTS, **config}
-    return f"{c['ppo_engine']}/{c['ppo_flavor']}"
+    return f"{c['ppo_engine']}/{c['ppo_flavor']}/{c['ppo_rollout']}"
 
 
 def export_shard(spec: StudySpec, root: str | Path, seeds: tuple[int, ...], out_dir: str | Path) -> tuple[Path, Path]:

@@ -76,7 +76,7 @@ def test_shards_run_export_and_report_from_committed_data_alone(tmp_path, capsys
     assert sorted({r["kind"] for r in rows}) == ["audit", "real", "surrogate"]
     assert sum(r["kind"] == "real" for r in rows) == 3 * 4  # three members of seed 0, budget 4 each
     meta = json.loads((data / "shard-s0.json").read_text())
-    assert meta["seeds"] == [0] and meta["engine"] == "batched/sb3" and meta["code_version"].startswith("aiea-service")
+    assert meta["seeds"] == [0] and meta["engine"] == "batched/sb3/kernel" and meta["code_version"].startswith("aiea-service")
     assert set(meta["members"]) == {r["run_id"] for r in rows}
 
     # a fresh folder holding only the committed data: the report builds from it, no archive
