@@ -213,12 +213,3 @@ def build_world(world: World) -> list[ObjectMechanics]:
     """Mechanics of every object in EvoSim's load order (robots first, then by name)."""
     return [build_object(o) for o in world.load_order()]
 
-
-def mechanics_summary(obj: ObjectMechanics) -> dict:
-    return {
-        "points": obj.n_points,
-        "springs": len(obj.springs),
-        "boundary_springs": int(len(obj.springs) - 2 * len(obj.voxel_type)),
-        "diagonal_springs": int(2 * len(obj.voxel_type)),
-        "surface_voxels": int(obj.is_surface.sum()),
-    }

@@ -65,11 +65,6 @@ def goal_length(l0: ti.f64, first: ti.f64, second: ti.f64, two: ti.i32) -> ti.f6
 
 
 @ti.func
-def cross2(a: vec2, b: vec2) -> ti.f64:
-    return a[0] * b[1] - a[1] * b[0]
-
-
-@ti.func
 def segments_intersect(a1: vec2, b1: vec2, a2: vec2, b2: vec2) -> bool:
     """EvoGym's get_intersecting: inclusive parameters, nearly parallel pairs rejected."""
     d1 = b1 - a1

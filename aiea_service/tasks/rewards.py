@@ -16,7 +16,6 @@ from .geometry import hull_areas
 from .spec import StepContext
 
 VOXEL = 0.1
-NONE = None
 
 
 def _x(ctx, name="robot"):
