@@ -60,9 +60,19 @@ def get_manager(m: OptionalManager) -> RunManager:
 ManagerDep = Annotated[RunManager, Depends(get_manager)]
 
 
+class Managed(set):
+    """The ids of the runs this coordinator drives, and (``unrecorded``) the final statuses it could not write
+    to the archive yet (a full disk): readers show those instead of the disk's ``running``."""
+
+    unrecorded: dict[str, dict] = {}
+
+
 def get_active(m: OptionalManager) -> set[str]:
     """The runs this coordinator drives now (a RunSummary's ``managed``); none without a manager."""
-    return set(m.active()) if m is not None else set()
+    out = Managed(m.active() if m is not None else ())
+    unrecorded = getattr(m, "unrecorded", None)
+    out.unrecorded = unrecorded() if unrecorded is not None else {}
+    return out
 
 
 ActiveRuns = Annotated[set[str], Depends(get_active)]

@@ -42,7 +42,7 @@ import anyio
 
 from aiea_service.archive import ArchiveError, Manifest, RunReader
 from aiea_service.archive.lease import read_lease
-from aiea_service.archive.manifest import TERMINAL
+from aiea_service.archive.manifest import TERMINAL, transient_os_error
 from aiea_service.archive.names import LEASE, MANIFEST
 
 from . import queries
@@ -73,7 +73,7 @@ def sse(event: str, data: Any, id: int | None = None) -> str:
 def event_id(value: str | None) -> int:
     """A ``Last-Event-ID`` as sent: a bad one (negative, not an integer, huge) means "from the start"."""
     v = (value or "").strip()
-    if not v.isdigit() or len(v) > 19:
+    if not (v.isascii() and v.isdigit()) or len(v) > 19:  # str.isdigit() accepts '²' and '٣', int() refuses '²'
         return 0
     n = int(v)
     return n if n <= MAX_EVENT_ID else 0
@@ -83,32 +83,62 @@ def error_event(detail: str) -> str:
     return f"retry: {ERROR_RETRY_MS}\nevent: error\ndata: {queries.dumps({'detail': detail})}\n\n"
 
 
-class StreamLimits:
-    """Open event streams, overall and per client address."""
+def client_key(address: str) -> str:
+    """Whose allowance a connection uses: its IPv4 address, or its IPv6 /64 (one host can hold a whole /64)."""
+    import ipaddress
 
-    def __init__(self, total: int = MAX_STREAMS, per_client: int = MAX_STREAMS_PER_CLIENT):
+    try:
+        ip = ipaddress.ip_address(address)
+    except ValueError:
+        return address
+    if ip.version == 6 and ip.ipv4_mapped is None:
+        return str(ipaddress.ip_network(f"{ip}/64", strict=False))
+    return str(ip.ipv4_mapped or ip)
+
+
+class StreamLimits:
+    """Open event streams: overall, per client, and a share kept for clients that show the API token.
+
+    Anonymous streams may take at most ``total - reserved`` slots and ``per_client`` per client (IPv4
+    address or IPv6 /64); streams opened with the token (``?token=``: the operator's dashboard) are
+    held to the overall limit only, so neither one client nor a crowd behind one proxy address can lock
+    the operator out.
+    """
+
+    def __init__(self, total: int = MAX_STREAMS, per_client: int = MAX_STREAMS_PER_CLIENT,
+                 reserved: int | None = None):
         self.total, self.per_client = total, per_client
+        self.reserved = max(1, total // 8) if reserved is None else reserved
         self.open: dict[str, int] = {}
+        self.anonymous = 0
 
     def count(self) -> int:
         return sum(self.open.values())
 
-    def acquire(self, client: str) -> Callable[[], None] | str:
+    def acquire(self, client: str, trusted: bool = False) -> Callable[[], None] | str:
         """A release function, or why the stream is refused."""
+        key = client_key(client)
         if self.count() >= self.total:
             return f"{self.total} event streams are open (the server's limit)"
-        if self.open.get(client, 0) >= self.per_client:
-            return f"{self.per_client} event streams are open from {client} (the per-client limit)"
-        self.open[client] = self.open.get(client, 0) + 1
+        if not trusted:
+            if self.anonymous >= self.total - self.reserved:
+                return (f"{self.anonymous} event streams without the API token are open (the limit for those; "
+                        f"{self.reserved} are kept for clients that send ?token=)")
+            if self.open.get(key, 0) >= self.per_client:
+                return f"{self.per_client} event streams are open from {client} (the per-client limit)"
+            self.anonymous += 1
+        self.open[key] = self.open.get(key, 0) + 1
         done = False
 
         def release() -> None:
             nonlocal done
             if not done:
                 done = True
-                self.open[client] -= 1
-                if not self.open[client]:
-                    del self.open[client]
+                self.open[key] -= 1
+                if not self.open[key]:
+                    del self.open[key]
+                if not trusted:
+                    self.anonymous -= 1
         return release
 
 
@@ -283,12 +313,15 @@ class Notifier:
 
 
 async def run_stream(reader: RunReader, after: int, notifier: Notifier, *, poll: float = POLL_S,
-                     keepalive: float = KEEPALIVE_S, hub: FeedHub | None = None) -> AsyncIterator[str]:
+                     keepalive: float = KEEPALIVE_S, hub: FeedHub | None = None,
+                     unrecorded: Callable[[str], dict | None] | None = None) -> AsyncIterator[str]:
     """Events after the ``after``-th, then live ones; ends once the run is terminal and all was sent.
 
     The ``status`` event (no id) follows the events of the same poll, so a client that closes the
     stream on a terminal status has seen everything before it. A damaged run gets one ``error``
-    event and the stream ends.
+    event and the stream ends; a fault of the moment (no descriptors left) is no damage: the stream
+    stays open and the next poll tries again. ``unrecorded(run_id)``: a final status the coordinator
+    could not write yet (a full disk), sent as the run's status at once.
     """
     hub = hub or FeedHub(notifier, poll)
     sent, last_status, quiet_since, seen = after, None, time.monotonic(), 0
@@ -301,19 +334,24 @@ async def run_stream(reader: RunReader, after: int, notifier: Notifier, *, poll:
                 continue
             seen = feed.version
             if feed.error is not None:
+                if transient_os_error(feed.error):  # no descriptors right now: not the run's damage, not final
+                    continue
                 yield error_event(f"run {reader.run_id!r} is damaged: {queries.damage_of(reader, feed.error)}")
                 return
             manifest, events = feed.value
             out = [sse(e.event, e.data, e.id) for e in events[sent:]]
             sent = max(sent, len(events))
             status = status_of(manifest, events)
+            note = unrecorded(reader.run_id) if unrecorded is not None and manifest.status not in TERMINAL else None
+            if note is not None:  # failed in memory; the disk refused the write (full): say so now
+                status = {**status, "status": note["status"], "error": queries.client_error(note["error"])}
             if status != last_status:
                 out.append(sse("status", status))
                 last_status = status
             chunk, quiet_since = _chunk(out, quiet_since, keepalive)
             if chunk:
                 yield chunk
-            if manifest.status in TERMINAL:
+            if status["status"] in TERMINAL:
                 return
 
 
@@ -338,22 +376,25 @@ def _stat(path: Path) -> tuple[int, int] | None:
     return st.st_mtime_ns, st.st_size
 
 
-def _signature(run_dir: Path, managed: bool) -> tuple:
-    """Changes whenever a run's summary can have changed: manifest, new batches, lease, manager."""
+def _signature(run_dir: Path, managed: bool, note: dict | None = None) -> tuple:
+    """Changes whenever a run's summary can have changed: manifest, new batches, lease, manager, a final status
+    not written yet (``note``)."""
     lease = _stat(run_dir / LEASE)
     live = None
     if lease is not None:
         info = read_lease(run_dir)
         live = info is not None and info.stale_reason() is None  # expires without the file changing
-    return _stat(run_dir / MANIFEST), _stat(run_dir / "evaluations"), lease, live, managed
+    return _stat(run_dir / MANIFEST), _stat(run_dir / "evaluations"), lease, live, managed, \
+        None if note is None else note.get("at")
 
 
 def _summaries(root: Path, managed: set[str], known: dict[str, tuple]) -> tuple[dict[str, tuple], list[dict]]:
     """New signatures of every run, and the summaries of the runs whose signature changed (a damaged
     run's summary says ``damaged`` and why)."""
     sigs, changed = {}, []
+    notes = getattr(managed, "unrecorded", {})
     for d in queries.run_dirs(root):
-        sig = _signature(d, d.name in managed)
+        sig = _signature(d, d.name in managed, notes.get(d.name))
         sigs[d.name] = sig
         if known.get(d.name) != sig:
             try:
@@ -411,9 +452,11 @@ class EventHub:
         return cls(notifier, FeedHub(notifier, poll), StreamLimits(max_streams, max_streams_per_client), poll,
                    keepalive)
 
-    def run(self, reader: RunReader, after: int) -> AsyncIterator[str]:
+    def run(self, reader: RunReader, after: int,
+            unrecorded: Callable[[str], dict | None] | None = None) -> AsyncIterator[str]:
         """:func:`run_stream` of one run over this hub."""
-        return run_stream(reader, after, self.notifier, poll=self.poll, keepalive=self.keepalive, hub=self.feeds)
+        return run_stream(reader, after, self.notifier, poll=self.poll, keepalive=self.keepalive, hub=self.feeds,
+                          unrecorded=unrecorded)
 
     def runs(self, root: Path, managed: Callable[[], set[str]]) -> AsyncIterator[str]:
         """:func:`runs_stream` of the archive over this hub."""

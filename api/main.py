@@ -33,7 +33,7 @@ from .frames import FrameJobs
 from .middleware import BodyLimit, HostCheck, SecurityHeaders, allowed_hosts
 from .routes import api_router, site_router
 from .routes.pages import STATIC
-from .security import resolve_token
+from .security import AuthThrottle, resolve_token
 from .settings import Settings
 
 logger = logging.getLogger(__name__)
@@ -55,6 +55,9 @@ def own_manager(settings: Settings) -> RunManager:
 async def lifespan(app: FastAPI) -> AsyncIterator[None]:
     state = app.state
     state.events.notifier.bind(asyncio.get_running_loop())
+    # Blocking reads (sync routes, event-stream polls) share this many worker threads: a read flood then
+    # queues on the event loop instead of 40 threads fighting the loop for the GIL (health stays fast).
+    anyio.to_thread.current_default_thread_limiter().total_tokens = state.settings.worker_threads
     owned = state.manager is None
     if owned:
         state.manager = own_manager(state.settings)
@@ -62,6 +65,8 @@ async def lifespan(app: FastAPI) -> AsyncIterator[None]:
     resumed = await anyio.to_thread.run_sync(state.manager.resume_orphans)
     if resumed:
         logger.info("resumed %d orphaned run(s): %s", len(resumed), ", ".join(resumed))
+    if hasattr(state.manager, "watch_orphans"):  # and later: runs another coordinator's crash leaves behind
+        state.manager.watch_orphans(state.settings.orphan_check_s)
     if state.on_startup is not None:
         state.on_startup(app)
     try:
@@ -92,6 +97,7 @@ def create_app(settings: Settings | None = None, *, manager: RunManager | None =
     errors.add_handlers(app)
     app.state.settings = settings
     app.state.token = resolve_token(settings.token)  # generated when none is set: serve prints it
+    app.state.auth_throttle = AuthThrottle(settings.auth_failures_per_client, settings.auth_failures_total)
     app.state.manager = manager
     app.state.on_startup = on_startup
     app.state.events = EventHub.create(poll=settings.poll_s, keepalive=settings.keepalive_s,

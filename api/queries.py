@@ -26,7 +26,9 @@ import pyarrow.compute as pc
 import pyarrow.dataset as ds
 import pyarrow.parquet as pq
 
-from aiea_service.archive import ArchiveError, Manifest, RunReader, check_name, lease_live, read_manifest
+from aiea_service.archive import ArchiveError, Manifest, RunReader, check_name, lease_live
+from aiea_service.archive.index import run_index
+from aiea_service.archive.manifest import TERMINAL, transient_os_error
 from aiea_service.archive.names import MANIFEST
 from aiea_service.archive.schema import columns
 from aiea_service.archive.writer import BATCH_NAME
@@ -174,9 +176,14 @@ def summarise(reader: RunReader, managed: set[str], manifest: Manifest | None = 
         "writer_live": lease_live(reader.paths.run_dir), "error": client_error(m.error, reader.paths.root),
         "config": cfg,
     }
+    note = getattr(managed, "unrecorded", {}).get(m.run_id)
+    if note is not None and m.status not in TERMINAL:  # a final status the disk refused (full): memory's word
+        out.update(status=note["status"], error=client_error(note["error"], reader.paths.root))
     if detail:
         history = [{**h, "error": client_error(h["error"], reader.paths.root)} if h.get("error") else h
                    for h in m.history]
+        if note is not None and m.status not in TERMINAL:
+            history.append({"status": note["status"], "at": note["at"], "error": out["error"]})
         out.update(history=history, summary=m.summary, attempts=m.attempts, started_at=m.started_at,
                    finished_at=m.finished_at, best_so_far=best_so_far_curve(reader))
     return out
@@ -228,7 +235,9 @@ def summarise_or_damaged(reader: RunReader, managed: set[str], manifest: Manifes
     """:func:`summarise`, or the run's ``damaged`` entry when its folder cannot be read."""
     try:
         return summarise(reader, managed, manifest, detail)
-    except (ArchiveError, pa.ArrowException, OSError, ValueError, TypeError, KeyError) as exc:
+    except Exception as exc:  # noqa: BLE001 - whatever a run's files do, it is that run's damage
+        if transient_os_error(exc):
+            raise  # no descriptors or space right now: a 503 to retry, not a damaged run
         return damaged_summary(reader.paths.run_dir, damage_of(reader, exc), managed, detail)
 
 
@@ -254,43 +263,38 @@ def scan_manifests(root: Path) -> list[Manifest]:
 
 
 def scan(root: Path) -> list[Manifest | tuple[Path, str]]:
-    """Every run folder: its manifest, or ``(folder, reason)`` when the manifest is damaged."""
-    out: list[Manifest | tuple[Path, str]] = []
-    for d in run_dirs(root):
-        try:
-            out.append(read_manifest(d / MANIFEST))
-        except FileNotFoundError:
-            continue  # removed since the listing
-        except (ArchiveError, ValueError, OSError) as exc:
-            out.append((d, scrub(str(exc), root)))
-    return out
+    """Every run folder, newest first: its manifest, or ``(folder, reason)`` when it is damaged (from the
+    archive's index: manifests are parsed again only when they change)."""
+    return [e.manifest if e.manifest is not None else (root / e.run_id, scrub(e.damage or "unreadable", root))
+            for e in run_index(root).entries()]
 
 
 def list_summaries(root: Path, managed: set[str], *, task: str | None = None, algorithm: str | None = None,
                    status: str | None = None, limit: int = 100, offset: int = 0) -> dict[str, Any]:
     """Filtered runs, newest first; only the page's runs have their rows read. A run whose manifest
-    cannot be read is listed as ``damaged`` (with the reason) and never breaks the listing."""
-    found: list[tuple[str, str, Any]] = []  # (created_at, run_id, manifest or damaged entry)
-    for m in scan(root):
-        if isinstance(m, Manifest):
-            if (task is None or m.config.get("task") == task) and \
-                    (algorithm is None or m.config.get("algorithm") == algorithm) and \
-                    (status is None or m.status == status or status == DAMAGED):
-                found.append((m.created_at, m.run_id, m))
-        elif task is None and algorithm is None and status in (None, DAMAGED):
-            entry = damaged_summary(m[0], m[1], managed)
-            found.append((entry["created_at"], entry["run_id"], entry))
-    found.sort(key=lambda f: (_sort_time(f[0]), f[1]), reverse=True)
+    cannot be read is listed as ``damaged`` (with the reason) and never breaks the listing.
+
+    The runs come from the archive's index (:mod:`aiea_service.archive.index`), already in order, so
+    without a filter a page costs its own runs only."""
+    entries = run_index(root).entries()
+    if task is None and algorithm is None and status is None:
+        found = entries
+    else:
+        found = [e for e in entries if (e.manifest is None and task is None and algorithm is None
+                                        and status in (None, DAMAGED)) or
+                 (e.manifest is not None and (task is None or e.manifest.config.get("task") == task) and
+                  (algorithm is None or e.manifest.config.get("algorithm") == algorithm) and
+                  (status is None or e.manifest.status == status or status == DAMAGED))]
     runs = []
-    for _, run_id, m in found[offset: offset + limit] if status != DAMAGED else found:
-        if isinstance(m, dict):
-            runs.append(m)
+    for e in found[offset: offset + limit] if status != DAMAGED else found:
+        if e.manifest is None:
+            runs.append(damaged_summary(root / e.run_id, scrub(e.damage or "unreadable", root), managed))
             continue
         try:
-            reader = RunReader(run_id, root)
+            reader = RunReader(e.run_id, root)
         except ArchiveError:
-            continue  # vanished since the scan
-        runs.append(summarise_or_damaged(reader, managed, m))
+            continue  # vanished since the refresh
+        runs.append(summarise_or_damaged(reader, managed, e.manifest))
     if status == DAMAGED:  # a batch file's damage shows only once the run's rows are read
         runs = [r for r in runs if r["status"] == DAMAGED]
         return {"total": len(runs), "runs": runs[offset: offset + limit]}
@@ -420,7 +424,7 @@ def reports(root: Path) -> list[dict[str, Any]]:
                 st = (d / page).lstat()  # lstat: a link is not a report page (see report_path)
             except OSError:
                 continue
-            if stat.S_ISREG(st.st_mode):
+            if stat.S_ISREG(st.st_mode) and st.st_nlink == 1:
                 out.append({"name": d.name, "url": f"/reports/{d.name}/{page}",
                             "updated_at": datetime.fromtimestamp(st.st_mtime, UTC)})
                 break
@@ -429,7 +433,8 @@ def reports(root: Path) -> list[dict[str, Any]]:
 
 def report_path(root: Path, name: str, file: str) -> Path | None:
     """``<archive>/reports/<name>/<file>`` if it is a regular file (no symlink on the way) that resolves
-    inside the archive's reports folder; else None."""
+    inside the archive's reports folder and has no other name (a hard link can name any file of the
+    filesystem from inside the folder: ``st_nlink`` > 1 is refused); else None."""
     base = root / "reports"
     path = base / name / file
     try:
@@ -439,7 +444,7 @@ def report_path(root: Path, name: str, file: str) -> Path | None:
         inside = path.resolve(strict=True).is_relative_to(base.resolve(strict=True))
     except (OSError, RuntimeError):
         return None
-    return path if stat.S_ISREG(st.st_mode) and inside else None
+    return path if stat.S_ISREG(st.st_mode) and st.st_nlink == 1 and inside else None
 
 
 def dumps(data: Any) -> str:

@@ -25,6 +25,7 @@ import uvicorn
 
 from aiea_service.config import RunConfig
 
+from .connections import connection_cap, guarded_protocol, raise_descriptor_limit
 from .main import create_app
 from .settings import Settings, SettingsError, add_arguments, from_args
 
@@ -38,13 +39,17 @@ class ServeError(Exception):
     """A start-up problem worth one line (``aiea: error: ...``), not a traceback."""
 
 
-def dashboard_url(host: str, port: int, token: str, run_id: str | None = None) -> str:
+def dashboard_url(host: str, port: int, token: str | None, run_id: str | None = None) -> str:
     """The page to open: ``http://HOST:PORT/#?token=...`` (``#/runs/<id>?token=...`` for one run): the
-    token sits in the fragment, which browsers never send to a server."""
+    token sits in the fragment, which browsers never send to a server. ``token`` None: the page without it
+    (a token the operator supplied is never printed)."""
     shown = {"": "127.0.0.1", "0.0.0.0": "127.0.0.1", "::": "::1"}.get(host, host)
     if ":" in shown:
         shown = f"[{shown}]"
-    return f"http://{shown}:{port}/#" + (f"/runs/{run_id}" if run_id else "") + f"?token={token}"
+    path = f"/runs/{run_id}" if run_id else ""
+    if token is None:
+        return f"http://{shown}:{port}/" + (f"#{path}" if path else "")
+    return f"http://{shown}:{port}/#{path}?token={token}"
 
 
 def bind(host: str, port: int) -> socket.socket:
@@ -82,9 +87,13 @@ def configure_logging(level: int = logging.INFO) -> None:
 
 def startup_notes(host: str, port: int, root: Path, token: str, token_generated: bool) -> list[str]:
     """What ``aiea serve`` prints at start (the address, the token, warnings)."""
+    shown = token if token_generated else None  # a token from AIEA_API_TOKEN or --token-file is never printed
     lines = [f"aiea serve: archive {root.resolve()}", f"aiea serve: listening on http://"
              f"{'[' + host + ']' if ':' in host else host or '0.0.0.0'}:{port}",
-             f"aiea serve: dashboard {dashboard_url(host, port, token)}"]
+             f"aiea serve: dashboard {dashboard_url(host, port, shown)}"]
+    if not token_generated:
+        lines.append("aiea serve: API token: the one you set (AIEA_API_TOKEN or --token-file; not printed); the "
+                     "dashboard keeps it once you open /#?token=<token>")
     if host in WILDCARDS:
         addrs = _host_addresses()
         if addrs:
@@ -145,15 +154,22 @@ def make_server(settings: Settings, *, manager=None, out: TextIO | None = None,
             print(f"aiea serve: Ray: {ray_conn.describe()}", file=out, flush=True)
         if settings.demo:
             run_id = app.state.manager.launch(RunConfig(**DEMO_CONFIG))
-            print(f"aiea serve: demo run {run_id}: {dashboard_url(host, real_port, token_, run_id)}", file=out,
-                  flush=True)
+            print(f"aiea serve: demo run {run_id}: "
+                  f"{dashboard_url(host, real_port, token_ if generated else None, run_id)}", file=out, flush=True)
 
     app = create_app(settings.model_copy(update={"allowed_hosts": names}), manager=manager, on_startup=started)
     # access_log off by default (--access-log turns it on): event-stream URLs may carry ?token=. Open event
     # streams would hold a graceful shutdown for ever: they get a few seconds, then are cut (clients
     # reconnect with Last-Event-ID).
+    # Connection floods (docs/hardening.md): a cap on open connections and a deadline for request heads.
+    soft = raise_descriptor_limit()
+    cap = connection_cap(settings.max_connections, soft)
+    if cap < settings.max_connections:
+        print(f"aiea serve: at most {cap} connections (open-file limit {soft}; raise it with ulimit -n to allow "
+              f"--max-connections {settings.max_connections})", file=out, flush=True)
     config = uvicorn.Config(app, log_level=log_level, access_log=settings.access_log, lifespan="on",
-                            timeout_graceful_shutdown=3)
+                            timeout_graceful_shutdown=3, http=guarded_protocol(cap, settings.header_timeout_s),
+                            backlog=min(2048, cap))
     return uvicorn.Server(config), sock
 
 

@@ -3,8 +3,12 @@
 The coordinator never runs the simulator itself: it asks Ray for the frames of a stored design
 (its body replaying its a* open loop, as ``aiea verify`` does) and caches the answer.
 
-The task reserves no CPU (``num_cpus=0``): it is one short single-body rollout, and a dashboard
-click must not queue behind a generation of PPO trainings that hold every CPU of the cluster.
+The task reserves :data:`FRAME_CPUS` of a CPU. With none reserved (as before issue 30), anonymous
+animation requests took about 0.9 CPU beside PPO that Ray believed it had to itself. A quarter is
+accounted for, so Ray's scheduler sees the work, yet it still fits beside a generation of PPO
+trainings: the private instance's headroom CPU (``workers.cluster``) holds the simulator pool's
+0.25-CPU actors and these tasks, so a dashboard click does not queue behind every training; the
+coordinator runs at most ``--frame-jobs`` (4) of them at once, i.e. one CPU.
 """
 
 from __future__ import annotations
@@ -25,7 +29,8 @@ def rollout_frames(task: str, body: list, actions: list, every: int, arch: str =
                             every=every, split_static=True)
 
 
-frames_task = ray.remote(num_cpus=0, max_retries=2)(rollout_frames)
+FRAME_CPUS = 0.25
+frames_task = ray.remote(num_cpus=FRAME_CPUS, max_retries=2)(rollout_frames)
 
 
 def submit_frames(task: str, body: list, actions: list, every: int) -> ray.ObjectRef:

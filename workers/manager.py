@@ -42,7 +42,9 @@ from collections.abc import Callable
 from dataclasses import dataclass, field
 from pathlib import Path
 
-from aiea_service.archive import LeaseHeldError, RunWriter, list_runs
+from aiea_service.archive import LeaseHeldError, RunWriter, lease_live
+from aiea_service.archive.index import run_index
+from aiea_service.archive.manifest import TERMINAL
 from aiea_service.config import RunConfig, stored_config
 from aiea_service.runs import create_run, drive_run
 
@@ -50,6 +52,7 @@ logger = logging.getLogger(__name__)
 
 Listener = Callable[[str, dict], None]
 MAX_PENDING = 32  # the coordinator's cap on runs waiting for a slot (each holds a folder and a lease)
+FLUSH_S = 2.0  # seconds between tries to write a final status the disk refused
 
 
 class TooManyRunsError(RuntimeError):
@@ -69,6 +72,7 @@ class RunHandle:
     state: str = "queued"  # queued | running | done
     writer: object = None  # the run's RunWriter while queued
     interrupted: bool = False  # stopped because Ray was lost: resumed once it is back
+    resume_after: bool = False  # a resume asked while a cancel was in progress: resumed once it is recorded
     summary: object = None  # evolution.run.RunOutcome when done
     error: str | None = None
     evaluator: object = None
@@ -95,6 +99,11 @@ class RunManager:
         self.max_pending = None if max_pending is None else max(0, int(max_pending))
         self._queue: deque[RunHandle] = deque()
         self._running = 0
+        self._reserved = 0  # places taken by launches whose run folder is being made (see _reserve_room)
+        self._unrecorded: dict[str, dict] = {}  # run id -> the final status its driver could not write (disk full)
+        self._flusher: threading.Thread | None = None
+        self._orphan_watch: threading.Thread | None = None
+        self._stop_watch = threading.Event()
         self._queue_keeper: threading.Thread | None = None
         self._queue_wake = threading.Event()
         self._lock = threading.RLock()
@@ -164,10 +173,17 @@ class RunManager:
 
     # -- runs ----------------------------------------------------------------------------------
     def launch(self, config: RunConfig) -> str:
-        """Create the run (``pending``) and queue it; returns its id (TooManyRunsError when the queue is full)."""
-        self._check_room()
-        writer = create_run(config, self.root, heartbeat_thread=False)
-        self._start(writer, config)
+        """Create the run (``pending``) and queue it; returns its id (TooManyRunsError when the queue is full).
+
+        The room is reserved under the lock before the folder is made and given back once the run is queued
+        (or its creation failed), so simultaneous launches never take more than ``max_pending`` places."""
+        self._reserve_room()
+        try:
+            writer = create_run(config, self.root, heartbeat_thread=False)
+            self._start(writer, config, reserved=True)
+        except BaseException:
+            self._unreserve()
+            raise
         return writer.run_id
 
     def resume(self, run_id: str, *, beyond_cap: bool = False) -> str:
@@ -179,55 +195,93 @@ class RunManager:
         with self._lock:
             h = self._handles.get(run_id)
             if h is not None and h.state != "done":
+                if h.cancel.is_set() and not h.interrupted and not self._detaching.is_set():
+                    h.resume_after = True  # cancelling now: its thread resumes it once the cancel is recorded
                 return run_id
-        if not beyond_cap:
-            self._check_room()
-        writer = RunWriter.open(run_id, root=self.root, heartbeat_thread=False)
-        if writer.manifest.status == "completed":
-            writer.close()
-            return run_id
+            if run_id in self._unrecorded:
+                # its failure is not on disk yet (disk full): resume from memory's view, drop the pending write
+                self._unrecorded.pop(run_id, None)
+        reserved = not beyond_cap
+        if reserved:
+            self._reserve_room()
         try:
-            config = stored_config(writer.manifest.config)  # an old manifest (no ppo_engine) is an sb3 run
+            writer = RunWriter.open(run_id, root=self.root, heartbeat_thread=False)
+            if writer.manifest.status == "completed":
+                writer.close()
+                if reserved:
+                    self._unreserve()
+                return run_id
+            try:
+                config = stored_config(writer.manifest.config)  # an old manifest (no ppo_engine) is an sb3 run
+            except BaseException:
+                writer.close()
+                raise
+            self._start(writer, config, reserved=reserved)
         except BaseException:
-            writer.close()
+            if reserved:
+                self._unreserve()
             raise
-        self._start(writer, config)
         return run_id
 
     def pending(self) -> int:
         with self._lock:
             return len(self._queue)
 
-    def _check_room(self) -> None:
+    def _reserve_room(self) -> None:
+        """Take a place for one more run, atomically (TooManyRunsError when none is left).
+
+        Places: the free run slots plus ``max_pending`` waiting places; runs queued or being created
+        (reserved, folder not made yet) hold one each."""
         with self._lock:
             if self._closed:
                 raise RuntimeError("the run manager is shut down")
-            if self.max_pending is not None and len(self._queue) >= self.max_pending and \
-                    self._running >= self.max_concurrent:
+            waiting = len(self._queue) + self._reserved
+            if self.max_pending is not None and \
+                    waiting >= self.max_pending + max(0, self.max_concurrent - self._running):
                 raise TooManyRunsError(f"{len(self._queue)} runs are already waiting for a slot "
                                        f"({self._running} running); try again when one has started")
+            self._reserved += 1
+
+    def _unreserve(self) -> None:
+        with self._lock:
+            self._reserved = max(0, self._reserved - 1)
 
     def resume_orphans(self) -> list[str]:
-        """Resume every unfinished run of the archive whose writer is gone; returns their ids."""
+        """Resume every unfinished run of the archive whose writer is gone; returns their ids.
+
+        The archive's index gives the statuses (no manifest is parsed again unless it changed); runs this
+        manager drives, and runs whose final status it could not write yet, are left alone."""
         out = []
-        for info in list_runs(self.root):
-            if info.status in ("pending", "running") and not info.writer_live:
-                try:
-                    out.append(self.resume(info.run_id, beyond_cap=True))
-                except LeaseHeldError:
-                    continue  # someone else took it over just now
-                except Exception as exc:  # one broken run must not stop the others
-                    logger.warning("cannot resume %s: %s", info.run_id, exc)
+        for entry in run_index(self.root).entries():
+            m = entry.manifest
+            if m is None or m.status not in ("pending", "running"):
+                continue
+            with self._lock:
+                h = self._handles.get(entry.run_id)
+                if (h is not None and h.state != "done") or entry.run_id in self._unrecorded:
+                    continue
+            if h is not None and h.interrupted and self._keeper is not None and not self._keeper.ready():
+                continue  # interrupted by a Ray loss: the keeper resumes it once Ray is back
+            if lease_live(self.root / entry.run_id):
+                continue
+            try:
+                out.append(self.resume(entry.run_id, beyond_cap=True))
+            except LeaseHeldError:
+                continue  # someone else took it over just now
+            except Exception as exc:  # one broken run must not stop the others
+                logger.warning("cannot resume %s: %s", entry.run_id, exc)
         return out
 
-    def _start(self, writer: RunWriter, config: RunConfig) -> None:
+    def _start(self, writer: RunWriter, config: RunConfig, reserved: bool = False) -> None:
         h = RunHandle(writer.run_id, config, writer=writer)
         with self._lock:
             if self._closed:
                 writer.close()
                 raise RuntimeError("the run manager is shut down")
             self._handles[h.run_id] = h
-            self._queue.append(h)
+            self._queue.append(h)  # the reserved place becomes this queue entry, in one step
+            if reserved:
+                self._reserved -= 1
             if self._queue_keeper is None:
                 self._queue_keeper = threading.Thread(target=self._keep_queue, name="run-queue-leases", daemon=True)
                 self._queue_keeper.start()
@@ -289,6 +343,11 @@ class RunManager:
                 self._running -= 1
             if h.interrupted and self._keeper is not None:
                 self._keeper.interrupted(h.run_id)
+            if h.resume_after and not h.interrupted and not self._closed:
+                try:  # a resume arrived during the cancel: honoured now that the cancel is on disk
+                    self.resume(h.run_id, beyond_cap=True)
+                except Exception as exc:  # noqa: BLE001
+                    logger.warning("cannot resume %s after its cancel: %s", h.run_id, exc)
             self.dispatch()
 
     def _stopping(self, h: RunHandle) -> bool:
@@ -320,11 +379,86 @@ class RunManager:
                 status = "running"  # stopped by the detach itself: nothing was recorded
             else:
                 logger.error("run %s failed: %s", h.run_id, h.error)
+                if writer.manifest.status not in TERMINAL:  # the failure itself could not be written
+                    self._not_written(h.run_id, "failed", h.error)
         finally:
             if h.evaluator is not None and hasattr(h.evaluator, "close"):
                 h.evaluator.close()
             h.state = "done"
         self._emit(h.run_id, {"event": "status", "status": status})
+
+    # -- final statuses that could not be written (a full disk) ---------------------------------------
+    def unrecorded(self, run_id: str | None = None) -> dict | None | dict[str, dict]:
+        """The final status of ``run_id`` that its driver could not write yet (``{"status", "error", "at"}``),
+        or None; without ``run_id`` all of them. Readers show it in place of the disk's ``running``."""
+        with self._lock:
+            if run_id is None:
+                return dict(self._unrecorded)
+            return self._unrecorded.get(run_id)
+
+    def _not_written(self, run_id: str, status: str, error: str) -> None:
+        from aiea_service.archive.manifest import utc_now
+
+        note = f"{error} (not yet written to the archive: it is retried until it is)"
+        with self._lock:
+            self._unrecorded[run_id] = {"status": status, "error": note, "at": utc_now()}
+            if self._flusher is None or not self._flusher.is_alive():
+                self._flusher = threading.Thread(target=self._flush_unrecorded, name="run-status-flusher",
+                                                 daemon=True)
+                self._flusher.start()
+        logger.error("run %s is %s but that could not be written (%s); retrying every %g s", run_id, status,
+                     error, FLUSH_S)
+
+    def _flush_unrecorded(self) -> None:
+        """Write the statuses of :meth:`unrecorded` once the archive takes writes again (space freed)."""
+        while not self._closed:
+            with self._lock:
+                todo = dict(self._unrecorded)
+            if not todo:
+                return
+            for run_id, note in todo.items():
+                try:
+                    writer = RunWriter.open(run_id, root=self.root, heartbeat_thread=False)
+                except LeaseHeldError:  # someone resumed it meanwhile: theirs to record
+                    with self._lock:
+                        self._unrecorded.pop(run_id, None)
+                    continue
+                except Exception as exc:  # noqa: BLE001 - still no space (or no descriptors): next round
+                    logger.debug("run %s: status still not writable: %s", run_id, exc)
+                    continue
+                try:
+                    if writer.manifest.status not in TERMINAL:
+                        writer.set_status(note["status"], error=note["error"].split(" (not yet written")[0])
+                    with self._lock:
+                        self._unrecorded.pop(run_id, None)
+                    logger.info("run %s: its %s status is written now", run_id, note["status"])
+                    self._emit(run_id, {"event": "status", "status": note["status"]})
+                except Exception as exc:  # noqa: BLE001
+                    logger.debug("run %s: status still not writable: %s", run_id, exc)
+                finally:
+                    writer.close()
+            self._stop_watch.wait(FLUSH_S)
+
+    # -- runs orphaned while this manager lives (another coordinator's crash) ---------------------------
+    def watch_orphans(self, every_s: float) -> None:
+        """Every ``every_s``, resume the archive's unfinished runs whose writer is gone (a coordinator sharing
+        the archive crashed, or a resume of this one failed), as :meth:`resume_orphans` does at start."""
+        with self._lock:
+            if self._orphan_watch is not None:
+                return
+            self._orphan_watch = threading.Thread(target=self._watch_orphans, args=(every_s,),
+                                                  name="orphan-watch", daemon=True)
+            self._orphan_watch.start()
+
+    def _watch_orphans(self, every_s: float) -> None:
+        while not self._stop_watch.wait(every_s) and not self._closed:
+            try:
+                resumed = self.resume_orphans()
+            except Exception as exc:  # noqa: BLE001 - e.g. no descriptors right now: next round
+                logger.warning("looking for orphaned runs failed: %s", exc)
+                continue
+            if resumed:
+                logger.info("resumed %d orphaned run(s): %s", len(resumed), ", ".join(resumed))
 
     def cancel(self, run_id: str) -> bool:
         """Ask a run of this manager to stop; False if this manager is not driving it."""
@@ -332,6 +466,7 @@ class RunManager:
             h = self._handles.get(run_id)
         if h is None or h.state == "done":
             return False
+        h.resume_after = False  # a cancel after a resume-during-cancel: the later wish wins
         h.cancel.set()
         self._drop_queued(h, record="cancelled")  # a queued run is cancelled here and now
         return True
@@ -387,6 +522,7 @@ class RunManager:
             handles = list(self._handles.values())
             queued = list(self._queue)
         self._queue_wake.set()
+        self._stop_watch.set()
         if detach:
             self._detaching.set()
         for h in queued:  # no thread to stop: leave it pending on disk (detach) or record the cancel

@@ -23,11 +23,14 @@ environment variable must be set before ``ray.init``) so that it, not Ray, decid
 
 from __future__ import annotations
 
+import errno
 import logging
 import os
 import socket
 import threading
 import time
+
+from aiea_service.archive import LeaseHeldError
 
 logger = logging.getLogger(__name__)
 
@@ -38,14 +41,47 @@ RECONNECT_ENV = "RAY_gcs_rpc_server_reconnect_timeout_s"
 SESSION_RECORD = ".coordinator-ray.json"  # in the archive: the private Ray session of the coordinator using it
 
 
-def gcs_reachable(address: str, timeout: float = 1.0) -> bool:
-    """Whether something accepts TCP connections at ``host:port`` (cheap: no Ray call, never blocks long)."""
+# errno values of a connect() that say nothing about the far end: this process or machine is short of
+# something (descriptors, memory, buffers, ephemeral ports) or the call was interrupted
+LOCAL_ERRNOS = frozenset({errno.EMFILE, errno.ENFILE, errno.ENOMEM, errno.ENOBUFS, errno.EADDRNOTAVAIL,
+                          errno.EAGAIN, errno.EINTR})
+
+
+def gcs_reachable(address: str, timeout: float = 1.0) -> bool | None:
+    """Whether something accepts TCP connections at ``host:port`` (cheap: no Ray call, never blocks long).
+
+    True: it answered. False: the connection failed (refused, timed out, unreachable, unknown name).
+    None: this process could not even try (no descriptor left: EMFILE, no memory, no ephemeral port):
+    that is no news about Ray, and the keeper must not count it as a failure (issue 30: ~20,000 idle
+    HTTP connections made every check fail with EMFILE, which read as "Ray lost").
+    """
     host, _, port = address.rpartition(":")
     try:
-        with socket.create_connection((host.strip("[]") or "127.0.0.1", int(port)), timeout=timeout):
-            return True
-    except (OSError, ValueError):
+        infos = socket.getaddrinfo(host.strip("[]") or "127.0.0.1", int(port), type=socket.SOCK_STREAM)
+    except ValueError:
         return False
+    except socket.gaierror as exc:
+        return None if exc.errno in (socket.EAI_MEMORY, getattr(socket, "EAI_SYSTEM", None)) else False
+    except OSError as exc:
+        return None if exc.errno in LOCAL_ERRNOS else False
+    for family, kind, proto, _, addr in infos:
+        try:
+            sock = socket.socket(family, kind, proto)
+        except OSError:
+            return None  # no socket to try with (EMFILE, ENOMEM, ...)
+        try:
+            sock.settimeout(timeout)
+            sock.connect(addr)
+            return True
+        except TimeoutError:
+            continue
+        except OSError as exc:
+            if exc.errno in LOCAL_ERRNOS:
+                return None
+            continue
+        finally:
+            sock.close()
+    return False
 
 
 class RayKeeper:
@@ -60,6 +96,8 @@ class RayKeeper:
         self._thread: threading.Thread | None = None
         self._interrupted: set[str] = set()
         self._lock = threading.Lock()
+        self._failures = 0
+        self._cannot_check_logged = False
 
     # -- state seen by the manager and the API -------------------------------------------------
     def ready(self) -> bool:
@@ -114,7 +152,7 @@ class RayKeeper:
         from . import cluster
 
         address = cluster.resolve_address()
-        if address not in (cluster.LOCAL, "auto") and not gcs_reachable(address):
+        if address not in (cluster.LOCAL, "auto") and gcs_reachable(address) is False:
             raise ConnectionError(f"the Ray cluster at RAY_ADDRESS={address} does not answer")
         record = self.manager.root / SESSION_RECORD
         if address == cluster.LOCAL:
@@ -149,16 +187,34 @@ class RayKeeper:
         if not self.ready() and not self._connect_until_done():
             return
         self._after_connect()
-        failures = 0
+        self._failures = 0
         while not self._stop.wait(self.check_s):
-            if self.gcs_address is None or gcs_reachable(self.gcs_address):
-                failures = 0
-                continue
-            failures += 1
-            if failures < self.lost_after:
-                continue
-            failures = 0
-            self._recover()
+            if self.check_once():
+                self._recover()
+            elif self._interrupted and self.ready():  # a resume that failed (e.g. EMFILE): try again
+                self._after_connect()
+
+    def check_once(self) -> bool:
+        """One health check; True when Ray is to be treated as lost (``lost_after`` failures in a row). A check
+        that could not be made (no descriptor left) counts neither way."""
+        if self.gcs_address is None:
+            return False
+        answer = gcs_reachable(self.gcs_address)
+        if answer is None:
+            if not self._cannot_check_logged:
+                logger.warning("Ray: cannot check the GCS now (no descriptor or memory left in this process); "
+                               "not counted as a loss")
+                self._cannot_check_logged = True
+            return False
+        self._cannot_check_logged = False
+        if answer:
+            self._failures = 0
+            return False
+        self._failures += 1
+        if self._failures < self.lost_after:
+            return False
+        self._failures = 0
+        return True
 
     def _recover(self) -> None:
         m = self.manager
@@ -185,8 +241,13 @@ class RayKeeper:
             try:
                 m.resume(run_id, beyond_cap=True)
                 logger.info("Ray: resumed interrupted run %s", run_id)
+            except LeaseHeldError:
+                logger.info("Ray: interrupted run %s is driven by another writer now", run_id)
             except Exception as exc:  # noqa: BLE001 - one run must not stop the others
-                logger.warning("Ray: cannot resume interrupted run %s: %s", run_id, exc)
+                logger.warning("Ray: cannot resume interrupted run %s: %s; trying again in %g s", run_id, exc,
+                               self.check_s)
+                with self._lock:  # never left `running` with nobody driving it: retried at the next check
+                    self._interrupted.add(run_id)
         m.dispatch()
 
     @staticmethod

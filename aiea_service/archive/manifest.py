@@ -212,16 +212,66 @@ def manifest_name(path: Path) -> str:
     return f"{path.parent.name}/{path.name}"
 
 
+MAX_DEPTH = 32  # nesting of a manifest's JSON (a real one is < 6 deep; 2,000 deep broke the recursion limit)
+MAX_BYTES = 16 * 1024 * 1024  # a manifest is a few KB; a huge file is not read whole into memory
+
+
+def transient_os_error(exc: BaseException) -> bool:
+    """An OSError about this process or machine right now (no descriptors or memory left, a full disk, an
+    interrupted call), not about the file: retry later, never call the run damaged."""
+    import errno
+
+    codes = {errno.EMFILE, errno.ENFILE, errno.ENOMEM, errno.ENOBUFS, errno.EAGAIN, errno.EINTR, errno.ENOSPC,
+             errno.EDQUOT}
+    return isinstance(exc, OSError) and (exc.errno in codes or "Too many open files" in str(exc))
+
+
+def _depth_ok(data: Any, limit: int) -> bool:
+    """Whether ``data`` nests at most ``limit`` containers deep (iterative: no recursion to exhaust)."""
+    stack = [(data, 1)]
+    while stack:
+        v, d = stack.pop()
+        if isinstance(v, dict | list):
+            if d > limit:
+                return False
+            stack.extend((x, d + 1) for x in (v.values() if isinstance(v, dict) else v))
+    return True
+
+
 def read_manifest(path: Path) -> Manifest:
-    """Load and check a manifest file (ArchiveCorruptError, naming ``<run>/manifest.json``, if it is damaged)."""
+    """Load and check a manifest file (ArchiveCorruptError, naming ``<run>/manifest.json``, if it is damaged).
+
+    Whatever is wrong with the file (garbage, wrong types, nesting deep enough to exhaust the parser's
+    recursion, a huge size) is an ArchiveCorruptError. A missing file is FileNotFoundError, and an OSError of
+    the moment (:func:`transient_os_error`: no descriptors left, a full disk) is raised as it is, so that
+    callers retry instead of calling the run damaged.
+    """
     name = manifest_name(path)
     try:
-        data = json.loads(Path(path).read_text())
+        with open(path, "rb") as f:
+            raw = f.read(MAX_BYTES + 1)
     except FileNotFoundError:
         raise
-    except (OSError, ValueError) as e:
+    except OSError as e:
+        if transient_os_error(e):
+            raise
+        raise ArchiveCorruptError(f"{name} cannot be read: {type(e).__name__}: {e.strerror or e}") from None
+    if len(raw) > MAX_BYTES:
+        raise ArchiveCorruptError(f"{name} cannot be read: larger than {MAX_BYTES} bytes")
+    try:
+        data = json.loads(raw)
+    except RecursionError:
+        raise ArchiveCorruptError(f"{name} cannot be read: nested too deeply") from None
+    except (ValueError, TypeError) as e:  # UnicodeDecodeError is a ValueError
         raise ArchiveCorruptError(f"{name} cannot be read: {type(e).__name__}: {e}") from None
-    return Manifest.from_json(data, name)
+    if not _depth_ok(data, MAX_DEPTH):
+        raise ArchiveCorruptError(f"{name} is damaged: nested more than {MAX_DEPTH} levels deep")
+    try:
+        return Manifest.from_json(data, name)
+    except ArchiveError:
+        raise
+    except Exception as e:  # noqa: BLE001 - any other surprise in a file from disk is damage, not a crash
+        raise ArchiveCorruptError(f"{name} is damaged: {type(e).__name__}: {e}") from None
 
 
 def write_manifest(path: Path, manifest: Manifest, tmp_dir: Path | None = None) -> None:

@@ -18,7 +18,7 @@ import pyarrow.compute as pc
 import pyarrow.dataset as ds
 import pyarrow.parquet as pq
 
-from .errors import ArchiveError, RunNotFoundError
+from .errors import ArchiveCorruptError, ArchiveError, RunNotFoundError
 from .lease import LeaseInfo, read_lease
 from .manifest import Manifest, read_manifest
 from .names import TMP_PREFIX, RunPaths, check_name, committed_files, default_root
@@ -67,8 +67,12 @@ class RunReader:
         return self.paths.run_id
 
     def manifest(self) -> Manifest:
-        """The manifest as it is on disk now."""
-        return read_manifest(self.paths.manifest)
+        """The manifest as it is on disk now (ArchiveCorruptError if it names another run: a copied folder)."""
+        m = read_manifest(self.paths.manifest)
+        if m.run_id != self.run_id:
+            raise ArchiveCorruptError(f"{self.run_id}/manifest.json names run {m.run_id!r}, not {self.run_id!r} "
+                                      "(a copied run folder? give the copy its own run id, or remove it)")
+        return m
 
     def lease(self) -> LeaseInfo | None:
         """The writer's lease, if any (check ``stale_reason()`` to see whether it is live)."""

@@ -13,6 +13,7 @@ from starlette.background import BackgroundTask
 from .. import events
 from ..deps import ArchiveRoot, EventHubDep, RunId, get_active, get_optional_manager, run_reader
 from ..errors import responses
+from ..security import token_matches
 
 router = APIRouter(tags=["events"])
 
@@ -21,9 +22,12 @@ SSE_DOC = {200: {"description": "text/event-stream", "content": {"text/event-str
     "type": "string"}}}}}
 
 
-def limited_stream(request: Request, hub: events.EventHub, stream: AsyncIterator[str]) -> Response:
-    """The stream as a response, counted against the open-stream limits (429 beyond)."""
-    release = hub.streams.acquire(request.client.host if request.client else "?")
+def limited_stream(request: Request, hub: events.EventHub, stream: AsyncIterator[str],
+                   token: str | None = None) -> Response:
+    """The stream as a response, counted against the open-stream limits (429 beyond); one opened with the
+    API token may use the slots kept for the operator (api.events.StreamLimits)."""
+    trusted = token_matches(token, request.app.state.token)
+    release = hub.streams.acquire(request.client.host if request.client else "?", trusted)
     if isinstance(release, str):
         raise HTTPException(429, f"too many event streams: {release}; close some, or poll",
                             headers={"Retry-After": "10"})
@@ -56,7 +60,9 @@ async def run_events(request: Request, run_id: RunId, root: ArchiveRoot, hub: Ev
     # not a dependency: a malformed query is a 422 before an unknown run is a 404
     reader = await anyio.to_thread.run_sync(run_reader, run_id, root)
     raw = last_event_id_header if last_event_id_header is not None else last_event_id
-    return limited_stream(request, hub, hub.run(reader, events.event_id(raw)))
+    manager = get_optional_manager(request)
+    unrecorded = getattr(manager, "unrecorded", None)
+    return limited_stream(request, hub, hub.run(reader, events.event_id(raw), unrecorded), token)
 
 
 @router.get("/events", operation_id="all_events", response_class=StreamingResponse,
@@ -64,4 +70,5 @@ async def run_events(request: Request, run_id: RunId, root: ArchiveRoot, hub: Ev
 async def all_events(request: Request, root: ArchiveRoot, hub: EventHubDep,
                      token: str | None = Query(None, description="accepted, not required")) -> Response:
     """``run`` events (a RunSummary) whenever a run changes; on connect, every unfinished run."""
-    return limited_stream(request, hub, hub.runs(root, lambda: get_active(get_optional_manager(request))))  # each poll
+    return limited_stream(request, hub, hub.runs(root, lambda: get_active(get_optional_manager(request))),  # each poll
+                          token)

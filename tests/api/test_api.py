@@ -408,7 +408,8 @@ def test_reports_and_dashboard(client, archive):
 
 
 def test_serve_on_a_real_socket(archive, manager, capsys):
-    """make_server (what serve() runs): bound before start, URL with ?token=, REST and both streams over TCP."""
+    """make_server (what serve() runs): bound before start, the URL (without the given token), REST and both
+    streams over TCP."""
     from api import Settings
     from api.serve import dashboard_url, make_server
 
@@ -420,7 +421,8 @@ def test_serve_on_a_real_socket(archive, manager, capsys):
     thread.start()
     try:
         wait_for(lambda: server.started, timeout=20)
-        assert f"http://127.0.0.1:{port}/#?token={TOKEN}" in out.getvalue()
+        assert f"http://127.0.0.1:{port}/" in out.getvalue()
+        assert TOKEN not in out.getvalue()  # issue 30 item 7: a token the operator set is never printed
         base = f"http://127.0.0.1:{port}"
         with httpx.Client(base_url=base, timeout=10) as http:
             assert http.get("/api/health").json()["status"] == "ok"

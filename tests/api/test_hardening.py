@@ -456,7 +456,7 @@ def test_serve_start_notes():
     wild = "\n".join(startup_notes("0.0.0.0", 8000, Path("/srv/a"), "tok", token_generated=False))
     assert "listening on http://0.0.0.0:8000" in wild and "WARNING" in wild and "GET" in wild
     quiet = "\n".join(startup_notes("127.0.0.1", 8000, Path("/srv/a"), "tok", token_generated=False))
-    assert "WARNING" not in quiet and "export" not in quiet and "#?token=tok" in quiet
+    assert "WARNING" not in quiet and "export" not in quiet and "=tok" not in quiet  # issue 30: never printed
 
 
 def test_private_ray_binds_loopback(monkeypatch):

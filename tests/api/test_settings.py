@@ -35,8 +35,9 @@ def clean_env(monkeypatch):
 def test_both_commands_take_the_same_flags_one_per_setting():
     cli, module = options(aiea_serve_parser()), options(serve_module.build_parser())
     assert cli == module
-    assert set(cli.values()) == set(Settings.model_fields)  # every setting is a flag, nothing else is
-    for old in ("--host", "--port", "--archive", "--token", "--max-concurrent", "--ray-cpus", "--demo",
+    # every setting is a flag but the token (issue 30: a command line is world-readable), which --token refuses
+    assert set(cli.values()) - {"_token_flag"} == set(Settings.model_fields) - {"token"}
+    for old in ("--host", "--port", "--archive", "--token-file", "--max-concurrent", "--ray-cpus", "--demo",
                 "--allowed-host", "--max-pending", "--access-log"):  # the flags either command had
         assert old in cli, old
 
@@ -63,15 +64,17 @@ def test_flags_are_environment_variables_and_win_over_them(clean_env, tmp_path):
     s = from_args(parser.parse_args([]))
     assert (s.port, s.max_pending, s.token, s.access_log, s.archive) == (9001, 3, "from-env", True, tmp_path)
     assert s.allowed_hosts == ("a.example", "*.b.example") and s.ray_address == "10.0.0.1:6379"
-    s = from_args(parser.parse_args(["--port", "9002", "--token", "flag", "--allowed-host", "c.example",
-                                     "--allowed-host", "d.example", "--archive", "elsewhere"]))
-    assert (s.port, s.token, str(s.archive)) == (9002, "flag", "elsewhere")
+    token_file = tmp_path / "token"
+    token_file.write_text("flag-token-0123456789\n")
+    s = from_args(parser.parse_args(["--port", "9002", "--token-file", str(token_file), "--allowed-host",
+                                     "c.example", "--allowed-host", "d.example", "--archive", "elsewhere"]))
+    assert (s.port, s.token, str(s.archive)) == (9002, "flag-token-0123456789", "elsewhere")
     assert s.allowed_hosts == ("a.example", "*.b.example", "c.example", "d.example")  # added to the variable's
-    assert "from-env" not in repr(s) and "flag" not in repr(s)  # the token stays out of logs
+    assert "from-env" not in repr(s) and "flag-token" not in repr(s)  # the token stays out of logs
     for name in Settings.model_fields:  # each variable is AIEA_ + the setting, but the two that kept their names
         assert env_name(name) == {"token": "AIEA_API_TOKEN", "ray_address": "RAY_ADDRESS"}.get(
             name, "AIEA_" + name.upper())
-        assert flag_name(name) in options(parser)
+        assert name == "token" or flag_name(name) in options(parser)
 
 
 def test_an_empty_token_is_no_token(clean_env):
@@ -99,7 +102,7 @@ def test_a_bad_setting_is_one_line_from_either_command(clean_env, tmp_path, caps
 
 
 def test_serve_gets_the_settings_of_the_command_line(clean_env, tmp_path, monkeypatch):
-    """`aiea serve --token T --ray-address A` builds the server with those settings and joins A (Ray and
+    """`aiea serve --token-file F --ray-address A` builds the server with those settings and joins A (Ray and
     workers.cluster read RAY_ADDRESS); the server itself is stood in for."""
     from aiea_service import cli
 
@@ -112,12 +115,14 @@ def test_serve_gets_the_settings_of_the_command_line(clean_env, tmp_path, monkey
     monkeypatch.setenv("RAY_ADDRESS", "")  # restored after the test (serve exports the flag's value)
     monkeypatch.setattr(serve_module, "make_server", fake_make_server)
     monkeypatch.setattr(serve_module, "configure_logging", lambda: None)
-    argv = ["--token", "T", "--ray-address", "127.0.0.1:6390", "--max-concurrent", "3", "--archive", str(tmp_path)]
+    (tmp_path / "token").write_text("T-0123456789abcdef")
+    argv = ["--token-file", str(tmp_path / "token"), "--ray-address", "127.0.0.1:6390", "--max-concurrent", "3",
+            "--archive", str(tmp_path)]
     assert cli.main(["serve", *argv]) == 2
     assert serve_module.main(argv) == 2
     assert len(seen) == 2 and seen[0] == seen[1]
     settings, address = seen[0]
-    assert (settings.token, settings.max_concurrent, settings.archive, address) == ("T", 3, tmp_path,
+    assert (settings.token, settings.max_concurrent, settings.archive, address) == ("T-0123456789abcdef", 3, tmp_path,
                                                                                      "127.0.0.1:6390")
 
 
