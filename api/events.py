@@ -91,9 +91,11 @@ def client_key(address: str) -> str:
         ip = ipaddress.ip_address(address)
     except ValueError:
         return address
-    if ip.version == 6 and ip.ipv4_mapped is None:
+    if ip.version == 6:
+        if ip.ipv4_mapped is not None:
+            return str(ip.ipv4_mapped)
         return str(ipaddress.ip_network(f"{ip}/64", strict=False))
-    return str(ip.ipv4_mapped or ip)
+    return str(ip)
 
 
 class StreamLimits:
@@ -108,7 +110,7 @@ class StreamLimits:
     def __init__(self, total: int = MAX_STREAMS, per_client: int = MAX_STREAMS_PER_CLIENT,
                  reserved: int | None = None):
         self.total, self.per_client = total, per_client
-        self.reserved = max(1, total // 8) if reserved is None else reserved
+        self.reserved = total // 8 if reserved is None else reserved
         self.open: dict[str, int] = {}
         self.anonymous = 0
 
@@ -121,11 +123,11 @@ class StreamLimits:
         if self.count() >= self.total:
             return f"{self.total} event streams are open (the server's limit)"
         if not trusted:
+            if self.open.get(key, 0) >= self.per_client:
+                return f"{self.per_client} event streams are open from {client} (the per-client limit)"
             if self.anonymous >= self.total - self.reserved:
                 return (f"{self.anonymous} event streams without the API token are open (the limit for those; "
                         f"{self.reserved} are kept for clients that send ?token=)")
-            if self.open.get(key, 0) >= self.per_client:
-                return f"{self.per_client} event streams are open from {client} (the per-client limit)"
             self.anonymous += 1
         self.open[key] = self.open.get(key, 0) + 1
         done = False
