@@ -208,11 +208,70 @@ def connect(num_cpus: int | None = None, num_gpus: int | None = None, headroom: 
     return RayConnection(address, started=True, private=False)
 
 
+def free_port(host: str = LOOPBACK) -> int:
+    """A TCP port nothing listens on now (the OS's choice)."""
+    with socket.socket(socket.AF_INET, socket.SOCK_STREAM) as s:
+        s.bind((host, 0))
+        return s.getsockname()[1]
+
+
+AGENT_PORTS = ("dashboard_agent_listen_port", "metrics_agent_port", "runtime_env_agent_port", "metrics_export_port")
+ENV_PORTS = ("DASHBOARD_METRIC_PORT", "AUTOSCALER_METRIC_PORT")  # read by the head's own processes
+
+
+@contextlib.contextmanager
+def private_ports() -> Iterator[dict[str, int]]:
+    """While ``ray.init(address="local")`` runs: every port its node would take from Ray's fixed defaults is a
+    free one instead (yields them by name).
+
+    ``ray.init`` has no argument for the dashboard agent's HTTP port, so a private instance bound Ray's
+    default 52365, and a user's own ``ray start --head`` on the same machine then had no job agent
+    (``ray job submit``: "No available agent to submit job"); two private instances clashed the same
+    way. The node's parameters are built by ``ray._private.parameter.RayParams`` (private: Ray has no
+    public switch), so that class is wrapped for the duration of the call."""
+    try:
+        from ray._private import parameter
+    except ImportError:  # another Ray layout: start as Ray would
+        yield {}
+        return
+    original = parameter.RayParams
+    ports = {name: free_port() for name in AGENT_PORTS}
+    # the head's dashboard and autoscaler-monitor processes read their metrics ports from the environment
+    # (default 44227 and 44217): set for the processes ray.init starts, put back afterwards
+    env = {name: str(free_port()) for name in ENV_PORTS}
+    before = {name: os.environ.get(name) for name in env}
+    os.environ.update(env)
+
+    class PrivateRayParams(original):  # type: ignore[misc, valid-type]
+        def __init__(self, *args, **kwargs):
+            for name, port in ports.items():
+                if kwargs.get(name) in (None, 0):
+                    kwargs[name] = port
+            super().__init__(*args, **kwargs)
+            if getattr(self, "dashboard_agent_listen_port", None) in (None, DEFAULT_AGENT_PORT):
+                self.dashboard_agent_listen_port = ports["dashboard_agent_listen_port"]
+
+    parameter.RayParams = PrivateRayParams
+    try:
+        yield {**ports, **{k: int(v) for k, v in env.items()}}
+    finally:
+        parameter.RayParams = original
+        for name, value in before.items():
+            if value is None:
+                os.environ.pop(name, None)
+            else:
+                os.environ[name] = value
+
+
+DEFAULT_AGENT_PORT = 52365  # ray_constants.DEFAULT_DASHBOARD_AGENT_LISTEN_PORT
+
+
 def _init_private(ray, cpus: int, headroom: int, num_gpus, include_dashboard, log_to_driver) -> None:
     for attempt in (1, 2):  # a busy machine can miss Ray's node start-up deadline: try once more
         try:
-            # _node_ip_address: the private instance's GCS, raylet and agents listen on loopback only
-            with keep_sigterm_handler():  # ray.init replaces the process's SIGTERM handler
+            # _node_ip_address: the private instance's GCS, raylet and agents listen on loopback only;
+            # private_ports: and on ports nobody else expects (never Ray's fixed defaults)
+            with keep_sigterm_handler(), private_ports():  # ray.init replaces the process's SIGTERM handler
                 ray.init(address=LOCAL, num_cpus=cpus + max(0, int(headroom)), num_gpus=num_gpus,
                          _node_ip_address=LOOPBACK,
                          include_dashboard=bool(include_dashboard), logging_level=logging.WARNING,
@@ -227,8 +286,8 @@ def _init_private(ray, cpus: int, headroom: int, num_gpus, include_dashboard, lo
 
 # --------------------------------------------------------------------------- leftovers of a killed private instance
 # A private instance's node processes die with the driver, but after a kill -9 of the driver Ray's
-# dashboard and runtime-env agents can outlive it and keep their fixed ports (52365, ...), so the
-# next private start fails. The coordinator records its instance's session folder; the next start
+# dashboard and runtime-env agents can outlive it and keep their ports (before issue 30 the fixed 52365,
+# which made the next private start fail; now free ports, but the processes still hold memory). The coordinator records its instance's session folder; the next start
 # (and a clean shutdown) ends the processes still running from that session, and only those.
 
 def private_session_dir() -> str | None:
