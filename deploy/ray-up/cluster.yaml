@@ -45,22 +45,26 @@ initialization_commands:
 
 setup_commands: []
 
+# `--system-config`: failure detection in seconds, not minutes (docs/hardening.md, "Partitions").
 # After `ray start`: the coordinator (`aiea serve`) on the head, joined to this cluster by
 # RAY_ADDRESS, its archive on the head's disk, bound to loopback (reach it through an SSH
-# tunnel). A shell loop restarts it if it exits (it resumes its runs on every start); the loop's
+# tunnel). Its log is the container user's own (mode 600, not in the shared /tmp); the token
+# comes from the environment and is never printed. A shell loop restarts it if it exits (it resumes its runs on every start); the loop's
 # pid file lets a second `ray up` replace it.
 head_start_ray_commands:
   - ray stop
   - >-
     RAY_USAGE_STATS_ENABLED=0 ray start --head --port=6379 --dashboard-host=0.0.0.0
     --num-cpus=3 --autoscaling-config=~/ray_bootstrap_config.yaml --disable-usage-stats
+    --system-config='{"health_check_period_ms":2000,"health_check_timeout_ms":3000,"health_check_failure_threshold":5,"grpc_client_keepalive_time_ms":10000,"grpc_client_keepalive_timeout_ms":5000}'
   - >-
     test -n "$AIEA_API_TOKEN" || { echo "AIEA_API_TOKEN is not set: create /etc/aiea/coordinator.env on the head (deploy/README.md)" >&2; exit 1; };
-    if [ -f /tmp/aiea-serve.pid ]; then kill "$(cat /tmp/aiea-serve.pid)" 2>/dev/null; sleep 5; fi;
+    umask 077; touch ~/aiea-serve.log && chmod 600 ~/aiea-serve.log;
+    if [ -f ~/aiea-serve.pid ]; then kill "$(cat ~/aiea-serve.pid)" 2>/dev/null; sleep 5; fi;
     RAY_ADDRESS=127.0.0.1:6379 RAY_USAGE_STATS_ENABLED=0 setsid nohup sh -c
-    'echo $$ > /tmp/aiea-serve.pid; trap "kill \$child; exit 0" TERM;
+    'echo $$ > ~/aiea-serve.pid; trap "kill \$child; exit 0" TERM;
     while true; do aiea serve --host 127.0.0.1 --port 8000 --archive /data/aiea-runs --max-concurrent 2 & child=$!; wait $child; sleep 5 & wait $!; done'
-    >> /tmp/aiea-serve.log 2>&1 < /dev/null &
+    >> ~/aiea-serve.log 2>&1 < /dev/null &
 
 worker_start_ray_commands:
   - ray stop
