@@ -28,21 +28,21 @@ RUN_ID_PATTERN = r"^[A-Za-z0-9][A-Za-z0-9._-]{0,127}$"  # archive.names.check_na
 RunId = Annotated[str, PathParam(pattern=RUN_ID_PATTERN, max_length=128, description="run id (the folder name)")]
 
 
-def get_settings(request: Request) -> Settings:
+async def get_settings(request: Request) -> Settings:  # async: no worker thread (health)
     return request.app.state.settings
 
 
 SettingsDep = Annotated[Settings, Depends(get_settings)]
 
 
-def get_archive_root(settings: SettingsDep) -> Path:
+async def get_archive_root(settings: SettingsDep) -> Path:
     return settings.archive
 
 
 ArchiveRoot = Annotated[Path, Depends(get_archive_root)]
 
 
-def get_optional_manager(request: Request) -> RunManager | None:
+async def get_optional_manager(request: Request) -> RunManager | None:
     """The run manager, None while the coordinator starts or shuts down (reads go on without one)."""
     return request.app.state.manager
 

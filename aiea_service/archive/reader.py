@@ -9,6 +9,7 @@ from __future__ import annotations
 
 from collections.abc import Sequence
 from dataclasses import dataclass
+from functools import lru_cache
 from pathlib import Path
 from typing import Any
 
@@ -83,8 +84,15 @@ class RunReader:
         return committed_files(self.paths.evaluations)
 
     def dataset(self) -> ds.Dataset:
-        """A pyarrow dataset over the committed files, with the evaluation schema."""
-        return ds.dataset([str(p) for p in self.files()], schema=EVALUATION_SCHEMA, format="parquet")
+        """A pyarrow dataset over the committed files, with the evaluation schema.
+
+        Each file's own schema is checked first (once per file version: cached), so a file of a foreign
+        schema is an ArchiveCorruptError naming it, not rows of nulls read through the evaluation schema."""
+        files = self.files()
+        for p in files:
+            st = p.stat()
+            _checked_schema(str(p), st.st_mtime_ns, st.st_size)
+        return ds.dataset([str(p) for p in files], schema=EVALUATION_SCHEMA, format="parquet")
 
     def table(self, columns: Sequence[str] | None = None, filter: ds.Expression | None = None) -> pa.Table:
         """All evaluation rows (or some columns / a filter) in write order."""
@@ -172,6 +180,16 @@ class RunReader:
             problems.append(f"{len(pending)} interrupted write(s) left as temp files (ignored; the next writer "
                             "removes them)")
         return problems
+
+
+@lru_cache(maxsize=65536)
+def _checked_schema(path: str, mtime_ns: int, size: int) -> None:
+    """Refuse a committed file whose schema is not the evaluation schema (cached by the file's version)."""
+    try:
+        schema = pq.read_schema(path)
+    except (OSError, pa.ArrowException):
+        return  # unreadable: the dataset read says so, naming the file
+    check_file_schema(Path(path), schema)
 
 
 def open_run(run_id: str, root: str | Path | None = None) -> RunReader:

@@ -11,7 +11,7 @@ from fastapi.responses import StreamingResponse
 from starlette.background import BackgroundTask
 
 from .. import events
-from ..deps import ArchiveRoot, EventHubDep, RunId, get_active, get_optional_manager, run_reader
+from ..deps import ArchiveRoot, EventHubDep, RunId, get_active, run_reader
 from ..errors import responses
 from ..security import token_matches
 
@@ -60,7 +60,7 @@ async def run_events(request: Request, run_id: RunId, root: ArchiveRoot, hub: Ev
     # not a dependency: a malformed query is a 422 before an unknown run is a 404
     reader = await anyio.to_thread.run_sync(run_reader, run_id, root)
     raw = last_event_id_header if last_event_id_header is not None else last_event_id
-    manager = get_optional_manager(request)
+    manager = request.app.state.manager
     unrecorded = getattr(manager, "unrecorded", None)
     return limited_stream(request, hub, hub.run(reader, events.event_id(raw), unrecorded), token)
 
@@ -70,5 +70,5 @@ async def run_events(request: Request, run_id: RunId, root: ArchiveRoot, hub: Ev
 async def all_events(request: Request, root: ArchiveRoot, hub: EventHubDep,
                      token: str | None = Query(None, description="accepted, not required")) -> Response:
     """``run`` events (a RunSummary) whenever a run changes; on connect, every unfinished run."""
-    return limited_stream(request, hub, hub.runs(root, lambda: get_active(get_optional_manager(request))),  # each poll
+    return limited_stream(request, hub, hub.runs(root, lambda: get_active(request.app.state.manager)),  # each poll
                           token)

@@ -89,6 +89,9 @@ def resume_run(reader: ReaderDep, manager: ManagerDep) -> dict:
     m = reader.manifest()
     h = manager.handle(run_id)
     if h is not None and h.state != "done":
+        if h.cancel.is_set() and not h.interrupted:  # a cancel in progress: resumed once it is recorded
+            manager.resume(run_id)
+            return {"run_id": run_id, "status": "resuming"}
         return {"run_id": run_id, "status": m.status}
     if m.status == "completed":
         raise HTTPException(409, f"run {run_id!r} is completed")
