@@ -47,10 +47,10 @@ def completed(client, manager, **overrides) -> str:
 @contextlib.contextmanager
 def serving(archive, manager, **settings):
     """A real uvicorn server (what ``aiea serve`` runs) on a loopback port; yields its base URL."""
+    import io
+
     from api import Settings
     from api.serve import make_server
-
-    import io
 
     server, sock = make_server(Settings(host="127.0.0.1", port=0, archive=archive, token=TOKEN, poll_s=0.05,
                                         **settings), manager=manager, out=io.StringIO(), log_level="warning")
