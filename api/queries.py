@@ -93,12 +93,33 @@ def batch_files(reader: RunReader) -> list[tuple[float, Path]]:
 
 @lru_cache(maxsize=16384)
 def _file_real_rows(path: str, mtime_ns: int, size: int) -> tuple[dict, ...]:
-    t = pq.read_table(path, columns=_REAL_COLUMNS)
-    t = t.filter(pc.field("kind").isin(["real", "audit"]))
+    # ParquetFile.read, not pq.read_table: the latter goes through the dataset machinery, ~5x slower for
+    # these small files, and a cold listing of 2,000 runs reads thousands of them (issue 30)
+    t = pq.ParquetFile(path).read(columns=_REAL_COLUMNS)
+    t = t.filter(pc.is_in(t.column("kind"), pa.array(["real", "audit"])))
     rows = t.to_pylist()
     for r in rows:
         r["real_reward"] = finite(r["real_reward"])
     return tuple(rows)
+
+
+_PROGRESS_COLUMNS = columns("kind", "eval_id", "status", "real_reward")
+
+
+@lru_cache(maxsize=16384)
+def _file_progress_rows(path: str, mtime_ns: int, size: int) -> tuple[dict, ...]:
+    """:func:`_file_real_rows` without the body (what a run summary needs: a cold listing reads many files)."""
+    t = pq.ParquetFile(path).read(columns=_PROGRESS_COLUMNS)
+    t = t.filter(pc.is_in(t.column("kind"), pa.array(["real", "audit"])))
+    rows = t.to_pylist()
+    for r in rows:
+        r["real_reward"] = finite(r["real_reward"])
+    return tuple(rows)
+
+
+def progress_rows(path: Path) -> tuple[dict, ...]:
+    st = path.stat()
+    return _file_progress_rows(str(path), st.st_mtime_ns, st.st_size)
 
 
 def real_rows(path: Path) -> tuple[dict, ...]:
@@ -154,7 +175,7 @@ def run_progress(reader: RunReader) -> tuple[int, float | None, int | None]:
     hit = _progress_cache.get(str(d))
     if hit is not None and hit[0] == key:
         return hit[1]
-    rows = [r for _, p in batch_files(reader) for r in real_rows(p)]
+    rows = [r for _, p in batch_files(reader) for r in progress_rows(p)]
     value = (sum(r["kind"] == "real" for r in rows), *best_of(rows))
     if len(_progress_cache) > 4096:
         _progress_cache.clear()

@@ -33,6 +33,7 @@ DEMO_CONFIG = dict(task="Walker-v0", algorithm="aiea", pop_size=4, max_evals=8, 
 
 
 WILDCARDS = ("", "0.0.0.0", "::")
+SWITCH_INTERVAL_S = 0.001
 
 
 class ServeError(Exception):
@@ -179,6 +180,9 @@ def serve(settings: Settings) -> None:
     if settings.ray_address:  # where workers.cluster (and Ray itself) look for the cluster to join
         os.environ["RAY_ADDRESS"] = settings.ray_address
     server, sock = make_server(settings)
+    # Hand the interpreter lock round every 1 ms (Python's default: 5 ms), so that the event loop (health,
+    # streams) waits less behind worker threads busy with archive reads during a read flood.
+    sys.setswitchinterval(SWITCH_INTERVAL_S)
     try:
         server.run(sockets=[sock])
     except KeyboardInterrupt:  # uvicorn re-raises the Ctrl-C it already handled (graceful shutdown done)

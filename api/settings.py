@@ -65,7 +65,7 @@ class Settings(BaseSettings):
                                           "(default 10; more: 429)")
     auth_failures_total: int = Field(100, ge=1, description="failed token checks per minute from all clients "
                                      "(default 100; more: 429)")
-    worker_threads: int = Field(8, ge=1, le=256, description="threads for blocking reads (default 8; a flood "
+    worker_threads: int = Field(4, ge=1, le=256, description="threads for blocking reads (default 4; a flood "
                                 "waits its turn, /api/health does not)")
     orphan_check_s: float = Field(30.0, gt=0, le=3600, description="seconds between looks for runs whose writer "
                                   "died (another coordinator's crash; default 30)")
