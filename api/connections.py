@@ -5,9 +5,12 @@ uvicorn's h11 protocol has neither: a connection that never sends a request is k
 other use of a descriptor in the process (archive reads, Ray's health checks). :func:`guarded_protocol`
 is uvicorn's own h11 protocol with two additions:
 
-- **a connection cap** (``max_connections``): a connection beyond it gets a one-line ``503`` (with
-  ``Retry-After``) and is closed at once, before any request is parsed, so descriptors stay bounded
-  whatever arrives;
+- **a connection cap** (``max_connections``): at the cap, a new connection makes room by closing the
+  connection that has been idle longest (connected, or kept alive, without a request in progress:
+  the flood's own oldest sockets); only when every connection is busy answering a request is the new
+  one turned away, with a one-line ``503`` (``Retry-After``). Descriptors stay bounded whatever
+  arrives, and a real client, which sends its request at once, still gets through a flood of
+  silent connections (health probes included);
 - **a header deadline** (``header_timeout_s``): a connection that has not sent a complete request
   head within it after connecting (or after its previous response, on a kept-alive connection) is
   closed. A request being answered (an event stream, a slow read) is never cut.
@@ -22,6 +25,7 @@ from __future__ import annotations
 import asyncio
 import logging
 import resource
+from collections import OrderedDict
 
 from uvicorn.protocols.http.h11_impl import H11Protocol
 
@@ -55,26 +59,40 @@ def connection_cap(wanted: int, soft_limit: int | None = None) -> int:
 def guarded_protocol(max_connections: int, header_timeout_s: float) -> type[H11Protocol]:
     """uvicorn's h11 protocol with a connection cap and a header deadline (``uvicorn.Config(http=...)``)."""
 
+    idle: OrderedDict[GuardedH11Protocol, None] = OrderedDict()  # waiting for a request head, oldest first
+
     class GuardedH11Protocol(H11Protocol):
         refused = 0  # connections turned away at the cap (benchmarks read it)
+        evicted = 0  # idle connections closed to make room
 
         def connection_made(self, transport: asyncio.Transport) -> None:  # type: ignore[override]
             super().connection_made(transport)
             self._deadline: asyncio.TimerHandle | None = None
             self._armed_for = None
-            if len(self.connections) > max_connections:
+            while len(self.connections) > max_connections and idle:
+                oldest, _ = idle.popitem(last=False)  # the flood's oldest silent socket makes room
+                GuardedH11Protocol.evicted += 1
+                oldest._disarm()
+                oldest.transport.close()
+                self.connections.discard(oldest)  # its connection_lost comes later; the room is made now
+            if len(self.connections) > max_connections:  # every other connection is answering a request
                 GuardedH11Protocol.refused += 1
                 transport.write(FULL)
                 transport.close()
                 return
             self._arm()
 
+        def __hash__(self) -> int:
+            return id(self)
+
         def _arm(self) -> None:
             self._disarm()
             self._armed_for = self.cycle  # the cycle (None or finished) that was current when armed
             self._deadline = self.loop.call_later(header_timeout_s, self._expired)
+            idle[self] = None
 
         def _disarm(self) -> None:
+            idle.pop(self, None)
             if getattr(self, "_deadline", None) is not None:
                 self._deadline.cancel()
                 self._deadline = None
@@ -84,7 +102,9 @@ def guarded_protocol(max_connections: int, header_timeout_s: float) -> type[H11P
             busy = self.cycle is not None and self.cycle is not self._armed_for or \
                 (self.cycle is not None and not self.cycle.response_complete)
             if busy or self.transport.is_closing():
+                idle.pop(self, None)
                 return  # a request is being answered: it is not an idle connection
+            idle.pop(self, None)
             self.transport.close()
 
         def data_received(self, data: bytes) -> None:

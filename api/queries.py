@@ -104,22 +104,38 @@ def _file_real_rows(path: str, mtime_ns: int, size: int) -> tuple[dict, ...]:
 
 
 _PROGRESS_COLUMNS = columns("kind", "eval_id", "status", "real_reward")
+Progress = tuple[int, float | None, int | None]  # real evaluations, best reward, its eval id
 
 
-@lru_cache(maxsize=16384)
-def _file_progress_rows(path: str, mtime_ns: int, size: int) -> tuple[dict, ...]:
-    """:func:`_file_real_rows` without the body (what a run summary needs: a cold listing reads many files)."""
+@lru_cache(maxsize=65536)
+def _file_progress(path: str, mtime_ns: int, size: int) -> Progress:
+    """One batch file's share of a run summary, computed in Arrow (no Python row objects: a cold listing of
+    2,000 runs reads thousands of these files while the event loop needs the interpreter lock too)."""
     t = pq.ParquetFile(path).read(columns=_PROGRESS_COLUMNS)
-    t = t.filter(pc.is_in(t.column("kind"), pa.array(["real", "audit"])))
-    rows = t.to_pylist()
-    for r in rows:
-        r["real_reward"] = finite(r["real_reward"])
-    return tuple(rows)
+    real = pc.fill_null(pc.equal(t.column("kind"), "real"), False)
+    n = int(pc.sum(real).as_py() or 0)
+    ok = t.filter(pc.and_kleene(real, pc.and_kleene(pc.equal(t.column("status"), "ok"),
+                                                    pc.is_finite(t.column("real_reward")))))
+    if ok.num_rows == 0:
+        return n, None, None
+    best = pc.max(ok.column("real_reward")).as_py()
+    at = pc.min(ok.filter(pc.equal(ok.column("real_reward"), best)).column("eval_id")).as_py()
+    return n, float(best), at
 
 
-def progress_rows(path: Path) -> tuple[dict, ...]:
+def file_progress(path: Path) -> Progress:
     st = path.stat()
-    return _file_progress_rows(str(path), st.st_mtime_ns, st.st_size)
+    return _file_progress(str(path), st.st_mtime_ns, st.st_size)
+
+
+def combine_progress(parts: Iterable[Progress]) -> Progress:
+    """The run's progress from its files': the counts added, the best of the bests (earliest id on ties)."""
+    n, best, best_id = 0, None, None
+    for k, b, i in parts:
+        n += k
+        if b is not None and (best is None or (b, -i) > (best, -best_id)):
+            best, best_id = b, i
+    return n, best, best_id
 
 
 def real_rows(path: Path) -> tuple[dict, ...]:
@@ -151,6 +167,24 @@ def best_so_far_curve(reader: RunReader) -> list[float | None]:
 # --------------------------------------------------------------------------- run summaries
 
 def config_budget(config: dict[str, Any]) -> int | None:
+    """The run's budget of real evaluations (cached by the config's content: validating a RunConfig for each
+    run of every listed page was a third of a warm page's cost)."""
+    try:
+        key = json.dumps(config, sort_keys=True)
+    except (TypeError, ValueError):
+        return _config_budget(config)
+    hit = _budget_cache.get(key)
+    if hit is None:
+        if len(_budget_cache) > 4096:
+            _budget_cache.clear()
+        hit = _budget_cache[key] = (_config_budget(config),)
+    return hit[0]
+
+
+_budget_cache: dict[str, tuple[int | None]] = {}
+
+
+def _config_budget(config: dict[str, Any]) -> int | None:
     try:
         return RunConfig(**config).budget()
     except Exception:  # a manifest written by another version: report what it says
@@ -175,8 +209,7 @@ def run_progress(reader: RunReader) -> tuple[int, float | None, int | None]:
     hit = _progress_cache.get(str(d))
     if hit is not None and hit[0] == key:
         return hit[1]
-    rows = [r for _, p in batch_files(reader) for r in progress_rows(p)]
-    value = (sum(r["kind"] == "real" for r in rows), *best_of(rows))
+    value = combine_progress(file_progress(p) for _, p in batch_files(reader))
     if len(_progress_cache) > 4096:
         _progress_cache.clear()
     _progress_cache[str(d)] = (key, value)

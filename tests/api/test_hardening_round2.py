@@ -110,48 +110,55 @@ def test_emfile_is_not_read_as_ray_loss():
 
 
 def test_idle_connections_are_capped_and_cut_but_streams_are_not(archive, manager):
-    """Item 1: connections beyond the cap get a 503 line and are closed at once; a connection that sends no
-    complete request head within the deadline is closed; an open event stream outlives the deadline; the API
-    answers throughout."""
-    run_id = None
+    """Item 1: at the connection cap a new connection closes the oldest silent one (so a probe still gets
+    through a flood of them); when every connection is busy the new one gets a 503 line; a connection that
+    sends no complete request head within the deadline is closed; an open event stream outlives it."""
+    def head_of(s: socket.socket, wait: float) -> bytes:
+        s.settimeout(wait)
+        try:
+            return s.recv(200)
+        except TimeoutError:
+            return b"(open)"
+        except ConnectionResetError:
+            return b""
+
     with serving(archive, manager, max_connections=16, header_timeout_s=3.0) as (base, port):
+        run_id = None
         with httpx.Client(base_url=base, timeout=10) as http:
             run_id = http.post("/api/runs", json=TINY, headers=AUTH).json()["run_id"]
             assert manager.wait(timeout=60)
-            with http.stream("GET", "/api/events") as stream:  # counts as one connection, never cut
-                idle = [socket.create_connection(("127.0.0.1", port)) for _ in range(40)]
-                try:
-                    time.sleep(1.0)  # accepted by now; well within the deadline
-                    refused = 0
-                    for s in idle:
-                        s.settimeout(0.01)
-                        with contextlib.suppress(TimeoutError):
-                            if s.recv(200).startswith(b"HTTP/1.1 503"):
-                                refused += 1
-                    assert refused >= 40 - 16, refused  # beyond the cap: told and closed at once
-                    slow = socket.create_connection(("127.0.0.1", port))
-                    slow.sendall(b"GET /api/health HTTP/1.1\r\nHost: 127.0.0.1\r\n")  # never finishes its head
-                    time.sleep(3.5)
-                    closed = 0
-                    for s in [*idle, slow]:
-                        s.settimeout(2)
-                        try:
-                            data = s.recv(200)
-                        except (ConnectionResetError, TimeoutError):
-                            data = b"?"
-                        closed += data in (b"",) or data.startswith(b"HTTP/1.1 503")
-                    assert closed == len(idle) + 1, closed  # every idle one is gone after the deadline
-                finally:
-                    for s in idle:
-                        s.close()
-                assert http.get("/api/health").status_code == 200
-                assert http.get(f"/api/runs/{run_id}").json()["status"] == "completed"
-                lines = []
-                for line in stream.iter_lines():  # the stream is still open (keep-alive or run events)
-                    lines.append(line)
-                    if len(lines) >= 1:
-                        break
-                assert lines
+        idle = [socket.create_connection(("127.0.0.1", port)) for _ in range(40)]
+        try:
+            time.sleep(1.0)  # all accepted by now, well within the deadline
+            with httpx.Client(base_url=base, timeout=10) as probe:  # a fresh connection into the flood
+                assert probe.get("/api/health").status_code == 200
+            states = [head_of(s, 0.01) for s in idle]
+            assert states.count(b"(open)") <= 16 and states[:20].count(b"") == 20, states  # oldest went first
+            slow = socket.create_connection(("127.0.0.1", port))
+            slow.sendall(b"GET /api/health HTTP/1.1\r\nHost: 127.0.0.1\r\n")  # never finishes its head
+            time.sleep(3.5)
+            assert all(head_of(s, 2) == b"" for s in [*idle, slow])  # every silent one is gone by the deadline
+        finally:
+            for s in idle:
+                s.close()
+        busy = []
+        try:
+            for _ in range(16):  # 16 open event streams: every connection is answering a request
+                s = socket.create_connection(("127.0.0.1", port))
+                s.sendall(b"GET /api/events HTTP/1.1\r\nHost: 127.0.0.1\r\n\r\n")
+                busy.append(s)
+            assert all(head_of(s, 5).startswith(b"HTTP/1.1 200") for s in busy)
+            extra = socket.create_connection(("127.0.0.1", port))
+            assert head_of(extra, 5).startswith(b"HTTP/1.1 503")
+            extra.close()
+            time.sleep(3.5)  # past the header deadline: the streams are still open
+            assert all(head_of(s, 0.05) not in (b"",) for s in busy)
+        finally:
+            for s in busy:
+                s.close()
+        time.sleep(0.5)
+        with httpx.Client(base_url=base, timeout=10) as http:
+            assert http.get(f"/api/runs/{run_id}").json()["status"] == "completed"
 
 
 def test_a_transient_fault_is_never_a_final_error_on_the_stream(client, manager, monkeypatch):
