@@ -26,7 +26,7 @@ import pyarrow.compute as pc
 import pyarrow.dataset as ds
 import pyarrow.parquet as pq
 
-from aiea_service.archive import ArchiveError, Manifest, RunReader, check_name, lease_live
+from aiea_service.archive import ArchiveError, Manifest, RunReader, check_name, lease_live, progress
 from aiea_service.archive.index import run_index
 from aiea_service.archive.manifest import TERMINAL, transient_os_error
 from aiea_service.archive.names import MANIFEST
@@ -103,39 +103,15 @@ def _file_real_rows(path: str, mtime_ns: int, size: int) -> tuple[dict, ...]:
     return tuple(rows)
 
 
-_PROGRESS_COLUMNS = columns("kind", "eval_id", "status", "real_reward")
-Progress = tuple[int, float | None, int | None]  # real evaluations, best reward, its eval id
-
-
 @lru_cache(maxsize=65536)
-def _file_progress(path: str, mtime_ns: int, size: int) -> Progress:
-    """One batch file's share of a run summary, computed in Arrow (no Python row objects: a cold listing of
-    2,000 runs reads thousands of these files while the event loop needs the interpreter lock too)."""
-    t = pq.ParquetFile(path).read(columns=_PROGRESS_COLUMNS)
-    real = pc.fill_null(pc.equal(t.column("kind"), "real"), False)
-    n = int(pc.sum(real).as_py() or 0)
-    ok = t.filter(pc.and_kleene(real, pc.and_kleene(pc.equal(t.column("status"), "ok"),
-                                                    pc.is_finite(t.column("real_reward")))))
-    if ok.num_rows == 0:
-        return n, None, None
-    best = pc.max(ok.column("real_reward")).as_py()
-    at = pc.min(ok.filter(pc.equal(ok.column("real_reward"), best)).column("eval_id")).as_py()
-    return n, float(best), at
+def _file_progress(path: str, mtime_ns: int, size: int) -> progress.Progress:
+    return progress.file_progress(path)
 
 
-def file_progress(path: Path) -> Progress:
+def file_progress(path: Path) -> progress.Progress:
+    """One committed batch file's share of its run's progress (cached: files never change)."""
     st = path.stat()
     return _file_progress(str(path), st.st_mtime_ns, st.st_size)
-
-
-def combine_progress(parts: Iterable[Progress]) -> Progress:
-    """The run's progress from its files': the counts added, the best of the bests (earliest id on ties)."""
-    n, best, best_id = 0, None, None
-    for k, b, i in parts:
-        n += k
-        if b is not None and (best is None or (b, -i) > (best, -best_id)):
-            best, best_id = b, i
-    return n, best, best_id
 
 
 def real_rows(path: Path) -> tuple[dict, ...]:
@@ -192,25 +168,40 @@ def _config_budget(config: dict[str, Any]) -> int | None:
         return v if isinstance(v, int) else None
 
 
-_progress_cache: dict[str, tuple[int, tuple[int, float | None, int | None]]] = {}
+_progress_cache: dict[str, tuple[tuple, progress.Progress]] = {}
 
 
-def run_progress(reader: RunReader) -> tuple[int, float | None, int | None]:
+def run_progress(reader: RunReader, manifest: Manifest | None = None) -> progress.Progress:
     """(real evaluations, best reward, its eval id), recomputed only when the evaluations folder changed.
 
-    Batches are committed by rename into that folder, which moves its mtime: one stat per run
-    per request instead of listing and stat-ing every batch file (the runs list is polled hard).
+    The manifest's ``progress`` (kept by the run's writer: aiea_service.archive.progress) covers the batch
+    files committed when it was written; only later files are read, unless the covered files are not
+    exactly those recorded (then all are read, so a damaged file shows). Batches are committed by rename
+    into the evaluations folder, which moves its mtime: one stat per run per request while nothing changed.
     """
     d = reader.paths.evaluations
     try:
-        key = d.stat().st_mtime_ns
+        key = (d.stat().st_mtime_ns, None if manifest is None else manifest.updated_at)
     except FileNotFoundError:
         return 0, None, None
     hit = _progress_cache.get(str(d))
     if hit is not None and hit[0] == key:
         return hit[1]
-    value = combine_progress(file_progress(p) for _, p in batch_files(reader))
-    if len(_progress_cache) > 4096:
+    files = batch_files(reader)
+    rec = progress.from_record(manifest.progress) if manifest is not None else None
+    value = None
+    if rec is not None:
+        done, batches, count, size = rec
+        covered = [p for s, p in files if s < batches]
+        try:
+            exact = len(covered) == count and sum(p.stat().st_size for p in covered) == size
+        except FileNotFoundError:
+            exact = False
+        if exact:
+            value = progress.combine([done, *(file_progress(p) for s, p in files if s >= batches)])
+    if value is None:
+        value = progress.combine(file_progress(p) for _, p in files)
+    if len(_progress_cache) > 8192:
         _progress_cache.clear()
     _progress_cache[str(d)] = (key, value)
     return value
@@ -220,7 +211,7 @@ def summarise(reader: RunReader, managed: set[str], manifest: Manifest | None = 
               detail: bool = False) -> dict[str, Any]:
     """A RunSummary (or RunDetail with ``detail``) from the run's folder."""
     m = manifest or reader.manifest()
-    used, best, best_id = run_progress(reader)
+    used, best, best_id = run_progress(reader, m)
     cfg = dict(m.config)
     out = {
         "run_id": m.run_id, "task": cfg.get("task"), "algorithm": cfg.get("algorithm"), "seed": cfg.get("seed"),

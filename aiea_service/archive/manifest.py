@@ -110,6 +110,9 @@ class Manifest:
     # one entry per finished generation: generation, evals_used, budget, best_reward, at, and
     # batches (evaluation batch files committed by then: orders it among the rows for event streams)
     generations: list[dict[str, Any]] = field(default_factory=list)
+    # real evaluations, best reward and its eval id as of the batch files committed when it was written
+    # (archive.progress; None in manifests of older writers)
+    progress: dict[str, Any] | None = None
 
     def __post_init__(self) -> None:
         if not self.updated_at:
@@ -178,7 +181,7 @@ MANIFEST_SCHEMA: dict[str, tuple[tuple[type, ...], bool]] = {  # field -> (types
     "status": (_STR, False), "created_at": (_STR, False), "updated_at": (_STR, False),
     "started_at": (_STR + _NULL, False), "finished_at": (_STR + _NULL, False), "attempts": (_INT, False),
     "error": (_STR + _NULL, False), "summary": (_OBJ + _NULL, False), "history": (_LIST, False),
-    "generations": (_LIST, False),
+    "generations": (_LIST, False), "progress": (_OBJ + _NULL, False),
 }
 
 

@@ -34,6 +34,7 @@ import pyarrow as pa
 import pyarrow.compute as pc
 import pyarrow.parquet as pq
 
+from . import progress as progress_
 from .atomic import fsync_path, make_dir, remove_temp_files, write_atomic, write_bytes_atomic
 from .errors import (
     ArchiveCorruptError,
@@ -126,13 +127,16 @@ class RunWriter:
     """Holds a run's lease and writes its folder; get one with :meth:`create` or :meth:`open`."""
 
     def __init__(self, paths: RunPaths, manifest: Manifest, lease: Lease, index: _Index,
-                 next_seq: int, cleaned: list[Path]):
+                 next_seq: int, cleaned: list[Path], progress: progress_.Progress = progress_.NONE,
+                 files: int = 0, size: int = 0):
         self.paths = paths
         self.lease = lease
         self.cleaned = cleaned  # temp files of interrupted writes removed on open
         self._manifest = manifest
         self._index = index
         self._seq = next_seq
+        # what every manifest written records as the run's progress (archive.progress)
+        self._progress, self._files, self._bytes = progress, files, size
         self._closed = False
         self._lock = threading.RLock()  # the run loop and e.g. a REST cancel may share one writer
 
@@ -198,10 +202,12 @@ class RunWriter:
             files = committed_files(paths.evaluations)
             index = _load_index(files)
             seqs = [int(m.group(1)) for p in files if (m := BATCH_NAME.fullmatch(p.name))]
+            done = progress_.combine(progress_.file_progress(p) for p in files)
+            size = sum(p.stat().st_size for p in files)
         except BaseException:
             lease.release()
             raise
-        return cls(paths, manifest, lease, index, max(seqs, default=-1) + 1, cleaned)
+        return cls(paths, manifest, lease, index, max(seqs, default=-1) + 1, cleaned, done, len(files), size)
 
     # ------------------------------------------------------------------ state
 
@@ -270,6 +276,9 @@ class RunWriter:
         self._seq += 1
         for i in keep:
             self._index.add(facts[i])
+        self._progress = progress_.combine([self._progress, progress_.table_progress(table)])
+        self._files += 1
+        self._bytes += path.stat().st_size
         return WriteResult(path, table.num_rows, skipped)
 
     def write_policy(self, eval_id: int, policy: bytes | str | Path) -> Path:
@@ -293,7 +302,8 @@ class RunWriter:
                    summary: Mapping[str, Any] | None = None) -> Manifest:
         """Move the run to ``status`` (manifest rewritten atomically); StatusTransitionError if illegal."""
         with self._lock:
-            manifest = self._manifest.transition(status, error=error, summary=summary)
+            manifest = dataclasses.replace(self._manifest.transition(status, error=error, summary=summary),
+                                           progress=self._progress_record())
             self._guard()
             write_manifest(self.paths.manifest, manifest, self.paths.staging)
             self._manifest = manifest
@@ -304,11 +314,15 @@ class RunWriter:
         with self._lock:
             item = to_json_object(entry, "generation entry") | {"at": utc_now(), "batches": self._seq}
             gens = [g for g in self._manifest.generations if g.get("generation") != item.get("generation")]
-            manifest = dataclasses.replace(self._manifest, generations=[*gens, item], updated_at=item["at"])
+            manifest = dataclasses.replace(self._manifest, generations=[*gens, item], updated_at=item["at"],
+                                           progress=self._progress_record())
             self._guard()
             write_manifest(self.paths.manifest, manifest, self.paths.staging)
             self._manifest = manifest
             return manifest
+
+    def _progress_record(self) -> dict:
+        return progress_.record(self._progress, self._seq, self._files, self._bytes)
 
     def heartbeat(self) -> None:
         """Renew the lease (needed only with ``heartbeat_thread=False``)."""
