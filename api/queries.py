@@ -314,13 +314,47 @@ def scan(root: Path) -> list[Manifest | tuple[Path, str]]:
             for e in run_index(root).entries()]
 
 
+_summary_cache: dict[tuple[str, str], tuple[tuple, dict]] = {}
+
+
+def cached_summary(root: Path, entry: Any, managed: set[str]) -> dict[str, Any]:
+    """A run's RunSummary as JSON data, cached while nothing it depends on changed: the manifest (the index
+    entry's key), the evaluations folder, whether this coordinator drives it or holds a status it could not
+    write. A run with a lease file is summarised afresh (its liveness depends on the time)."""
+    from .models import RunSummary
+
+    run_dir = root / entry.run_id
+    try:
+        evals = (run_dir / "evaluations").stat().st_mtime_ns
+    except FileNotFoundError:
+        evals = None
+    note = getattr(managed, "unrecorded", {}).get(entry.run_id)
+    sig = (entry.key, evals, entry.run_id in managed, None if note is None else note.get("at"))
+    key = (str(root), entry.run_id)
+    hit = _summary_cache.get(key)
+    leased = (run_dir / "lease.json").exists()
+    if hit is not None and hit[0] == sig and not leased:
+        return hit[1]
+    try:
+        reader = RunReader(entry.run_id, root)
+    except ArchiveError:
+        return damaged_summary(run_dir, "the run folder vanished", managed)
+    data = RunSummary(**summarise_or_damaged(reader, managed, entry.manifest)).model_dump(mode="json")
+    if not leased and data["status"] != DAMAGED:
+        if len(_summary_cache) > 16384:
+            _summary_cache.clear()
+        _summary_cache[key] = (sig, data)
+    return data
+
+
 def list_summaries(root: Path, managed: set[str], *, task: str | None = None, algorithm: str | None = None,
-                   status: str | None = None, limit: int = 100, offset: int = 0) -> dict[str, Any]:
+                   status: str | None = None, limit: int = 100, offset: int = 0, dump: bool = False) -> dict[str, Any]:
     """Filtered runs, newest first; only the page's runs have their rows read. A run whose manifest
     cannot be read is listed as ``damaged`` (with the reason) and never breaks the listing.
 
     The runs come from the archive's index (:mod:`aiea_service.archive.index`), already in order, so
-    without a filter a page costs its own runs only."""
+    without a filter a page costs its own runs only. ``dump``: each run as RunSummary JSON data, from a cache
+    of unchanged runs' summaries (:func:`cached_summary`)."""
     entries = run_index(root).entries()
     if task is None and algorithm is None and status is None:
         found = entries
@@ -333,7 +367,15 @@ def list_summaries(root: Path, managed: set[str], *, task: str | None = None, al
     runs = []
     for e in found[offset: offset + limit] if status != DAMAGED else found:
         if e.manifest is None:
-            runs.append(damaged_summary(root / e.run_id, scrub(e.damage or "unreadable", root), managed))
+            entry = damaged_summary(root / e.run_id, scrub(e.damage or "unreadable", root), managed)
+            if dump:
+                from .models import RunSummary
+
+                entry = RunSummary(**entry).model_dump(mode="json")
+            runs.append(entry)
+            continue
+        if dump:
+            runs.append(cached_summary(root, e, managed))
             continue
         try:
             reader = RunReader(e.run_id, root)

@@ -4,9 +4,11 @@ Reads come from the archive folders, so runs launched by ``aiea run`` or a Ray j
 listed like the coordinator's own; they are read-only here (cancel and resume: 409).
 """
 
+import json
 from typing import Annotated, Literal
 
-from fastapi import APIRouter, Body, HTTPException, Query, Response
+import anyio
+from fastapi import APIRouter, Body, HTTPException, Query, Request, Response
 from fastapi.exceptions import RequestValidationError
 
 from aiea_service.archive import InvalidNameError, LeaseHeldError, RunExistsError, RunReader, check_name, lease_live
@@ -15,7 +17,7 @@ from aiea_service.config import ALGORITHMS, RunConfig
 from workers.manager import TooManyRunsError
 
 from .. import queries
-from ..deps import WRITE, ActiveRuns, AnyReader, ArchiveRoot, ManagerDep, ReaderDep
+from ..deps import WRITE, ActiveRuns, AnyReader, ArchiveRoot, ManagerDep, ReaderDep, get_active
 from ..errors import responses
 from ..models import RunAction, RunDetail, RunList, RunSummary
 
@@ -49,13 +51,19 @@ def create_run(manager: ManagerDep, root: ArchiveRoot,
 
 
 @router.get("", operation_id="list_runs", response_model=RunList)
-def list_runs(root: ArchiveRoot, active: ActiveRuns, task: str | None = Query(None, max_length=200),
-              algorithm: Literal[ALGORITHMS] | None = None,
-              status: Literal[(*RUN_STATUSES, queries.DAMAGED)] | None = None,
-              limit: int = Query(100, ge=1, le=1000), offset: int = Query(0, ge=0)) -> dict:
+async def list_runs(root: ArchiveRoot, request: Request, task: str | None = Query(None, max_length=200),
+                    algorithm: Literal[ALGORITHMS] | None = None,
+                    status: Literal[(*RUN_STATUSES, queries.DAMAGED)] | None = None,
+                    limit: int = Query(100, ge=1, le=1000), offset: int = Query(0, ge=0)) -> Response:
     """Runs of the archive, however they were launched, newest first."""
-    return queries.list_summaries(root, active, task=task, algorithm=algorithm, status=status, limit=limit,
-                                  offset=offset)
+    active = get_active(request.app.state.manager)
+
+    def page() -> bytes:  # the dashboard polls this hard: summaries come cached and serialised once (issue 30)
+        data = queries.list_summaries(root, active, task=task, algorithm=algorithm, status=status, limit=limit,
+                                      offset=offset, dump=True)
+        return json.dumps(data, separators=(",", ":"), allow_nan=False).encode()
+
+    return Response(await anyio.to_thread.run_sync(page), media_type="application/json")
 
 
 @router.get("/{run_id}", operation_id="get_run", response_model=RunDetail, responses=responses(404))

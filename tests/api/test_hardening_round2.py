@@ -243,6 +243,30 @@ def test_the_runs_index_parses_each_manifest_once_and_pages_in_order(archive):
     assert queries.run_index(archive).reads <= 121  # the API's listing uses the process's index
 
 
+def test_a_finished_runs_summary_reads_no_batch_file(client, manager, archive, monkeypatch):
+    """Item 2: the writer keeps each run's progress in its manifest, so listing a finished run opens none of
+    its batch files; a covered file that changed (truncated) is noticed and the run is damaged."""
+    from aiea_service.archive import progress
+    from api import queries
+
+    run_id = completed(client, manager)
+    before = client.get(f"/api/runs/{run_id}").json()
+    queries._progress_cache.clear()
+    queries._file_progress.cache_clear()
+    opened = []
+    real = progress.file_progress
+    monkeypatch.setattr(progress, "file_progress", lambda p: opened.append(p) or real(p))
+    listed = next(r for r in client.get("/api/runs").json()["runs"] if r["run_id"] == run_id)
+    assert opened == [] and (listed["evals_used"], listed["best_reward"], listed["best_eval_id"]) == \
+        (before["evals_used"], before["best_reward"], before["best_eval_id"]) and listed["evals_used"] == 6
+    batch = sorted((archive / run_id / "evaluations").glob("*.parquet"))[0]
+    batch.write_bytes(batch.read_bytes()[:40])  # in place: the folder's mtime stays, as main's cache key did
+    queries._progress_cache.clear()  # a restarted coordinator (or a changed folder) looks again
+    queries._summary_cache.clear()
+    listed = next(r for r in client.get("/api/runs").json()["runs"] if r["run_id"] == run_id)
+    assert opened and listed["status"] == "damaged" and batch.name in listed["error"], listed
+
+
 def test_health_and_tasks_answer_while_every_worker_thread_is_busy(archive, manager):
     """Item 2: /api/health and /api/tasks need no worker thread: they answer while a flood holds them all."""
     release = threading.Event()
