@@ -371,7 +371,7 @@ def test_a_disk_that_fills_mid_run_fails_the_run_at_once_and_it_is_written_and_r
 
     monkeypatch.setattr(atomic, "write_atomic", write_atomic)
     monkeypatch.setattr(writer, "write_atomic", write_atomic)
-    monkeypatch.setattr(manager_mod, "FLUSH_S", 0.2)
+    monkeypatch.setattr(manager_mod, "FLUSH_S", 0.2, raising=False)  # (absent on main)
     m = RunManager(archive, evaluator_factory=Factory(delay=0.3), max_concurrent=1)
     try:
         with make_client(archive, m, orphan_check_s=0.2) as client:
