@@ -458,8 +458,10 @@ def test_the_token_comes_from_a_file_never_a_flag(tmp_path, capsys):
     """Item 7: `--token T` (readable in /proc/PID/cmdline) is refused in one line; --token-file reads it."""
     from aiea_service import cli
 
-    with pytest.raises(SystemExit) as exit_:
-        cli.main(["serve", "--token", "T", "--archive", str(tmp_path / "a")])
+    with socket.socket() as busy, pytest.raises(SystemExit) as exit_:  # a taken port: never a server started
+        busy.bind(("127.0.0.1", 0))
+        busy.listen(1)
+        cli.main(["serve", "--token", "T", "--port", str(busy.getsockname()[1]), "--archive", str(tmp_path / "a")])
     assert exit_.value.code == 2
     err = capsys.readouterr().err
     assert "--token-file" in err and "readable" in err

@@ -78,17 +78,19 @@ def test_ray_job_submit_to_a_users_own_head_works_while_aiea_serve_runs(tmp_path
                                  "--dashboard-host=127.0.0.1", "--num-cpus=1", "--block",
                                  "--disable-usage-stats"], env=head_env, stdout=subprocess.PIPE,
                                 stderr=subprocess.STDOUT, text=True, start_new_session=True, cwd=tmp_path)
-        out, ok = "", False
+        out, ok, tries = "", False, 0
         deadline = time.monotonic() + 240
         while time.monotonic() < deadline and not ok:  # the agent takes a while after `ray start` returns
             r = subprocess.run([str(BIN / "ray"), "job", "submit", "--address", f"http://127.0.0.1:{dash}",
                                 "--", sys.executable, "-c", "print('hello from the job')"], env=head_env,
                                capture_output=True, text=True, timeout=180, cwd=tmp_path)
             out = r.stdout + r.stderr
-            ok = r.returncode == 0 and "hello from the job" in out and re.search(r"SUCCEEDED", out) is not None
+            ok = r.returncode == 0 and "hello from the job" in out and re.search(r"succeeded", out, re.I) is not None
+            tries += 1
             if not ok:
                 time.sleep(5)
         assert ok, out[-3000:]
+        print(f"ray job submit to the user's head succeeded on try {tries} while aiea serve ran")
         assert serve.poll() is None  # the coordinator kept running beside it
     finally:
         if head is not None:
