@@ -198,9 +198,6 @@ class RunManager:
                 if h.cancel.is_set() and not h.interrupted and not self._detaching.is_set():
                     h.resume_after = True  # cancelling now: its thread resumes it once the cancel is recorded
                 return run_id
-            if run_id in self._unrecorded:
-                # its failure is not on disk yet (disk full): resume from memory's view, drop the pending write
-                self._unrecorded.pop(run_id, None)
         reserved = not beyond_cap
         if reserved:
             self._reserve_room()
@@ -216,6 +213,8 @@ class RunManager:
             except BaseException:
                 writer.close()
                 raise
+            with self._lock:  # a failure not yet written (disk full) is moot: the run goes on, we hold its lease
+                self._unrecorded.pop(run_id, None)
             self._start(writer, config, reserved=reserved)
         except BaseException:
             if reserved:
