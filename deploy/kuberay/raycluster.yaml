@@ -25,6 +25,8 @@ spec:
       # 0.25 CPU) and one Ray job's pool of 4, so the PPO tasks (1 CPU) go to the workers.
       num-cpus: "3"
       disable-usage-stats: "true"
+      # failure detection in seconds, not minutes (docs/hardening.md, "Partitions": what it costs)
+      system-config: '{"health_check_period_ms":2000,"health_check_timeout_ms":3000,"health_check_failure_threshold":5,"grpc_client_keepalive_time_ms":10000,"grpc_client_keepalive_timeout_ms":5000}'
     template:
       metadata:
         labels:

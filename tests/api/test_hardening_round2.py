@@ -599,3 +599,24 @@ def test_a_private_ray_takes_none_of_rays_fixed_ports():
     ports = json.loads(next(ln for ln in out.splitlines() if ln.startswith("PORTS")).split(" ", 1)[1])
     assert len(ports) >= 5, ports  # GCS, raylet, agents... were seen
     assert not set(ports) & {52365, 8265, 6379, 10001, 44217, 44227}, ports
+
+
+# --------------------------------------------------------------------------- 10 partitions with the documented settings
+
+def test_the_documented_heads_carry_the_testbeds_failure_detection():
+    """Item 10: the `ray start --head` of deploy/ray-up and the KubeRay head start with the failure-detection
+    settings the testbed measured (deploy/testbed/testbed.py FAST_DETECTION), not Ray's minutes-long ones."""
+    import re
+
+    import yaml
+
+    sys.path.insert(0, str(REPO / "deploy" / "testbed"))
+    try:
+        from testbed import FAST_DETECTION
+    finally:
+        sys.path.pop(0)
+    ray_up = yaml.safe_load((REPO / "deploy" / "ray-up" / "cluster.yaml").read_text())
+    head = next(c for c in ray_up["head_start_ray_commands"] if "ray start --head" in c)
+    assert json.loads(re.search(r"--system-config='([^']*)'", head).group(1)) == FAST_DETECTION
+    kuberay = yaml.safe_load((REPO / "deploy" / "kuberay" / "raycluster.yaml").read_text())
+    assert json.loads(kuberay["spec"]["headGroupSpec"]["rayStartParams"]["system-config"]) == FAST_DETECTION
