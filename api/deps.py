@@ -28,21 +28,21 @@ RUN_ID_PATTERN = r"^[A-Za-z0-9][A-Za-z0-9._-]{0,127}$"  # archive.names.check_na
 RunId = Annotated[str, PathParam(pattern=RUN_ID_PATTERN, max_length=128, description="run id (the folder name)")]
 
 
-def get_settings(request: Request) -> Settings:
+async def get_settings(request: Request) -> Settings:  # async: no worker thread (health)
     return request.app.state.settings
 
 
 SettingsDep = Annotated[Settings, Depends(get_settings)]
 
 
-def get_archive_root(settings: SettingsDep) -> Path:
+async def get_archive_root(settings: SettingsDep) -> Path:
     return settings.archive
 
 
 ArchiveRoot = Annotated[Path, Depends(get_archive_root)]
 
 
-def get_optional_manager(request: Request) -> RunManager | None:
+async def get_optional_manager(request: Request) -> RunManager | None:
     """The run manager, None while the coordinator starts or shuts down (reads go on without one)."""
     return request.app.state.manager
 
@@ -60,9 +60,19 @@ def get_manager(m: OptionalManager) -> RunManager:
 ManagerDep = Annotated[RunManager, Depends(get_manager)]
 
 
+class Managed(set):
+    """The ids of the runs this coordinator drives, and (``unrecorded``) the final statuses it could not write
+    to the archive yet (a full disk): readers show those instead of the disk's ``running``."""
+
+    unrecorded: dict[str, dict] = {}
+
+
 def get_active(m: OptionalManager) -> set[str]:
     """The runs this coordinator drives now (a RunSummary's ``managed``); none without a manager."""
-    return set(m.active()) if m is not None else set()
+    out = Managed(m.active() if m is not None else ())
+    unrecorded = getattr(m, "unrecorded", None)
+    out.unrecorded = unrecorded() if unrecorded is not None else {}
+    return out
 
 
 ActiveRuns = Annotated[set[str], Depends(get_active)]

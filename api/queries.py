@@ -26,7 +26,9 @@ import pyarrow.compute as pc
 import pyarrow.dataset as ds
 import pyarrow.parquet as pq
 
-from aiea_service.archive import ArchiveError, Manifest, RunReader, check_name, lease_live, read_manifest
+from aiea_service.archive import ArchiveError, Manifest, RunReader, check_name, lease_live, progress
+from aiea_service.archive.index import run_index
+from aiea_service.archive.manifest import TERMINAL, transient_os_error
 from aiea_service.archive.names import MANIFEST
 from aiea_service.archive.schema import columns
 from aiea_service.archive.writer import BATCH_NAME
@@ -91,12 +93,25 @@ def batch_files(reader: RunReader) -> list[tuple[float, Path]]:
 
 @lru_cache(maxsize=16384)
 def _file_real_rows(path: str, mtime_ns: int, size: int) -> tuple[dict, ...]:
-    t = pq.read_table(path, columns=_REAL_COLUMNS)
-    t = t.filter(pc.field("kind").isin(["real", "audit"]))
+    # ParquetFile.read, not pq.read_table: the latter goes through the dataset machinery, ~5x slower for
+    # these small files, and a cold listing of 2,000 runs reads thousands of them (issue 30)
+    t = pq.ParquetFile(path).read(columns=_REAL_COLUMNS)
+    t = t.filter(pc.is_in(t.column("kind"), pa.array(["real", "audit"])))
     rows = t.to_pylist()
     for r in rows:
         r["real_reward"] = finite(r["real_reward"])
     return tuple(rows)
+
+
+@lru_cache(maxsize=65536)
+def _file_progress(path: str, mtime_ns: int, size: int) -> progress.Progress:
+    return progress.file_progress(path)
+
+
+def file_progress(path: Path) -> progress.Progress:
+    """One committed batch file's share of its run's progress (cached: files never change)."""
+    st = path.stat()
+    return _file_progress(str(path), st.st_mtime_ns, st.st_size)
 
 
 def real_rows(path: Path) -> tuple[dict, ...]:
@@ -128,6 +143,24 @@ def best_so_far_curve(reader: RunReader) -> list[float | None]:
 # --------------------------------------------------------------------------- run summaries
 
 def config_budget(config: dict[str, Any]) -> int | None:
+    """The run's budget of real evaluations (cached by the config's content: validating a RunConfig for each
+    run of every listed page was a third of a warm page's cost)."""
+    try:
+        key = json.dumps(config, sort_keys=True)
+    except (TypeError, ValueError):
+        return _config_budget(config)
+    hit = _budget_cache.get(key)
+    if hit is None:
+        if len(_budget_cache) > 4096:
+            _budget_cache.clear()
+        hit = _budget_cache[key] = (_config_budget(config),)
+    return hit[0]
+
+
+_budget_cache: dict[str, tuple[int | None]] = {}
+
+
+def _config_budget(config: dict[str, Any]) -> int | None:
     try:
         return RunConfig(**config).budget()
     except Exception:  # a manifest written by another version: report what it says
@@ -135,26 +168,40 @@ def config_budget(config: dict[str, Any]) -> int | None:
         return v if isinstance(v, int) else None
 
 
-_progress_cache: dict[str, tuple[int, tuple[int, float | None, int | None]]] = {}
+_progress_cache: dict[str, tuple[tuple, progress.Progress]] = {}
 
 
-def run_progress(reader: RunReader) -> tuple[int, float | None, int | None]:
+def run_progress(reader: RunReader, manifest: Manifest | None = None) -> progress.Progress:
     """(real evaluations, best reward, its eval id), recomputed only when the evaluations folder changed.
 
-    Batches are committed by rename into that folder, which moves its mtime: one stat per run
-    per request instead of listing and stat-ing every batch file (the runs list is polled hard).
+    The manifest's ``progress`` (kept by the run's writer: aiea_service.archive.progress) covers the batch
+    files committed when it was written; only later files are read, unless the covered files are not
+    exactly those recorded (then all are read, so a damaged file shows). Batches are committed by rename
+    into the evaluations folder, which moves its mtime: one stat per run per request while nothing changed.
     """
     d = reader.paths.evaluations
     try:
-        key = d.stat().st_mtime_ns
+        key = (d.stat().st_mtime_ns, None if manifest is None else manifest.updated_at)
     except FileNotFoundError:
         return 0, None, None
     hit = _progress_cache.get(str(d))
     if hit is not None and hit[0] == key:
         return hit[1]
-    rows = [r for _, p in batch_files(reader) for r in real_rows(p)]
-    value = (sum(r["kind"] == "real" for r in rows), *best_of(rows))
-    if len(_progress_cache) > 4096:
+    files = batch_files(reader)
+    rec = progress.from_record(manifest.progress) if manifest is not None else None
+    value = None
+    if rec is not None:
+        done, batches, count, size = rec
+        covered = [p for s, p in files if s < batches]
+        try:
+            exact = len(covered) == count and sum(p.stat().st_size for p in covered) == size
+        except FileNotFoundError:
+            exact = False
+        if exact:
+            value = progress.combine([done, *(file_progress(p) for s, p in files if s >= batches)])
+    if value is None:
+        value = progress.combine(file_progress(p) for _, p in files)
+    if len(_progress_cache) > 8192:
         _progress_cache.clear()
     _progress_cache[str(d)] = (key, value)
     return value
@@ -164,7 +211,7 @@ def summarise(reader: RunReader, managed: set[str], manifest: Manifest | None = 
               detail: bool = False) -> dict[str, Any]:
     """A RunSummary (or RunDetail with ``detail``) from the run's folder."""
     m = manifest or reader.manifest()
-    used, best, best_id = run_progress(reader)
+    used, best, best_id = run_progress(reader, m)
     cfg = dict(m.config)
     out = {
         "run_id": m.run_id, "task": cfg.get("task"), "algorithm": cfg.get("algorithm"), "seed": cfg.get("seed"),
@@ -174,9 +221,14 @@ def summarise(reader: RunReader, managed: set[str], manifest: Manifest | None = 
         "writer_live": lease_live(reader.paths.run_dir), "error": client_error(m.error, reader.paths.root),
         "config": cfg,
     }
+    note = getattr(managed, "unrecorded", {}).get(m.run_id)
+    if note is not None and m.status not in TERMINAL:  # a final status the disk refused (full): memory's word
+        out.update(status=note["status"], error=client_error(note["error"], reader.paths.root))
     if detail:
         history = [{**h, "error": client_error(h["error"], reader.paths.root)} if h.get("error") else h
                    for h in m.history]
+        if note is not None and m.status not in TERMINAL:
+            history.append({"status": note["status"], "at": note["at"], "error": out["error"]})
         out.update(history=history, summary=m.summary, attempts=m.attempts, started_at=m.started_at,
                    finished_at=m.finished_at, best_so_far=best_so_far_curve(reader))
     return out
@@ -228,7 +280,9 @@ def summarise_or_damaged(reader: RunReader, managed: set[str], manifest: Manifes
     """:func:`summarise`, or the run's ``damaged`` entry when its folder cannot be read."""
     try:
         return summarise(reader, managed, manifest, detail)
-    except (ArchiveError, pa.ArrowException, OSError, ValueError, TypeError, KeyError) as exc:
+    except Exception as exc:  # noqa: BLE001 - whatever a run's files do, it is that run's damage
+        if transient_os_error(exc):
+            raise  # no descriptors or space right now: a 503 to retry, not a damaged run
         return damaged_summary(reader.paths.run_dir, damage_of(reader, exc), managed, detail)
 
 
@@ -254,43 +308,80 @@ def scan_manifests(root: Path) -> list[Manifest]:
 
 
 def scan(root: Path) -> list[Manifest | tuple[Path, str]]:
-    """Every run folder: its manifest, or ``(folder, reason)`` when the manifest is damaged."""
-    out: list[Manifest | tuple[Path, str]] = []
-    for d in run_dirs(root):
-        try:
-            out.append(read_manifest(d / MANIFEST))
-        except FileNotFoundError:
-            continue  # removed since the listing
-        except (ArchiveError, ValueError, OSError) as exc:
-            out.append((d, scrub(str(exc), root)))
-    return out
+    """Every run folder, newest first: its manifest, or ``(folder, reason)`` when it is damaged (from the
+    archive's index: manifests are parsed again only when they change)."""
+    return [e.manifest if e.manifest is not None else (root / e.run_id, scrub(e.damage or "unreadable", root))
+            for e in run_index(root).entries()]
+
+
+_summary_cache: dict[tuple[str, str], tuple[tuple, dict]] = {}
+
+
+def cached_summary(root: Path, entry: Any, managed: set[str]) -> dict[str, Any]:
+    """A run's RunSummary as JSON data, cached while nothing it depends on changed: the manifest (the index
+    entry's key), the evaluations folder, whether this coordinator drives it or holds a status it could not
+    write. A run with a lease file is summarised afresh (its liveness depends on the time)."""
+    from .models import RunSummary
+
+    run_dir = root / entry.run_id
+    try:
+        evals = (run_dir / "evaluations").stat().st_mtime_ns
+    except FileNotFoundError:
+        evals = None
+    note = getattr(managed, "unrecorded", {}).get(entry.run_id)
+    sig = (entry.key, evals, entry.run_id in managed, None if note is None else note.get("at"))
+    key = (str(root), entry.run_id)
+    hit = _summary_cache.get(key)
+    leased = (run_dir / "lease.json").exists()
+    if hit is not None and hit[0] == sig and not leased:
+        return hit[1]
+    try:
+        reader = RunReader(entry.run_id, root)
+    except ArchiveError:
+        return damaged_summary(run_dir, "the run folder vanished", managed)
+    data = RunSummary(**summarise_or_damaged(reader, managed, entry.manifest)).model_dump(mode="json")
+    if not leased and data["status"] != DAMAGED:
+        if len(_summary_cache) > 16384:
+            _summary_cache.clear()
+        _summary_cache[key] = (sig, data)
+    return data
 
 
 def list_summaries(root: Path, managed: set[str], *, task: str | None = None, algorithm: str | None = None,
-                   status: str | None = None, limit: int = 100, offset: int = 0) -> dict[str, Any]:
+                   status: str | None = None, limit: int = 100, offset: int = 0, dump: bool = False) -> dict[str, Any]:
     """Filtered runs, newest first; only the page's runs have their rows read. A run whose manifest
-    cannot be read is listed as ``damaged`` (with the reason) and never breaks the listing."""
-    found: list[tuple[str, str, Any]] = []  # (created_at, run_id, manifest or damaged entry)
-    for m in scan(root):
-        if isinstance(m, Manifest):
-            if (task is None or m.config.get("task") == task) and \
-                    (algorithm is None or m.config.get("algorithm") == algorithm) and \
-                    (status is None or m.status == status or status == DAMAGED):
-                found.append((m.created_at, m.run_id, m))
-        elif task is None and algorithm is None and status in (None, DAMAGED):
-            entry = damaged_summary(m[0], m[1], managed)
-            found.append((entry["created_at"], entry["run_id"], entry))
-    found.sort(key=lambda f: (_sort_time(f[0]), f[1]), reverse=True)
+    cannot be read is listed as ``damaged`` (with the reason) and never breaks the listing.
+
+    The runs come from the archive's index (:mod:`aiea_service.archive.index`), already in order, so
+    without a filter a page costs its own runs only. ``dump``: each run as RunSummary JSON data, from a cache
+    of unchanged runs' summaries (:func:`cached_summary`)."""
+    entries = run_index(root).entries()
+    if task is None and algorithm is None and status is None:
+        found = entries
+    else:
+        found = [e for e in entries if (e.manifest is None and task is None and algorithm is None
+                                        and status in (None, DAMAGED)) or
+                 (e.manifest is not None and (task is None or e.manifest.config.get("task") == task) and
+                  (algorithm is None or e.manifest.config.get("algorithm") == algorithm) and
+                  (status is None or e.manifest.status == status or status == DAMAGED))]
     runs = []
-    for _, run_id, m in found[offset: offset + limit] if status != DAMAGED else found:
-        if isinstance(m, dict):
-            runs.append(m)
+    for e in found[offset: offset + limit] if status != DAMAGED else found:
+        if e.manifest is None:
+            entry = damaged_summary(root / e.run_id, scrub(e.damage or "unreadable", root), managed)
+            if dump:
+                from .models import RunSummary
+
+                entry = RunSummary(**entry).model_dump(mode="json")
+            runs.append(entry)
+            continue
+        if dump:
+            runs.append(cached_summary(root, e, managed))
             continue
         try:
-            reader = RunReader(run_id, root)
+            reader = RunReader(e.run_id, root)
         except ArchiveError:
-            continue  # vanished since the scan
-        runs.append(summarise_or_damaged(reader, managed, m))
+            continue  # vanished since the refresh
+        runs.append(summarise_or_damaged(reader, managed, e.manifest))
     if status == DAMAGED:  # a batch file's damage shows only once the run's rows are read
         runs = [r for r in runs if r["status"] == DAMAGED]
         return {"total": len(runs), "runs": runs[offset: offset + limit]}
@@ -420,7 +511,7 @@ def reports(root: Path) -> list[dict[str, Any]]:
                 st = (d / page).lstat()  # lstat: a link is not a report page (see report_path)
             except OSError:
                 continue
-            if stat.S_ISREG(st.st_mode):
+            if stat.S_ISREG(st.st_mode) and st.st_nlink == 1:
                 out.append({"name": d.name, "url": f"/reports/{d.name}/{page}",
                             "updated_at": datetime.fromtimestamp(st.st_mtime, UTC)})
                 break
@@ -429,7 +520,8 @@ def reports(root: Path) -> list[dict[str, Any]]:
 
 def report_path(root: Path, name: str, file: str) -> Path | None:
     """``<archive>/reports/<name>/<file>`` if it is a regular file (no symlink on the way) that resolves
-    inside the archive's reports folder; else None."""
+    inside the archive's reports folder and has no other name (a hard link can name any file of the
+    filesystem from inside the folder: ``st_nlink`` > 1 is refused); else None."""
     base = root / "reports"
     path = base / name / file
     try:
@@ -439,7 +531,7 @@ def report_path(root: Path, name: str, file: str) -> Path | None:
         inside = path.resolve(strict=True).is_relative_to(base.resolve(strict=True))
     except (OSError, RuntimeError):
         return None
-    return path if stat.S_ISREG(st.st_mode) and inside else None
+    return path if stat.S_ISREG(st.st_mode) and st.st_nlink == 1 and inside else None
 
 
 def dumps(data: Any) -> str:
