@@ -390,5 +390,6 @@ def record_session(record: Path) -> None:
     session = private_session_dir()
     if session:
         tmp = Path(record).with_suffix(".tmp")
+        tmp.parent.mkdir(parents=True, exist_ok=True)  # a study's archive may not exist yet
         tmp.write_text(json.dumps({"session_dir": session, "pid": os.getpid()}))
         os.replace(tmp, record)
