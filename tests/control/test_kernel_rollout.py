@@ -162,18 +162,33 @@ def test_a_star_and_the_policy_replay_to_the_recorded_fitness(alone):
     assert ret == alone.fitness and np.array_equal(acts, alone.actions)
 
 
+LANES_CHILD = """
+import json
+import numpy as np
+import torch
+from aiea_service.body import random_body
+from aiea_service.control.batched import GroupTrainer
+from aiea_service.control.ppo import PPOSettings
+rng = np.random.default_rng(4)
+bodies = [random_body(rng) for _ in range(8)]
+block = GroupTrainer("Walker-v0", bodies, list(range(8)), PPOSettings(rollout="kernel"))
+alone = GroupTrainer("Walker-v0", bodies[:1], [0], PPOSettings(rollout="kernel"))
+for tr in (block, alone):
+    tr.update()
+    tr.update()
+same = {name: bool(np.array_equal(getattr(block.buf, name)[:, :1], getattr(alone.buf, name)))
+        for name in ("obs", "actions", "rewards", "values", "advantages")}
+same["obs_rms"] = bool(np.array_equal(block.env.obs_rms.mean[:1], alone.env.obs_rms.mean))
+same["weights"] = all(bool(torch.equal(block.net.w[k][:1], alone.net.w[k])) for k in block.net.w)
+print(json.dumps({"layouts": [block.env.tb.sim.layout, alone.env.tb.sim.layout], "same": same}))
+"""
+
+
 def test_a_lanes_block_of_eight_gives_the_bits_of_the_packed_layout():
     """Eight bodies fill a block of SIMD lanes; the first of them alone runs packed. The physics
-    is the same bits in both layouts and the actor, reward and normalisation are the same code."""
-    bodies = _bodies(4, 8)
-    block = GroupTrainer("Walker-v0", bodies, list(range(8)), PPOSettings(rollout="kernel"))
-    alone = GroupTrainer("Walker-v0", bodies[:1], [0], PPOSettings(rollout="kernel"))
-    assert (block.env.tb.sim.layout, alone.env.tb.sim.layout) == ("simd", "packed")
-    for tr in (block, alone):
-        tr.update()
-        tr.update()
-    for name in ("obs", "actions", "rewards", "values", "advantages"):
-        assert np.array_equal(getattr(block.buf, name)[:, :1], getattr(alone.buf, name)), name
-    assert np.array_equal(block.env.obs_rms.mean[:1], alone.env.obs_rms.mean)
-    for k in block.net.w:
-        assert torch.equal(block.net.w[k][:1], alone.net.w[k]), k
+    is the same bits in both layouts and the actor, reward and normalisation are the same code.
+    A fresh process: the lanes run only on the thread that initialised Taichi."""
+    res = subprocess.run([sys.executable, "-c", LANES_CHILD], capture_output=True, text=True, check=True)
+    out = json.loads(res.stdout.strip().splitlines()[-1])
+    assert out["layouts"] == ["simd", "packed"]
+    assert all(out["same"].values()), out["same"]

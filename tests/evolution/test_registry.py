@@ -25,7 +25,7 @@ def test_cli_help_lists_the_registry(capsys):
     with pytest.raises(SystemExit):
         main(["run", "--help"])
     out = " ".join(capsys.readouterr().out.split())
-    assert "aiea | aiea-noe | aieac | ga | gac | bo | rfea (default aiea)" in out
+    assert "aiea | aiea-noe | aieac | ga | gac | bo | rfea (any case; default aiea)" in out
 
 
 def test_study_and_accuracy_sets_are_the_registry():
