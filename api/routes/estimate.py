@@ -14,6 +14,7 @@ from aiea_service.presets import PRESET_FIELDS, RUN_PRESETS
 from aiea_service.study.estimate import estimate_run
 
 from ..deps import SettingsDep
+from ..errors import responses
 
 router = APIRouter(tags=["meta"])
 
@@ -38,7 +39,7 @@ class Preset(BaseModel):
     estimate: Estimate | None = None
 
 
-@router.post("/estimate", operation_id="estimate_run", response_model=Estimate)
+@router.post("/estimate", operation_id="estimate_run", response_model=Estimate, responses=responses(400, 413))
 def estimate(settings: SettingsDep, config: Annotated[RunConfig, Body(examples=[
         {"task": "Walker-v0", "algorithm": "aiea", "pop_size": 8, "max_evals": 16, "ppo_updates": 20}])]) -> dict:
     """Estimated CPU and wall-clock minutes of the run ``config`` describes (nothing is started)."""
