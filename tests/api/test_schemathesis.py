@@ -189,8 +189,9 @@ def test_no_server_errors_nan_included(served):
         on_run()
     assert len(seen) == 18, sorted(seen)  # every operation but the two event streams
     answered = {op for op, codes in seen.items() if any(200 <= c < 300 for c in codes)}
-    # a generated config rarely passes every cross-field rule, and run "0" is finished (cancel/resume: 409)
-    assert set(seen) - answered <= {"POST /api/runs", "POST /api/runs/{run_id}/cancel",
+    # a generated config rarely passes every cross-field rule (creating a run and estimating one take the
+    # same body), and run "0" is finished (cancel/resume: 409)
+    assert set(seen) - answered <= {"POST /api/runs", "POST /api/estimate", "POST /api/runs/{run_id}/cancel",
                                     "POST /api/runs/{run_id}/resume"}, seen
     assert not any(code >= 500 for codes in seen.values() for code in codes), seen
     assert nonfinite and {code for _, code in nonfinite} <= {401, 404, 409, 413, 422, 429}, nonfinite
