@@ -16,29 +16,13 @@ updates (collection + learning, no evaluation episodes): env-steps per wall and 
 from __future__ import annotations
 
 import argparse
-import contextlib
 import json
 import os
 import sys
 import time
-from collections.abc import Iterator
 
 import numpy as np
-
-
-@contextlib.contextmanager
-def quiet_stdout() -> Iterator[None]:
-    sys.stdout.flush()
-    saved = os.dup(1)
-    devnull = os.open(os.devnull, os.O_WRONLY)
-    try:
-        os.dup2(devnull, 1)
-        yield
-    finally:
-        sys.stdout.flush()
-        os.dup2(saved, 1)
-        os.close(saved)
-        os.close(devnull)
+from evogym_peer import quiet_stdout  # this folder's EvoGym peer: fd 1 to /dev/null around EvoGym's banner
 
 
 def run(task: str, body: list, updates: int, seed: int) -> dict:
