@@ -16,6 +16,7 @@ import time
 
 import numpy as np
 
+from .nets import _LOG_SQRT_2PI_F32  # the numpy policy's own constant: the same log-densities
 from .rollout import GroupBuffer, GroupEnv
 
 
@@ -78,7 +79,7 @@ class KernelRollout:
         self.S[:, 2 * op + 1] = env.ret_rms.mean
         self.S[:, 2 * op + 2] = env.ret_rms.var
         self.S[:, 2 * op + 3] = env.ret_rms.count.reshape(-1)
-        from ...sim.policy_rollout import R_RET
+        from ...sim.policy_rollout import R_RET  # after Taichi's start (the module defines kernels)
 
         self.R[:, R_RET] = env.returns.reshape(-1)
 
@@ -162,5 +163,3 @@ class KernelRollout:
         clock["policy"] += time.perf_counter() - t0
         return last, dones[-1].copy()
 
-
-_LOG_SQRT_2PI_F32 = np.float32(np.log(np.sqrt(2 * np.pi)))
