@@ -1,7 +1,12 @@
-"""RunConfig: the one typed description of a run (CLI flags, REST body and manifest alike).
+"""RunConfig: the one typed tree of a run's settings (CLI flags, study fields, REST body, manifest).
 
-Field names match the ``aiea run`` flags (docs/contracts.md contract): task, algorithm, seed,
-pop_size, max_evals, ppo_updates, ...
+The top level holds the contract's names, which match the ``aiea run`` flags (docs/contracts.md):
+task, algorithm, seed, pop_size, max_evals, ppo_updates, ... The learner's hyperparameters nest
+under ``ppo`` (:class:`~aiea_service.control.ppo_config.PPOHyper`: ``--ppo-learning-rate``, a
+study's ``ppo:`` block, the REST body's ``"ppo": {...}``). Every default is defined once, here or
+in ppo_config. The manifest stores :meth:`RunConfig.resolved` (every field, task defaults filled
+in) and a resume reads it back with :func:`stored_config`, so a default changed in code later
+never changes what a stored run trains.
 """
 
 from __future__ import annotations
@@ -10,6 +15,7 @@ from typing import Literal
 
 from pydantic import BaseModel, ConfigDict, Field, ValidationInfo, field_validator, model_validator
 
+from .control.ppo_config import DEFAULT_ENGINE, DEFAULT_FLAVOR, DEFAULT_ROLLOUT, Engine, Flavor, PPOHyper, Rollout
 from .evolution import registry
 
 ALGORITHMS = registry.NAMES  # the algorithm registry's names (aiea, aiea-noe, aieac, ga, gac, bo, rfea)
@@ -39,33 +45,39 @@ class RunConfig(BaseModel):
     task: str = Field(description="EvoGym task id, e.g. Walker-v0")
     algorithm: Literal[ALGORITHMS] = "aiea"
     seed: int = Field(0, ge=0, le=LIMITS["seed"][0], description="run seed; every evaluation derives its own")
-    pop_size: int = Field(20, ge=2, le=LIMITS["pop_size"][0])
+    pop_size: int = Field(20, ge=2, le=LIMITS["pop_size"][0], description="population per generation (the paper's)")
     max_evals: int | None = Field(None, ge=1, le=LIMITS["max_evals"][0],
-                                  description="budget of real (PPO) evaluations; default by difficulty")
+                                  description="budget of real (PPO) evaluations; default: the task's paper budget "
+                                              "(100/150/200 by difficulty)")
     ppo_updates: int | None = Field(None, ge=1, le=LIMITS["ppo_updates"][0],
-                                    description="PPO updates per training; default = episode length")
+                                    description="PPO updates per training; default: the task's episode length")
     ppo_envs: int = Field(1, ge=1, le=64, description="parallel copies of the body per training")
-    ppo_steps: int = Field(128, ge=2, le=LIMITS["ppo_steps"][0], description="steps per env per PPO update")
+    ppo_steps: int = Field(128, ge=2, le=LIMITS["ppo_steps"][0],
+                           description="steps per env per PPO update (EvoGym's 128)")
     eval_every: int = Field(50, ge=1, le=LIMITS["eval_every"][0],
                             description="PPO updates between deterministic evaluation episodes")
-    variant: Literal[registry.VARIANTS] = Field("paper", description="paper | code (AIEA) | mutants (BO)")
+    variant: Literal[registry.VARIANTS] = Field(
+        "paper", description="paper | code (AIEA: the authors' released code) | mutants (BO)")
     audit: tuple[int, ...] = Field((), max_length=AUDIT_MAX,
                                    description="generations whose every candidate is also trained, off budget")
-    ppo_engine: Literal["batched", "sb3"] = Field(
-        "batched", description="PPO learner: batched (a generation's bodies trained together) or sb3 (one by one); "
+    ppo_engine: Engine = Field(
+        DEFAULT_ENGINE, description="PPO learner: batched (a generation's bodies trained together) or sb3 (one by one); "
                            "a stored config without it was made with sb3 (see stored_config)")
-    ppo_rollout: Literal["kernel", "numpy"] = Field(
-        "kernel", description="batched engine's rollout collection: kernel (the whole rollout in one simulator "
+    ppo_rollout: Rollout = Field(
+        DEFAULT_ROLLOUT, description="batched engine's rollout collection: kernel (the whole rollout in one simulator "
                               "launch, where the task has an in-kernel form; numpy elsewhere) or numpy (a Python "
                               "step loop); a stored config without it was made with numpy (see stored_config)")
-    ppo_flavor: Literal["sb3", "evogym"] = Field(
-        "sb3", description="the batched learner's PPO: sb3 (SB3 2.x's loss and init) or evogym (EvoGym 1.0's "
+    ppo_flavor: Flavor = Field(
+        DEFAULT_FLAVOR, description="the batched learner's PPO: sb3 (SB3 2.x's loss and init) or evogym (EvoGym 1.0's "
                            "a2c-ppo-acktr port: docs/ppo-flavors.md); a stored config without it is sb3")
     error_reading: Literal["column", "additive"] = Field(
         "column", description="Eq. 7's a*_m + r_j: column (column j replaced by random actions, the authors' "
                               "code) or additive (random numbers added to column j, as the paper writes it); "
                               "a stored config without it is column")
-    run_id: str | None = None
+    ppo: PPOHyper = Field(default_factory=PPOHyper,
+                          description="the learner's hyperparameters (EvoGym 1.0's defaults); a stored config "
+                                      "without them was trained with STORED_DEFAULTS['ppo']")
+    run_id: str | None = Field(None, description="the run's folder name; default: task-algorithm-seed-time-random")
 
     @field_validator(*LIMITS, mode="before")
     @classmethod
@@ -116,6 +128,13 @@ class RunConfig(BaseModel):
         return self
 
     @model_validator(mode="after")
+    def _minibatches_divide(self) -> RunConfig:
+        if (self.ppo_envs * self.ppo_steps) % self.ppo.n_minibatches:
+            raise ValueError(f"ppo_envs x ppo_steps ({self.ppo_envs * self.ppo_steps}) must be divisible by "
+                             f"ppo.n_minibatches ({self.ppo.n_minibatches})")
+        return self
+
+    @model_validator(mode="after")
     def _budget_fits(self) -> RunConfig:
         if self.budget() < self.pop_size:
             raise ValueError(f"max_evals ({self.budget()}) must be at least pop_size ({self.pop_size}): "
@@ -132,19 +151,35 @@ class RunConfig(BaseModel):
 
         return self.ppo_updates if self.ppo_updates is not None else get_task(self.task).max_steps
 
+    def resolved(self) -> RunConfig:
+        """This config with the task's defaults filled in (budget, PPO updates): what the manifest
+        stores, so a later change of a task's default never changes a stored run."""
+        return self.model_copy(update={"max_evals": self.budget(), "ppo_updates": self.updates()})
+
     def ppo_settings(self):
+        """What the learner reads (every field from this tree: nothing from PPOSettings' own defaults)."""
         from .control.ppo import PPOSettings
 
         return PPOSettings(updates=self.updates(), n_envs=self.ppo_envs, n_steps=self.ppo_steps,
                            eval_every=min(self.eval_every, self.updates()), engine=self.ppo_engine,
-                           rollout=self.ppo_rollout, flavor=self.ppo_flavor)
+                           rollout=self.ppo_rollout, flavor=self.ppo_flavor, **self.ppo.model_dump())
 
 
-# Fields added after runs were first stored, with the value their absence in a stored config
-# means: the setting those runs were made with (a resumed old run must give the same results).
-STORED_DEFAULTS = {"ppo_engine": "sb3", "ppo_rollout": "numpy", "ppo_flavor": "sb3", "error_reading": "column"}
+# What a stored config's missing field means: the setting the run was made with, written out
+# here as values (never as a reference to today's defaults), so a resumed old run trains as it
+# did. A field added to RunConfig or to PPOHyper later adds its old behaviour here; a changed
+# default needs nothing here, as every manifest written since stores every field.
+STORED_DEFAULTS: dict = {
+    "ppo_engine": "sb3", "ppo_rollout": "numpy", "ppo_flavor": "sb3", "error_reading": "column",
+    # The learner's settings before manifests stored them (PPOSettings' defaults of those versions).
+    "ppo": {"n_epochs": 4, "n_minibatches": 4, "learning_rate": 2.5e-4, "clip_range": 0.1, "clip_range_vf": 0.1,
+            "gamma": 0.99, "gae_lambda": 0.95, "ent_coef": 0.01, "vf_coef": 0.5, "max_grad_norm": 0.5,
+            "hidden": (64, 64), "normalize_obs": True, "normalize_reward": True, "clip_obs": 10.0,
+            "torch_threads": 1, "fast_collect": True, "fused_adam": True},
+}
 
 
 def stored_config(config: dict) -> RunConfig:
     """The RunConfig of a stored (manifest) config, old ones included (``STORED_DEFAULTS``)."""
-    return RunConfig(**{**STORED_DEFAULTS, **config})
+    ppo = {**STORED_DEFAULTS["ppo"], **(config.get("ppo") or {})}
+    return RunConfig(**{**STORED_DEFAULTS, **config, "ppo": ppo})

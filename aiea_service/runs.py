@@ -132,7 +132,8 @@ def create_run(config: RunConfig, root: str | Path | None = None, heartbeat_thre
     leases from one thread).
     """
     run_id = config.run_id or new_run_id(config)
-    return RunWriter.create(run_id, config.model_dump(), root=root, seeds={"run": config.seed},
+    # The whole tree, resolved: a resume trains from this and nothing else (config.stored_config)
+    return RunWriter.create(run_id, config.resolved().model_dump(), root=root, seeds={"run": config.seed},
                             heartbeat_thread=heartbeat_thread)
 
 

@@ -41,7 +41,7 @@ def main() -> None:
 
     rng = np.random.default_rng(args.body_seed)
     bodies = [random_body(rng) for _ in range(args.bodies)]
-    settings = PPOSettings(updates=args.updates)
+    settings = PPOSettings(updates=args.updates, rollout="numpy")  # the batched learner's reference collection
     seeds = list(range(args.seeds))
     load0 = os.getloadavg()
     fit = {"sb3": np.zeros((args.bodies, args.seeds)), "batched": np.zeros((args.bodies, args.seeds))}

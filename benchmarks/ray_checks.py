@@ -389,7 +389,7 @@ def sec_scaling_one(cpus: int) -> dict:
     from aiea_service.evolution.evaluator import RealRequest
     from workers.evaluator import RayEvaluator
 
-    settings = PPOSettings(updates=4, n_steps=128, eval_every=4)
+    settings = PPOSettings(updates=4, n_steps=128, eval_every=4, engine="sb3")
     rng = np.random.default_rng(0)  # the same bodies at every CPU count
     t0 = time.perf_counter()
     ray.init(address="local", num_cpus=cpus, include_dashboard=False, log_to_driver=False)

@@ -14,32 +14,20 @@ from .task_tools import cmd_bench, cmd_demo, cmd_render, cmd_replay, cmd_task_in
 
 
 def _run_flags(s) -> None:
-    # Upper bounds live in RunConfig (aiea_service.config.LIMITS): a flag past one gets its reason.
+    """RunConfig's fields as flags (cli/config_flags.py derives them from the model), and the few
+    spelled here: the preset, the algorithm in any case, the audit list."""
+    from ..config import RunConfig
     from ..evolution.registry import NAMES as ALGORITHM_NAMES  # the algorithm registry (no Taichi)
+    from .config_flags import add_config_flags
 
     s.add_argument("--algorithm", default="aiea", help=f"{' | '.join(ALGORITHM_NAMES)} (any case; default aiea)")
-    s.add_argument("--seed", type=int, default=0, help="run seed; every evaluation derives its own (default 0)")
     s.add_argument("--preset", default=None, choices=["quick", "paper"],
                    help="quick: population 8, 16 evaluations of 20 updates, generation 1 audited (minutes); "
                         "paper (the default): the paper's settings (about an hour of CPU on Walker-v0); "
                         "flags given override it")
-    s.add_argument("--pop-size", type=int, default=None, help="population per generation (default 20, the paper's)")
-    s.add_argument("--max-evals", type=int, default=None, help="real evaluations (default: the task's paper budget)")
-    s.add_argument("--ppo-updates", type=int, default=None, help="PPO updates per training (default: episode length)")
-    s.add_argument("--ppo-envs", type=int, default=1, help="parallel copies of the body per training (default 1)")
-    s.add_argument("--ppo-steps", type=int, default=128, help="steps per env per PPO update (default 128, EvoGym's)")
-    s.add_argument("--eval-every", type=int, default=50,
-                   help="PPO updates between deterministic evaluation episodes (default 50)")
-    s.add_argument("--variant", default="paper", help="paper | code (AIEA: the authors' released code) | mutants (BO); default paper")
-    s.add_argument("--run-id", default=None, help="the run's folder name (default: task-algorithm-seed-time-random)")
-    s.add_argument("--ppo-engine", choices=["batched", "sb3"], default=None,
-                   help="PPO learner: batched (a generation's bodies trained together) or sb3 (one by one); "
-                        "default: RunConfig's (stored in the manifest; resume keeps the run's)")
-    s.add_argument("--ppo-rollout", choices=["kernel", "numpy"], default=None,
-                   help="batched engine's rollout collection: kernel (one simulator launch per rollout, where the "
-                        "task has it) or numpy (a Python step loop); default: RunConfig's (stored in the manifest)")
     s.add_argument("--audit", default=None, help="e.g. 2,5: also train every candidate of these generations, "
                                                  "off budget, to measure the surrogate")
+    add_config_flags(s, RunConfig)
 
 
 def _evaluator_flags(s) -> None:

@@ -42,28 +42,22 @@ def _config_from_args(args):
 
     from ..config import RunConfig
     from ..presets import preset_fields
+    from .config_flags import flag_of, given_fields
 
     try:
         preset = preset_fields(args.preset or "paper")
     except ValueError as exc:
         raise CliError(f"--preset: {exc}") from None
-    audit = _int_list(args.audit) if args.audit is not None else preset["audit"]
-    fields = dict(task=args.task, algorithm=_algorithm(args.algorithm), seed=args.seed,
-                  pop_size=preset["pop_size"] if args.pop_size is None else args.pop_size,
-                  max_evals=preset["max_evals"] if args.max_evals is None else args.max_evals,
-                  ppo_updates=preset["ppo_updates"] if args.ppo_updates is None else args.ppo_updates,
-                  ppo_envs=args.ppo_envs, ppo_steps=args.ppo_steps, eval_every=args.eval_every, variant=args.variant,
-                  run_id=args.run_id, audit=audit)
-    if args.ppo_engine is not None:  # else RunConfig's default engine
-        fields["ppo_engine"] = args.ppo_engine
-    if getattr(args, "ppo_rollout", None) is not None:  # else RunConfig's default rollout
-        fields["ppo_rollout"] = args.ppo_rollout
+    fields = {k: preset[k] for k in ("pop_size", "max_evals", "ppo_updates")}  # the preset, then the flags given
+    fields.update(given_fields(args, RunConfig))
+    fields.update(task=args.task, algorithm=_algorithm(args.algorithm),
+                  audit=_int_list(args.audit) if args.audit is not None else preset["audit"])
     try:
         return RunConfig(**fields)
     except ValidationError as exc:
         err = exc.errors()[0]
-        where = ".".join(str(x) for x in err.get("loc", ())) or "config"
-        raise CliError(f"{where.replace('_', '-')}: {err['msg'].removeprefix('Value error, ')}") from None
+        raise CliError(f"{flag_of(err.get('loc', ())).removeprefix('--')}: "
+                       f"{err['msg'].removeprefix('Value error, ')}") from None
 
 
 def _summary_out(summary, args) -> int:

@@ -32,8 +32,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from .ppo import PPOSettings, TrainingResult
-
-PPO_ENGINES = ("batched", "sb3")
+from .ppo_config import PPO_ENGINES
 
 
 @dataclass

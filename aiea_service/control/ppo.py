@@ -1,9 +1,9 @@
 """PPO training of one body (stable-baselines3 on the batched VecEnv).
 
-Defaults follow the EvoGym 1.0 release the AIEA paper used (docs/evogym-physics.md §11): separate
-64-64 tanh actor and critic, lr 2.5e-4, clip 0.1 (value loss clipped too), 4 epochs,
-4 minibatches, 128 steps per env, 1 env, gamma 0.99, GAE lambda 0.95, entropy 0.01, value 0.5,
-grad norm 0.5, observation and reward normalisation. The policy acts in Box(-0.4, 0.6) and the
+Defaults (``control/ppo_config.py``, the one place they are defined) follow the EvoGym 1.0 release
+the AIEA paper used (docs/evogym-physics.md §11): separate 64-64 tanh actor and critic, lr 2.5e-4,
+clip 0.1 (value loss clipped too), 4 epochs, 4 minibatches, 128 steps per env, 1 env, gamma 0.99,
+GAE lambda 0.95, entropy 0.01, value 0.5, grad norm 0.5, observation and reward normalisation. The policy acts in Box(-0.4, 0.6) and the
 env adds 1 before clipping to [0.6, 1.6] (EvoGym 1.0's offset), so SB3's own clipping to the
 action space never saturates the actuators. Training runs for ``updates`` PPO updates (the
 authors use the task's episode length); a deterministic evaluation episode is run every
@@ -29,43 +29,51 @@ from dataclasses import asdict, dataclass, field
 
 import numpy as np
 
+from .ppo_config import DEFAULT_ENGINE, DEFAULT_FLAVOR, DEFAULT_ROLLOUT, PPO_FLAVORS, PPO_ROLLOUTS, PPOHyper
+
 ACTION_OFFSET = 1.0
-PPO_FLAVORS = ("sb3", "evogym")
+_H = PPOHyper()  # the hyperparameters' defaults, defined once (control/ppo_config.py)
 
 
 @dataclass(frozen=True)
 class PPOSettings:
-    """PPO hyperparameters of one real evaluation (paper / EvoGym 1.0 defaults)."""
+    """What one training's learner reads: the run's PPO settings (``RunConfig.ppo_settings()``).
+
+    The hyperparameters' defaults are :class:`~aiea_service.control.ppo_config.PPOHyper`'s and
+    the engine's, rollout's and flavour's are RunConfig's (``ppo_config.DEFAULT_*``), so a
+    PPOSettings made by hand trains what a new run trains. Tests and benchmarks that need the
+    reference paths say so (``engine="sb3"``, ``rollout="numpy"``).
+    """
 
     updates: int | None = None  # PPO updates; None = the task's episode length (authors' setting)
     n_envs: int = 1  # parallel copies of the body per training (authors' default 1)
     n_steps: int = 128  # steps per env per update
-    n_epochs: int = 4
-    n_minibatches: int = 4
-    learning_rate: float = 2.5e-4
-    clip_range: float = 0.1
-    clip_range_vf: float | None = 0.1  # EvoGym 1.0 clips the value loss with the same 0.1
-    gamma: float = 0.99
-    gae_lambda: float = 0.95
-    ent_coef: float = 0.01
-    vf_coef: float = 0.5
-    max_grad_norm: float = 0.5
-    hidden: tuple[int, ...] = (64, 64)
-    normalize_obs: bool = True
-    normalize_reward: bool = True
-    clip_obs: float = 10.0
+    n_epochs: int = _H.n_epochs
+    n_minibatches: int = _H.n_minibatches
+    learning_rate: float = _H.learning_rate
+    clip_range: float = _H.clip_range
+    clip_range_vf: float | None = _H.clip_range_vf
+    gamma: float = _H.gamma
+    gae_lambda: float = _H.gae_lambda
+    ent_coef: float = _H.ent_coef
+    vf_coef: float = _H.vf_coef
+    max_grad_norm: float = _H.max_grad_norm
+    hidden: tuple[int, ...] = _H.hidden
+    normalize_obs: bool = _H.normalize_obs
+    normalize_reward: bool = _H.normalize_reward
+    clip_obs: float = _H.clip_obs
     eval_every: int = 50  # updates between deterministic evaluation episodes
-    torch_threads: int = 1
-    fast_collect: bool = True  # numpy-policy rollout collection (FastPPO) + LeanVecNormalize; False: SB3's own
-    fused_adam: bool = True  # torch's fused CPU Adam (same update rule, one kernel); False: torch's default Adam
-    engine: str = "sb3"  # who trains: "sb3" (train_body, one body at a time) | "batched" (control.engine)
+    torch_threads: int = _H.torch_threads
+    fast_collect: bool = _H.fast_collect  # sb3 engine: numpy-policy rollout collection (FastPPO) + LeanVecNormalize
+    fused_adam: bool = _H.fused_adam  # torch's fused CPU Adam (same update rule, one kernel)
+    engine: str = DEFAULT_ENGINE  # who trains: "sb3" (train_body, one body at a time) | "batched" (control.engine)
     # batched engine's rollout collection: "numpy" (a Python step loop, the reference) | "kernel" (the
     # whole rollout in one Taichi launch where the task has an in-kernel form, numpy elsewhere)
-    rollout: str = "numpy"
+    rollout: str = DEFAULT_ROLLOUT
     # The batched learner's PPO: "sb3" (SB3 2.x's loss and init) or "evogym" (EvoGym 1.0's port of
     # pytorch-a2c-ppo-acktr: control/batched/learner.py lists the differences). Only the batched
     # engine has both; train_body is SB3's own.
-    flavor: str = "sb3"
+    flavor: str = DEFAULT_FLAVOR
 
     def updates_for(self, task_max_steps: int) -> int:
         return int(self.updates) if self.updates else int(task_max_steps)
@@ -79,8 +87,8 @@ class PPOSettings:
             raise ValueError("n_envs * n_steps must be divisible by n_minibatches")
         if self.eval_every < 1:
             raise ValueError("eval_every must be >= 1")
-        if self.rollout not in ("numpy", "kernel"):
-            raise ValueError(f"rollout must be numpy or kernel, got {self.rollout!r}")
+        if self.rollout not in PPO_ROLLOUTS:
+            raise ValueError(f"rollout must be one of {', '.join(PPO_ROLLOUTS)}, not {self.rollout!r}")
         if self.flavor not in PPO_FLAVORS:
             raise ValueError(f"ppo flavor must be one of {', '.join(PPO_FLAVORS)}, not {self.flavor!r}")
 
@@ -194,6 +202,22 @@ def train_body(task: str, body: np.ndarray, settings: PPOSettings = PPOSettings(
                           timings=timings, eval_env_steps=eval_steps)
 
 
+def sb3_kwargs(settings: PPOSettings, seed: int, fused: bool = False) -> dict:
+    """SB3 ``PPO``'s constructor arguments for ``settings`` (after the policy name and env): the one
+    spelling of them for ``build_model`` (train_body) and the batched learner's template model.
+    Adam's eps is 1e-5 as EvoGym's (SB3 sets it only when optimizer_kwargs is None)."""
+    import torch
+
+    optimizer = dict(eps=1e-5, fused=True) if fused else dict(eps=1e-5)
+    policy_kwargs = dict(net_arch=dict(pi=list(settings.hidden), vf=list(settings.hidden)),
+                         activation_fn=torch.nn.Tanh, optimizer_kwargs=optimizer)
+    return dict(learning_rate=settings.learning_rate, n_steps=settings.n_steps,
+                batch_size=settings.n_envs * settings.n_steps // settings.n_minibatches, n_epochs=settings.n_epochs,
+                gamma=settings.gamma, gae_lambda=settings.gae_lambda, clip_range=settings.clip_range,
+                clip_range_vf=settings.clip_range_vf, ent_coef=settings.ent_coef, vf_coef=settings.vf_coef,
+                max_grad_norm=settings.max_grad_norm, seed=seed, device="cpu", verbose=0, policy_kwargs=policy_kwargs)
+
+
 def build_model(task: str, body: np.ndarray, settings: PPOSettings = PPOSettings(), seed: int = 0):
     """(SB3 PPO model, its VecNormalize) for one training, as ``train_body`` uses them.
 
@@ -213,16 +237,7 @@ def build_model(task: str, body: np.ndarray, settings: PPOSettings = PPOSettings
     norm_cls, algo = (LeanVecNormalize, FastPPO) if settings.fast_collect else (VecNormalize, PPO)
     norm = norm_cls(venv, norm_obs=settings.normalize_obs, norm_reward=settings.normalize_reward,
                     clip_obs=settings.clip_obs, gamma=settings.gamma)
-    policy_kwargs = dict(net_arch=dict(pi=list(settings.hidden), vf=list(settings.hidden)), activation_fn=torch.nn.Tanh)
-    # Adam eps 1e-5 on both paths: SB3 sets it only when optimizer_kwargs is None (EvoGym uses 1e-5)
-    policy_kwargs["optimizer_kwargs"] = dict(eps=1e-5, fused=True) if settings.fused_adam else dict(eps=1e-5)
-    model = algo(
-        "MlpPolicy", norm, learning_rate=settings.learning_rate, n_steps=settings.n_steps,
-        batch_size=settings.n_envs * settings.n_steps // settings.n_minibatches, n_epochs=settings.n_epochs,
-        gamma=settings.gamma, gae_lambda=settings.gae_lambda, clip_range=settings.clip_range,
-        clip_range_vf=settings.clip_range_vf, ent_coef=settings.ent_coef, vf_coef=settings.vf_coef,
-        max_grad_norm=settings.max_grad_norm, seed=seed, device="cpu", verbose=0, policy_kwargs=policy_kwargs,
-    )
+    model = algo("MlpPolicy", norm, **sb3_kwargs(settings, seed, fused=settings.fused_adam))
     from stable_baselines3.common.logger import Logger
 
     model.set_logger(Logger(folder=None, output_formats=[]))  # SB3 would otherwise make a /tmp/SB3-* folder per run

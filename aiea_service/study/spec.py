@@ -7,14 +7,17 @@ the archive again, and ``aiea runs``/the dashboard show them like any other run.
 
 from __future__ import annotations
 
+import copy
 import json
 import re
 from pathlib import Path
 from typing import Literal
 
 from pydantic import BaseModel, ConfigDict, Field, field_validator, model_validator
+from pydantic.fields import FieldInfo
 
 from ..config import ALGORITHMS, RunConfig
+from ..control.ppo_config import Engine, Flavor, PPOHyper, Rollout
 from ..evolution.registry import names
 
 # Algorithms that rank candidates with a model: audits (every candidate also trained) measure it.
@@ -33,6 +36,20 @@ def paper_tasks() -> tuple[str, ...]:
     return tuple(t.id for t in sorted(tasks, key=lambda t: order[t.difficulty]))
 
 
+def _run_field(name: str, optional: bool = False) -> FieldInfo:
+    """RunConfig's field ``name`` for a study spec (optional: None, i.e. RunConfig's default)."""
+    info = copy.copy(RunConfig.model_fields[name])
+    if optional:
+        info.default, info.default_factory = None, None
+        info.description = f"{info.description}; None: RunConfig's default"
+    return info
+
+
+# The settings a study passes to each member as they are (the rest: task, algorithm, seed, audit, run id).
+RUN_FIELDS = ("pop_size", "max_evals", "ppo_updates", "ppo_envs", "ppo_steps", "eval_every", "ppo_engine",
+              "ppo_rollout", "ppo_flavor", "error_reading", "ppo")
+
+
 class StudySpec(BaseModel):
     """What to run and compare. Budget/PPO fields left ``None`` take the task's paper defaults."""
 
@@ -44,19 +61,19 @@ class StudySpec(BaseModel):
     seeds: tuple[int, ...] = Field(min_length=1)
     baseline: Algorithm = Field("aiea", description="compared against every other algorithm (Wilcoxon, Table IV)")
     target: Algorithm = Field("ga", description="evaluations-to-target: evaluations to reach this one's final mean")
-    pop_size: int = Field(20, ge=2)
-    max_evals: int | None = Field(None, ge=1, description="budget; None: the task's paper budget (100/150/200)")
-    ppo_updates: int | None = Field(None, ge=1, description="None: the task's episode length")
-    ppo_envs: int = Field(1, ge=1)
-    ppo_steps: int = Field(128, ge=2)
-    eval_every: int = Field(50, ge=1)
-    ppo_engine: Literal["batched", "sb3"] | None = Field(None, description="PPO learner; None: RunConfig's default")
-    ppo_rollout: Literal["kernel", "numpy"] | None = Field(None, description="batched engine's rollout collection; "
-                                                           "None: RunConfig's default")
-    ppo_flavor: Literal["sb3", "evogym"] | None = Field(None, description="the batched learner's PPO; None: "
-                                                        "RunConfig's default")
-    error_reading: Literal["column", "additive"] | None = Field(None, description="Eq. 7's reading; None: "
-                                                                "RunConfig's default (column)")
+    # A member's run settings: RunConfig's own fields (type, bounds, default, description), so a
+    # study file spells them as a run does; None in the optional ones means RunConfig's default.
+    pop_size: int = _run_field("pop_size")
+    max_evals: int | None = _run_field("max_evals")
+    ppo_updates: int | None = _run_field("ppo_updates")
+    ppo_envs: int = _run_field("ppo_envs")
+    ppo_steps: int = _run_field("ppo_steps")
+    eval_every: int = _run_field("eval_every")
+    ppo_engine: Engine | None = _run_field("ppo_engine", optional=True)
+    ppo_rollout: Rollout | None = _run_field("ppo_rollout", optional=True)
+    ppo_flavor: Flavor | None = _run_field("ppo_flavor", optional=True)
+    error_reading: Literal["column", "additive"] | None = _run_field("error_reading", optional=True)
+    ppo: PPOHyper | None = _run_field("ppo", optional=True)
     algorithm_seeds: dict[Algorithm, tuple[int, ...]] = Field(
         default_factory=dict, description="seeds of an algorithm that runs on fewer than all of `seeds` (a subset)")
     audit: tuple[int, ...] = Field((), description="generations whose every candidate is also trained (tau, ranks); "
@@ -120,12 +137,9 @@ class StudySpec(BaseModel):
         return self.audit_seeds is None or seed in self.audit_seeds.get(algorithm, ())
 
     def config(self, task: str, algorithm: str, seed: int) -> RunConfig:
-        optional = {k: getattr(self, k) for k in ("ppo_engine", "ppo_rollout", "ppo_flavor", "error_reading")
-                    if getattr(self, k)}
-        return RunConfig(task=task, algorithm=algorithm, seed=seed, pop_size=self.pop_size, max_evals=self.max_evals,
-                         ppo_updates=self.ppo_updates, ppo_envs=self.ppo_envs, ppo_steps=self.ppo_steps,
-                         eval_every=self.eval_every, audit=self.audit if self.audited(algorithm, seed) else (),
-                         run_id=member_id(self.name, task, algorithm, seed), **optional)
+        given = {k: v for k in RUN_FIELDS if (v := getattr(self, k)) is not None}  # None: RunConfig's default
+        return RunConfig(task=task, algorithm=algorithm, seed=seed, audit=self.audit if self.audited(algorithm, seed)
+                         else (), run_id=member_id(self.name, task, algorithm, seed), **given)
 
     def members(self, seeds: tuple[int, ...] | None = None) -> list[RunConfig]:
         """Every run of the grid, task-major (so each task's comparison completes early); ``seeds``:
@@ -136,10 +150,10 @@ class StudySpec(BaseModel):
 
 def config_differences(stored: dict, config: RunConfig) -> list[str]:
     """Fields where a member's stored config differs from what the study gives for it now."""
-    from ..config import STORED_DEFAULTS
+    from ..config import stored_config
 
-    want, stored = config.model_dump(mode="json"), {**STORED_DEFAULTS, **stored}
-    return sorted(k for k, v in want.items() if stored.get(k) != v)
+    want, have = config.resolved().model_dump(mode="json"), stored_config(stored).resolved().model_dump(mode="json")
+    return sorted(k for k, v in want.items() if have.get(k) != v)
 
 
 def member_id(study: str, task: str, algorithm: str, seed: int) -> str:

@@ -8,7 +8,7 @@ from aiea_service.control.ppo import PPOSettings
 
 A = np.array([[3, 3, 3], [3, 0, 3], [4, 0, 4]])
 B = np.array([[4, 4, 4], [3, 0, 3]])
-SETTINGS = PPOSettings(updates=3, eval_every=2, n_steps=16, n_minibatches=2, n_epochs=1)
+SETTINGS = PPOSettings(updates=3, eval_every=2, n_steps=16, n_minibatches=2, n_epochs=1, rollout="numpy")
 
 
 @pytest.mark.slow  # real PPO

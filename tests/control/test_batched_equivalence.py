@@ -16,7 +16,7 @@ from aiea_service.tasks import get_task
 
 BODY = np.array([[3, 3, 3], [3, 0, 3], [4, 0, 4]])
 OTHER = np.array([[4, 3, 3, 1, 3], [3, 3, 0, 3, 4], [1, 0, 0, 0, 3], [3, 0, 0, 0, 3], [3, 0, 0, 0, 4]])
-SETTINGS = PPOSettings(n_steps=64, n_minibatches=4, n_epochs=2)
+SETTINGS = PPOSettings(n_steps=64, n_minibatches=4, n_epochs=2, rollout="numpy")
 
 
 def _sb3_update(settings):
@@ -82,7 +82,8 @@ def test_one_update_matches_sb3(sb3_update):
 
 @pytest.mark.parametrize("n_envs", [1, 2])
 def test_first_rollout_is_fastppos(sb3_update, n_envs):
-    settings = SETTINGS if n_envs == 1 else PPOSettings(n_steps=32, n_minibatches=4, n_epochs=1, n_envs=n_envs)
+    settings = SETTINGS if n_envs == 1 else PPOSettings(n_steps=32, n_minibatches=4, n_epochs=1, n_envs=n_envs,
+                                                        rollout="numpy")
     buf = sb3_update[1] if n_envs == 1 else _sb3_update(settings)[1]
     tr = GroupTrainer("Walker-v0", [OTHER, BODY], [5, 3], settings)
     tr.update()

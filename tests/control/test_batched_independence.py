@@ -11,7 +11,7 @@ from aiea_service.control.ppo import PPOSettings, evaluate, load_policy
 
 pytestmark = pytest.mark.slow  # real PPO: groups of twelve trained against each body alone
 
-SETTINGS = PPOSettings(updates=2, eval_every=1, n_steps=32, n_minibatches=2)
+SETTINGS = PPOSettings(updates=2, eval_every=1, n_steps=32, n_minibatches=2, rollout="numpy")
 
 
 def _bodies(seed: int, n: int) -> list[np.ndarray]:
@@ -80,7 +80,7 @@ def _learner_run(g: int, slot: int, flavor: str = "sb3") -> list:
     from aiea_service.control.batched.learner import learning_rate, make_optimizer, ppo_update, set_learning_rate
     from aiea_service.control.batched.nets import GroupDims, StackedActorCritic
 
-    s = PPOSettings(n_steps=40, n_minibatches=4, n_epochs=2, flavor=flavor)  # minibatches of 10: no vector-width multiple
+    s = PPOSettings(n_steps=40, n_minibatches=4, n_epochs=2, flavor=flavor, rollout="numpy")  # minibatches of 10: no vector-width multiple
     torch.set_num_threads(s.torch_threads)  # as GroupTrainer does: a multi-threaded reduction splits by group size
     n, d, a = s.n_steps, 34, 7
     dims = GroupDims((d,) * g, (a,) * g, 80, 32, s.hidden)
@@ -134,7 +134,7 @@ def test_evogym_learner_is_bit_identical_for_any_group_size_and_slot():
 def test_evogym_flavour_group_slot_and_companions_do_not_change_a_body():
     """A whole training (init gains, rollouts, updates, evaluations) under ``evogym``: alone and
     in a group of five in another slot, bit for bit; and not the sb3 flavour's result."""
-    evo = PPOSettings(updates=2, eval_every=1, n_steps=32, n_minibatches=2, flavor="evogym")
+    evo = PPOSettings(updates=2, eval_every=1, n_steps=32, n_minibatches=2, flavor="evogym", rollout="numpy")
     alone = train_bodies("Walker-v0", [TARGET], [7], evo)[0]
     moved = train_bodies("Walker-v0", OTHERS[:3] + [TARGET] + OTHERS[3:4], [200, 201, 202, 7, 203], evo)
     _same(alone, moved[3])

@@ -10,7 +10,7 @@ from aiea_service.control import engine
 from aiea_service.control.engine import TrainingFailure, split_cost, train_group
 from aiea_service.control.ppo import PPOSettings, TrainingResult, train_body
 
-TINY = PPOSettings(updates=2, n_steps=16, eval_every=2)
+TINY = PPOSettings(updates=2, n_steps=16, eval_every=2, engine="sb3")
 NO_ACTUATOR = np.array([[1, 2], [2, 1]], dtype=np.int8)  # a valid-looking body PPO cannot train (no action)
 HAS_BATCHED = importlib.util.find_spec("aiea_service.control.batched_ppo") is not None
 

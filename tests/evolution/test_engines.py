@@ -99,7 +99,7 @@ def test_groups_one_task_and_settings_in_order_and_default_sizes():
     assert [[r.eval_id for r in g] for g in groups] == [[0, 3], [6], [1, 2], [4, 5]]
     assert default_group_size(reqs[:5], slots=1) == 5 and default_group_size(reqs[:5], slots=2) == 3
     assert default_group_size(reqs[:5], slots=9) == 1
-    sb3 = [RealRequest(i, "Walker-v0", body, i, PPOSettings(updates=2)) for i in range(5)]
+    sb3 = [RealRequest(i, "Walker-v0", body, i, PPOSettings(updates=2, engine="sb3")) for i in range(5)]
     assert default_group_size(sb3, slots=1) == 1
 
 

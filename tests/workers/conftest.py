@@ -12,7 +12,7 @@ os.environ.setdefault("RAY_USAGE_STATS_ENABLED", "0")
 def tiny_settings():
     from aiea_service.control.ppo import PPOSettings
 
-    return PPOSettings(updates=1, n_steps=16, eval_every=1)
+    return PPOSettings(updates=1, n_steps=16, eval_every=1, engine="sb3")
 
 
 @pytest.fixture(scope="session")

@@ -70,7 +70,7 @@ def test_default_group_size_follows_the_ppo_slots(ray_session):
     batched = requests(PPOSettings(updates=2, engine="batched"), n=5)
     ev = RayEvaluator(pool_size=1).connect()  # the session's 2 CPUs less 0.25 for the pool: one PPO slot
     assert ev.ppo_slots() == 1 and ev.group_size_for(batched) == 5  # the whole generation in one task
-    assert ev.group_size_for(requests(PPOSettings(updates=2), n=5)) == 1  # sb3: a task per body, as before
+    assert ev.group_size_for(requests(PPOSettings(updates=2, engine="sb3"), n=5)) == 1  # sb3: a task per body, as before
     half = RayEvaluator(pool_size=1, num_cpus=0.5).connect()  # three 0.5-CPU slots: groups of ceil(5/3)
     assert half.ppo_slots() == 3 and half.group_size_for(batched) == 2
     assert RayEvaluator(pool_size=1, group_size=4).connect().group_size_for(batched) == 4
@@ -101,7 +101,7 @@ def test_a_dead_worker_retries_its_whole_group(tmp_path):
 def test_cancel_stops_a_group_in_flight(ray_session):
     from workers.evaluator import RayEvaluator
 
-    long = PPOSettings(updates=2000, n_steps=64, eval_every=2000)  # minutes
+    long = PPOSettings(updates=2000, n_steps=64, eval_every=2000, engine="sb3")  # minutes
     ev = RayEvaluator(pool_size=1, group_size=2)
     seen = []
     threading.Timer(3.0, ev.cancel.set).start()

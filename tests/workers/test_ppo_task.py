@@ -12,7 +12,7 @@ from aiea_service.evolution.evaluator import RealRequest
 from tests.fakes import fake_training
 from workers import ppo_task
 
-SETTINGS = PPOSettings(updates=1, n_steps=16, eval_every=1)
+SETTINGS = PPOSettings(updates=1, n_steps=16, eval_every=1, engine="sb3")
 
 
 def request(i: int) -> RealRequest:

@@ -18,7 +18,7 @@ from collections.abc import Callable
 
 import numpy as np
 
-from ..ppo import ACTION_OFFSET, PPOSettings, TrainingResult, _normalise, _policy_bytes
+from ..ppo import ACTION_OFFSET, PPOSettings, TrainingResult, _normalise, _policy_bytes, sb3_kwargs
 from .kernel_rollout import KernelRollout, kernel_supported
 from .learner import learning_rate, make_optimizer, ppo_update, set_learning_rate
 from .nets import StackedActorCritic, group_dims
@@ -60,17 +60,10 @@ def template_model(obs_dim: int, n_actions: int, settings: PPOSettings, seed: in
     from ...envs.gym_env import make_spaces
 
     obs_space, act_space = make_spaces(obs_dim, n_actions, ACTION_OFFSET)
-    policy_kwargs = dict(net_arch=dict(pi=list(settings.hidden), vf=list(settings.hidden)),
-                         activation_fn=torch.nn.Tanh, optimizer_kwargs=dict(eps=1e-5))
     py_state, np_state = random.getstate(), np.random.get_state()
     try:
         with torch.random.fork_rng(devices=[]):
-            model = PPO("MlpPolicy", None, learning_rate=settings.learning_rate, n_steps=settings.n_steps,
-                        batch_size=settings.n_envs * settings.n_steps // settings.n_minibatches,
-                        n_epochs=settings.n_epochs, gamma=settings.gamma, gae_lambda=settings.gae_lambda,
-                        clip_range=settings.clip_range, clip_range_vf=settings.clip_range_vf,
-                        ent_coef=settings.ent_coef, vf_coef=settings.vf_coef, max_grad_norm=settings.max_grad_norm,
-                        seed=seed, device="cpu", verbose=0, policy_kwargs=policy_kwargs, _init_setup_model=False)
+            model = PPO("MlpPolicy", None, **sb3_kwargs(settings, seed), _init_setup_model=False)
             model.observation_space, model.action_space, model.n_envs = obs_space, act_space, settings.n_envs
             model._setup_model()
     finally:
