@@ -20,6 +20,7 @@ from __future__ import annotations
 import functools
 import logging
 import math
+import os
 import threading
 import time
 
@@ -69,6 +70,7 @@ class RayEvaluator:
         self._own_pool = pool is None
         self.cancel = threading.Event()
         self.deadlines = Deadlines.from_env()  # per-group deadlines, learnt from this run's measured time per update
+        self._env_deadlines = self.deadlines if "AIEA_DEADLINE_FACTOR" not in os.environ else None
         self.stats = {"ray_wait_s": 0.0, "submit_s": 0.0, "trainings": 0, "failed": 0, "system_failures": 0,
                       "rollout_calls": 0, "rollouts": 0, "rollout_s": 0.0, "groups": 0}
 
@@ -84,6 +86,12 @@ class RayEvaluator:
             size = self._default_pool_size()
             headroom = math.ceil(size * self.pool_cpus - 1e-9)
             self.connection = cluster.connect(num_cpus=self.local_cpus, headroom=headroom)
+            if self.connection.private and self.deadlines is self._env_deadlines:
+                # One node, this machine: no link to be cut, so a slow training is only a busy machine
+                # (Ray's workers run at nice 15: any foreground job slows them several-fold), and a
+                # resubmit would throw its work away. A study shard lost 8 trainings' work so before
+                # this. AIEA_DEADLINE_FACTOR set explicitly still applies.
+                self.deadlines.factor = 0.0
             if self.pool_size is None and not self.connection.private:
                 import ray
 

@@ -116,3 +116,22 @@ def test_evaluator_resubmits_a_hung_training_and_stores_it_once(ray_session, tin
     assert sorted(r.eval_id for r in seen) == [0, 1]
     assert [r.status for r in box["out"]] == ["ok", "ok"]
     assert ev.stats["deadline_resubmits"] >= 1
+
+
+@pytest.mark.parametrize("private, env, factor", [(True, None, 0.0), (False, None, 3.0), (True, "2", 2.0)])
+def test_private_instance_has_no_deadlines_unless_asked(monkeypatch, private, env, factor):
+    """A private local instance is this machine alone: a slow training there is a busy machine, not a
+    cut link, and resubmitting it throws its work away. A cluster keeps its deadlines; so does an
+    explicit AIEA_DEADLINE_FACTOR."""
+    from workers import cluster
+    from workers.evaluator import RayEvaluator
+
+    if env is None:
+        monkeypatch.delenv("AIEA_DEADLINE_FACTOR", raising=False)
+    else:
+        monkeypatch.setenv("AIEA_DEADLINE_FACTOR", env)
+    monkeypatch.setattr(cluster, "connect", lambda **kw: cluster.RayConnection(
+        "local" if private else "existing", started=private, private=private))
+    ev = RayEvaluator(pool_size=1)
+    ev.connect()
+    assert ev.deadlines.factor == factor
