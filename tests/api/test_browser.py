@@ -225,3 +225,34 @@ def test_dashboard_launch_watch_animate(server, tmp_path):
     print(f"browser test took {time.monotonic() - t0:.1f} s")
     if os.environ.get("AIEA_TEST_ARTIFACTS"):
         shutil.copy(log_path, artifacts / "server.log")
+
+
+def test_launch_form_is_runconfigs_own_fields(server):
+    """The form is built from the OpenAPI schema: every RunConfig field and every RunConfig.ppo field has
+    an input; a changed PPO setting goes into the request as ``ppo: {...}`` (the rest stay out), and a
+    422 on a nested field marks that field."""
+    from aiea_service.config import RunConfig
+    from aiea_service.control.ppo_config import PPOHyper
+
+    base, token, _ = server
+    with sync_api.sync_playwright() as pw:
+        browser = pw.chromium.launch(executable_path=str(CHROMIUM), headless=True, args=CHROMIUM_ARGS)
+        try:
+            page = browser.new_page()
+            page.goto(f"{base}/?token={token}#/launch")
+            page.wait_for_selector("#launch-form[data-ready=true]")
+            for name in RunConfig.model_fields:
+                if name != "ppo":
+                    assert page.locator(f"#launch-{name}").count() == 1, name
+            for name in PPOHyper.model_fields:
+                assert page.locator(f"#launch-ppo-{name}").count() == 1, name
+            page.click("#launch-ppo summary")
+            page.fill("#launch-ppo-learning_rate", "0.001")
+            sync_api.expect(page.locator("#launch-preview")).to_contain_text('"learning_rate": 0.001')
+            sync_api.expect(page.locator("#launch-preview")).to_contain_text("--ppo-learning-rate 0.001")
+            assert '"n_epochs"' not in page.locator("#launch-preview").inner_text()  # unchanged: not sent
+            page.fill("#launch-ppo-gamma", "2")  # above its bound: the server's 422 names ppo.gamma
+            page.click("#launch-submit")
+            sync_api.expect(page.locator("#launch-ppo-gamma-error")).to_contain_text("less than or equal to 1")
+        finally:
+            browser.close()

@@ -1,26 +1,43 @@
-// Launch form: POST /api/runs with a RunConfig (field names exactly RunConfig's / the CLI's).
+// Launch form: POST /api/runs with a RunConfig. The fields are RunConfig's own, read from the
+// OpenAPI schema (GET /openapi.json): names, types, bounds, defaults and help come from the model,
+// so a setting added there appears here with nothing spelled twice. The learner's hyperparameters
+// (RunConfig.ppo) sit in a folded group; only those changed from their defaults are sent.
 
 import { algorithms, api, describeError, getToken } from "../api.js";
 import { h } from "../dom.js";
 
-// [name, label, kind, default, help]
-const FIELDS = [
-  ["task", "task", "task", "Walker-v0", "EvoGym task id"],
-  ["algorithm", "algorithm", "registry", "aiea", "loading the algorithms…"], // options and help: GET /api/algorithms
-  ["seed", "seed", "int", "0", "run seed (≥ 0)"],
-  ["pop_size", "pop_size", "int", "20", "population N (2–1000)"],
-  ["max_evals", "max_evals", "int?", "", "budget of real (PPO) evaluations; blank = the task's budget"],
-  ["ppo_updates", "ppo_updates", "int?", "", "PPO updates per training; blank = episode length"],
-  ["ppo_envs", "ppo_envs", "int", "1", "parallel copies of the body per training (1–64)"],
-  ["ppo_steps", "ppo_steps", "int", "128", "steps per env per PPO update (≥ 2)"],
-  ["eval_every", "eval_every", "int", "50", "PPO updates between deterministic evaluation episodes"],
-  ["variant", "variant", "registry", "paper", // options: the chosen algorithm's variants in GET /api/algorithms
-   "paper; code: AIEA as the authors' released code; mutants: BO's pool half mutants of the best"],
-  ["ppo_engine", "ppo_engine", "select:batched,sb3", "batched",
-   "PPO learner: batched (a generation's bodies trained together) or sb3 (one by one)"],
-  ["audit", "audit", "list?", "", "generations to audit (train every candidate, off budget), e.g. 2,5"],
-  ["run_id", "run_id", "str?", "", "optional run id; blank = generated"],
-];
+// Fields with a kind of their own: options from /api/tasks and /api/algorithms, a comma list.
+const SPECIAL = { task: "task", algorithm: "registry", variant: "registry", audit: "list?" };
+
+/** The form's fields [key, kind, default, help, bounds] from a pydantic model's JSON schema. */
+export function schemaFields(schemas, model, prefix = "") {
+  const out = [];
+  for (const [name, raw] of Object.entries(schemas[model].properties)) {
+    const key = prefix + name;
+    const alts = raw.anyOf || [raw];
+    const p = alts.find((a) => a.type !== "null") || raw;
+    const optional = alts.some((a) => a.type === "null");
+    const help = String(raw.description || "").split("; a stored config without")[0];
+    if (p.$ref || raw.$ref) {
+      const sub = (p.$ref || raw.$ref).split("/").pop();
+      out.push([key, "group", null, help || schemas[sub].description || "", { fields: schemaFields(schemas, sub, key + ".") }]);
+      continue;
+    }
+    let kind = prefix ? null : SPECIAL[name];
+    if (!kind) {
+      if (p.enum) kind = "select:" + p.enum.join(",");
+      else if (p.type === "boolean") kind = "select:true,false";
+      else if (p.type === "integer") kind = optional ? "int?" : "int";
+      else if (p.type === "number") kind = optional ? "num?" : "num";
+      else if (p.type === "array") kind = "list";
+      else kind = optional ? "str?" : "str";
+    }
+    const d = raw.default;
+    const dflt = d == null ? (name === "task" ? "Walker-v0" : "") : Array.isArray(d) ? d.join(",") : String(d);
+    out.push([key, kind, dflt, help, { min: p.minimum ?? p.exclusiveMinimum, max: p.maximum, optional }]);
+  }
+  return out;
+}
 
 /** Minutes for people, never "0.0 h": "0.4 min", "12 min", "2 h 05 min" (as aiea_service.study.estimate.minutes). */
 export function minutesText(m) {
@@ -30,9 +47,10 @@ export function minutesText(m) {
   return `${Math.floor(m / 60)} h ${String(Math.round(m % 60)).padStart(2, "0")} min`;
 }
 
-function cliFlag(name) {
-  return "--" + name.replace(/_/g, "-");
+function cliFlag(key) {
+  return "--" + key.replace(/[._]/g, "-"); // ppo.learning_rate -> --ppo-learning-rate, as aiea run spells it
 }
+const domId = (key) => `launch-${key.replace(/\./g, "-")}`;
 
 export function launchView(root) {
   let disposed = false;
@@ -43,44 +61,56 @@ export function launchView(root) {
   const taskInfo = h("span", { id: "launch-task-info", class: "muted small" });
   const inputs = {};
   const errs = {};
-  const rows = FIELDS.map(([name, label, kind, dflt, help]) => {
+  const defaults = {};
+  let FIELDS = []; // the leaf fields, nested ones included (their keys "ppo.x")
+  function fieldRow([key, kind, dflt, help, bounds]) {
+    if (kind === "group") {
+      return h("details", { class: "field-group", id: domId(key), "data-field": key },
+        h("summary", {}, h("code", {}, key), " ", h("span", { class: "muted small" }, help)),
+        bounds.fields.map(fieldRow));
+    }
+    FIELDS.push([key, kind]);
+    defaults[key] = dflt;
+    const id = domId(key);
     let input;
     if (kind === "task" || kind === "registry") {
-      input = h("select", { id: `launch-${name}`, name, required: true }, h("option", { value: dflt }, dflt));
+      input = h("select", { id, name: key, required: true }, h("option", { value: dflt }, dflt));
     } else if (kind.startsWith("select:")) {
-      input = h("select", { id: `launch-${name}`, name }, kind.slice(7).split(",").map((v) => h("option", { value: v, selected: v === dflt }, v)));
+      input = h("select", { id, name: key }, kind.slice(7).split(",").map((v) => h("option", { value: v, selected: v === dflt }, v)));
     } else {
-      const numeric = kind.startsWith("int");
+      const numeric = kind.startsWith("int") || kind.startsWith("num");
       input = h("input", {
-        id: `launch-${name}`,
-        name,
+        id,
+        name: key,
         type: numeric ? "number" : "text",
-        step: numeric ? 1 : null,
-        min: numeric ? (name === "seed" ? 0 : 1) : null,
+        step: kind.startsWith("int") ? 1 : numeric ? "any" : null,
+        min: numeric && bounds.min != null ? bounds.min : null,
+        max: numeric && bounds.max != null ? bounds.max : null,
         value: dflt,
-        placeholder: kind.endsWith("?") ? (name === "max_evals" ? "task budget" : name === "ppo_updates" ? "episode length" : "") : null,
+        placeholder: kind.endsWith("?") ? (key === "max_evals" ? "task budget" : key === "ppo_updates" ? "episode length" : "") : null,
         spellcheck: "false",
       });
     }
-    inputs[name] = input;
-    errs[name] = h("small", { class: "field-error", "data-error-for": name, id: `launch-${name}-error`, role: "alert" });
+    inputs[key] = input;
+    errs[key] = h("small", { class: "field-error", "data-error-for": key, id: `${id}-error`, role: "alert" });
     return h(
       "div",
-      { class: "field", "data-field": name },
-      h("label", { for: `launch-${name}` }, h("code", {}, label)),
+      { class: "field", "data-field": key },
+      h("label", { for: id }, h("code", {}, key)),
       input,
-      name === "task" ? taskInfo : null,
-      h("small", { class: "help muted" }, h("span", { id: `launch-${name}-help` }, help), " · ", h("code", {}, cliFlag(name))),
-      errs[name],
+      key === "task" ? taskInfo : null,
+      h("small", { class: "help muted" }, h("span", { id: `${id}-help` }, help), " · ", h("code", {}, cliFlag(key))),
+      errs[key],
     );
-  });
+  }
+  const fieldsBox = h("div", { id: "launch-fields" }, h("p", { class: "muted small" }, "loading the run settings…"));
   // Presets (GET /api/presets): quick is applied on load, paper is one click away; editing a preset's field makes it custom.
   const presetBar = h("div", { id: "launch-presets", class: "presets", role: "group", "aria-label": "presets" }, h("span", { class: "muted small" }, "loading presets…"));
   const presetHelp = h("p", { id: "launch-preset-help", class: "muted small" });
   const estimateEl = h("p", { id: "launch-estimate", class: "estimate", "aria-live": "polite" }, "estimating…");
   const form = h("form", { id: "launch-form", "data-testid": "launch-form", novalidate: true },
     h("div", { class: "field preset-field" }, h("label", {}, "preset"), presetBar, presetHelp),
-    rows, estimateEl, h("div", { class: "form-actions" }, submit, tokenHint), formError);
+    fieldsBox, estimateEl, h("div", { class: "form-actions" }, submit, tokenHint), formError);
   root.append(
     h("div", { class: "view-head" }, h("a", { href: "#/", class: "back" }, "‹ runs"), h("h1", {}, "Launch a run")),
     h("div", { class: "launch-grid" }, h("section", { class: "panel" }, form), h("section", { class: "panel" }, h("h3", {}, "Request"), preview)),
@@ -92,25 +122,41 @@ export function launchView(root) {
     taskInfo.textContent = t ? `${t.difficulty} · ${t.max_steps} steps · default budget ${t.budget}` : "";
   };
 
+  function value(kind, raw) {
+    if (kind.startsWith("int")) return /^-?\d+$/.test(raw) ? Number(raw) : raw;
+    if (kind.startsWith("num")) return raw !== "" && Number.isFinite(Number(raw)) ? Number(raw) : raw;
+    if (kind === "select:true,false") return raw === "true";
+    if (kind.startsWith("list"))
+      return raw
+        .split(/[\s,]+/)
+        .filter(Boolean)
+        .map((v) => (/^-?\d+$/.test(v) ? Number(v) : v));
+    return raw;
+  }
   function body() {
     const out = {};
-    for (const [name, , kind] of FIELDS) {
-      const raw = String(inputs[name].value ?? "").trim();
+    for (const [key, kind] of FIELDS) {
+      const raw = String(inputs[key].value ?? "").trim();
+      const dot = key.indexOf(".");
+      if (dot > 0) {
+        if (raw === defaults[key]) continue; // a nested setting goes only when changed
+        const part = key.slice(0, dot);
+        out[part] = out[part] || {};
+        out[part][key.slice(dot + 1)] = raw === "" && kind.endsWith("?") ? null : value(kind, raw);
+        continue;
+      }
       if (kind.endsWith("?") && raw === "") continue;
-      if (kind.startsWith("int")) out[name] = raw === "" ? raw : /^-?\d+$/.test(raw) ? Number(raw) : raw;
-      else if (kind.startsWith("list"))
-        out[name] = raw
-          .split(/[\s,]+/)
-          .filter(Boolean)
-          .map((v) => (/^-?\d+$/.test(v) ? Number(v) : v));
-      else out[name] = raw;
+      out[key] = value(kind, raw);
     }
     return out;
   }
 
   function renderPreview() {
     const b = body();
-    const cli = ["aiea run", ...Object.entries(b).map(([k, v]) => `${cliFlag(k)} ${Array.isArray(v) ? v.join(",") : v}`)].join(" ");
+    const flags = (obj, prefix) =>
+      Object.entries(obj).flatMap(([k, v]) =>
+        v && typeof v === "object" && !Array.isArray(v) ? flags(v, prefix + k + ".") : [`${cliFlag(prefix + k)} ${Array.isArray(v) ? v.join(",") : v}`]);
+    const cli = ["aiea run", ...flags(b, "")].join(" ");
     preview.textContent = `POST /api/runs\n${JSON.stringify(b, null, 2)}\n\n# the same run from the command line:\n${cli}`;
     const t = getToken();
     tokenHint.textContent = t ? "sent with the saved API token" : "no API token saved: paste the token in the header first (the server answers 401 without it)";
@@ -226,7 +272,8 @@ export function launchView(root) {
       if (err.status === 422 && Array.isArray(err.detail)) {
         for (const d of err.detail) {
           const loc = Array.isArray(d.loc) ? d.loc : [];
-          const field = loc.find((p) => typeof p === "string" && inputs[p]);
+          const path = loc.filter((p) => typeof p === "string" && p !== "body");
+          const field = [path.join("."), path[0]].find((k) => k && inputs[k]);
           const msg = String(d.msg || JSON.stringify(d)).replace(/^Value error, /, "");
           if (field) {
             errs[field].textContent = (errs[field].textContent ? errs[field].textContent + "; " : "") + msg;
@@ -245,7 +292,20 @@ export function launchView(root) {
     }
   });
 
-  const taskList = api("/api/tasks")
+  const schemaLoad = api("/openapi.json")
+    .then((spec) => {
+      if (disposed) return;
+      FIELDS = [];
+      fieldsBox.replaceChildren(...schemaFields(spec.components.schemas, "RunConfig").map(fieldRow));
+      renderPreview();
+    })
+    .catch((err) => {
+      formError.hidden = false;
+      formError.textContent = "Could not load the run settings (GET /openapi.json): " + describeError(err);
+      throw err;
+    });
+  const taskList = schemaLoad
+    .then(() => api("/api/tasks"))
     .then((list) => {
       if (disposed) return;
       tasks = list || [];
@@ -257,11 +317,14 @@ export function launchView(root) {
       renderPreview();
     })
     .catch((err) => {
-      formError.hidden = false;
-      formError.textContent = "Could not load the task list: " + describeError(err);
+      if (formError.hidden) {
+        formError.hidden = false;
+        formError.textContent = "Could not load the task list: " + describeError(err);
+      }
       throw err;
     });
-  const algorithmList = algorithms()
+  const algorithmList = schemaLoad
+    .then(() => algorithms())
     .then((list) => {
       if (disposed) return;
       const cur = inputs.algorithm.value;
@@ -275,8 +338,10 @@ export function launchView(root) {
       renderPreview();
     })
     .catch((err) => {
-      formError.hidden = false;
-      formError.textContent = "Could not load the algorithm list: " + describeError(err);
+      if (formError.hidden) {
+        formError.hidden = false;
+        formError.textContent = "Could not load the algorithm list: " + describeError(err);
+      }
       throw err;
     });
   Promise.all([taskList, algorithmList])
