@@ -83,7 +83,8 @@ class RunConfig(BaseModel):
     @classmethod
     def _within_limits(cls, v, info: ValidationInfo):
         limit, why = LIMITS[info.field_name]
-        if isinstance(v, int | float) and not isinstance(v, bool) and v > limit:
+        n = int(v) if isinstance(v, str) and v.strip().isdigit() else v  # a CLI flag's text, as pydantic reads it
+        if isinstance(n, int | float) and not isinstance(n, bool) and n > limit:
             raise ValueError(f"{info.field_name} is at most {limit} ({why})")
         return v
 
