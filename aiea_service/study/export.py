@@ -126,8 +126,10 @@ def export_shard(spec: StudySpec, root: str | Path, seeds: tuple[int, ...], out_
 
 
 def _settings_key(settings: dict) -> dict:
-    """The settings that must agree between shards (not notes, which a later commit may word better)."""
-    return {k: v for k, v in settings.items() if k not in ("notes", "concurrent")}
+    """The settings that must agree between shards (not notes, which a later commit may word better;
+    not a field left at None, "RunConfig's default": a shard exported before the field existed
+    has no such key and was run with that same default)."""
+    return {k: v for k, v in settings.items() if k not in ("notes", "concurrent") and v is not None}
 
 
 def read_committed(spec: StudySpec, data_dir: str | Path) -> tuple[StudyData, dict]:
@@ -156,7 +158,8 @@ def read_committed(spec: StudySpec, data_dir: str | Path) -> tuple[StudyData, di
     want = _settings_key(spec.model_dump(mode="json", exclude={"concurrent"}))
     for path, meta in shards:
         if _settings_key(meta["settings"]) != want:
-            diff = sorted(k for k in want if meta["settings"].get(k) != want[k])
+            have = _settings_key(meta["settings"])
+            diff = sorted(k for k in want.keys() | have.keys() if have.get(k) != want.get(k))
             raise ShardError(f"{path}: exported with other study settings than {spec.name!r} has now ({', '.join(diff)})")
     by_run: dict[str, tuple[Manifest, list[dict]]] = {}
     for path, meta in shards:
