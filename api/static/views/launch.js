@@ -96,7 +96,7 @@ export function launchView(root) {
     return h(
       "div",
       { class: "field", "data-field": key },
-      h("label", { for: id }, h("code", {}, key)),
+      h("label", { for: id }, h("code", {}, key.split(".").pop())), // inside its group: the leaf's name
       input,
       key === "task" ? taskInfo : null,
       h("small", { class: "help muted" }, h("span", { id: `${id}-help` }, help), " · ", h("code", {}, cliFlag(key))),
