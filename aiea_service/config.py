@@ -12,7 +12,6 @@ from pydantic import BaseModel, ConfigDict, Field, ValidationInfo, field_validat
 
 from .evolution import registry
 
-ALGORITHMS = registry.NAMES  # the algorithm registry's names (aiea, aiea-noe, aieac, ga, gac, bo, rfea)
 RESERVED_RUN_IDS = ("reports",)  # folders of the archive root that are not runs
 
 # Upper bounds of one run, in one place (CLI flags, REST bodies and study specs all build a RunConfig).
@@ -37,7 +36,7 @@ class RunConfig(BaseModel):
     model_config = ConfigDict(extra="forbid", frozen=True)
 
     task: str = Field(description="EvoGym task id, e.g. Walker-v0")
-    algorithm: Literal[ALGORITHMS] = "aiea"
+    algorithm: registry.AlgorithmName = Field("aiea", description="a name of the algorithm registry (GET /api/algorithms)")
     seed: int = Field(0, ge=0, le=LIMITS["seed"][0], description="run seed; every evaluation derives its own")
     pop_size: int = Field(20, ge=2, le=LIMITS["pop_size"][0])
     max_evals: int | None = Field(None, ge=1, le=LIMITS["max_evals"][0],
@@ -48,7 +47,8 @@ class RunConfig(BaseModel):
     ppo_steps: int = Field(128, ge=2, le=LIMITS["ppo_steps"][0], description="steps per env per PPO update")
     eval_every: int = Field(50, ge=1, le=LIMITS["eval_every"][0],
                             description="PPO updates between deterministic evaluation episodes")
-    variant: Literal[registry.VARIANTS] = Field("paper", description="paper | code (AIEA) | mutants (BO)")
+    variant: registry.VariantName = Field("paper", description="one of the algorithm's variants (GET /api/algorithms): "
+                                                             "paper | code (AIEA) | mutants (BO)")
     audit: tuple[int, ...] = Field((), max_length=AUDIT_MAX,
                                    description="generations whose every candidate is also trained, off budget")
     ppo_engine: Literal["batched", "sb3"] = Field(

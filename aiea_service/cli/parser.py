@@ -15,9 +15,9 @@ from .task_tools import cmd_bench, cmd_demo, cmd_render, cmd_replay, cmd_task_in
 
 def _run_flags(s) -> None:
     # Upper bounds live in RunConfig (aiea_service.config.LIMITS): a flag past one gets its reason.
-    from ..evolution.registry import NAMES as ALGORITHM_NAMES  # the algorithm registry (no Taichi)
+    from ..evolution.registry import names  # the algorithm registry (no Taichi), read as the parser is built
 
-    s.add_argument("--algorithm", default="aiea", help=f"{' | '.join(ALGORITHM_NAMES)} (any case; default aiea)")
+    s.add_argument("--algorithm", default="aiea", help=f"{' | '.join(names())} (any case; default aiea)")
     s.add_argument("--seed", type=int, default=0, help="run seed; every evaluation derives its own (default 0)")
     s.add_argument("--preset", default=None, choices=["quick", "paper"],
                    help="quick: population 8, 16 evaluations of 20 updates, generation 1 audited (minutes); "

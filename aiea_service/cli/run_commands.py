@@ -25,16 +25,16 @@ def _int_list(text: str | None) -> tuple[int, ...]:
 
 def _algorithm(name: str) -> str:
     """The registry's name for ``name`` in any case (AIEA, Aiea-noE ...): the registry's names are lower case."""
-    from ..evolution.registry import NAMES
+    from ..evolution.registry import names
 
-    low = name.lower()
-    if low in NAMES:
+    known, low = names(), name.lower()
+    if low in known:
         return low
     from difflib import get_close_matches
 
-    close = get_close_matches(low, NAMES, n=1)
+    close = get_close_matches(low, known, n=1)
     hint = f" (did you mean {close[0]}?)" if close else ""
-    raise CliError(f"--algorithm: unknown algorithm {name!r}{hint}; one of {', '.join(NAMES)}")
+    raise CliError(f"--algorithm: unknown algorithm {name!r}{hint}; one of {', '.join(known)}")
 
 
 def _config_from_args(args):

@@ -23,9 +23,7 @@ from dataclasses import dataclass
 import numpy as np
 from scipy.stats import kendalltau
 
-from .registry import names
-
-INHERITANCE_ALGORITHMS = names("scored_by_inheritance")  # aiea, aiea-noe, aieac
+from .registry import ALGORITHMS, FOREST, INHERITANCE
 
 
 def kendall_tau(x, y) -> float:
@@ -84,15 +82,18 @@ def _top_k(score: np.ndarray, k: int) -> np.ndarray:
 def accuracy_from_rows(rows: list[dict], algorithm: str | None = None) -> list[GenerationAccuracy]:
     """From archive rows: surrogate rows (score, selected, rf_score) joined to audit rows by candidate_id.
 
-    ``algorithm`` (the run's) says what its own score is: action inheritance for the AIEA family
-    (also recognised by ``matched_eval_id``), the forest for ``rfea``. Only audit rows with status
-    ok count; the candidate set of a generation is the same for every tau in its record.
+    ``algorithm`` (the run's) says what its own score is, its registry entry's ``audit_scores``:
+    action inheritance for the AIEA family (also recognised by ``matched_eval_id``), the forest for
+    RFEA. Only audit rows with status ok count; the candidate set of a generation is the same for
+    every tau in its record.
     """
+    entry = ALGORITHMS.get(algorithm) if algorithm else None  # an archive may hold a run of one since removed
+    own_scores = entry.audit_scores if entry else None
     truth = {r["candidate_id"]: r["real_reward"] for r in rows if r["kind"] == "audit" and r["status"] == "ok"}
     by_gen: dict[int, list[tuple]] = {}
     for r in rows:
         if r["kind"] == "surrogate" and r.get("score") is not None and r["candidate_id"] in truth:
-            inherited = r.get("matched_eval_id") is not None or algorithm in INHERITANCE_ALGORITHMS
+            inherited = r.get("matched_eval_id") is not None or own_scores == INHERITANCE
             by_gen.setdefault(r["generation"], []).append(
                 (r["score"], truth[r["candidate_id"]], bool(r["selected"]), inherited, r.get("rf_score"),
                  r.get("surrogate_reward"), r.get("error_column"), r.get("error_additive")))
@@ -115,7 +116,7 @@ def accuracy_from_rows(rows: list[dict], algorithm: str | None = None) -> list[G
                 if all(v is not None for v in e_col + e_add):
                     acc.tau_error_column = kendall_tau(r_hat + np.array(e_col, float), t)
                     acc.tau_error_additive = kendall_tau(r_hat + np.array(e_add, float), t)
-        elif algorithm == "rfea":
+        elif own_scores == FOREST:
             acc.tau_rf, acc.survivor_rank_rf = own_tau, own_ranks
         out.append(acc)
     return out

@@ -28,8 +28,10 @@ from types import MappingProxyType
 import numpy as np
 
 from .error_estimation import ErrorEstimate
+from .readings import reading_audit_errors
 from .replay import RolloutFn
-from .state import Generation, History, Proposal, Proposer, error_rng
+from .rfea import rf_audit_scores
+from .state import Candidate, Generation, GenerationPlan, History, Proposal, Proposer, error_rng
 from .surrogate import score_generation
 
 CODE_MIN_SELECTED = 4  # the authors' floor on the selected count (and their fallback threshold)
@@ -95,10 +97,8 @@ def ask(state: State, params: Params, rng: np.random.Generator) -> tuple[Proposa
 
     # ALGO LOGIC: environmental selection, the top k = min(N_max - N_cur, max(1, ceil(lambda N))) (lines 28-29)
     order = sorted(range(len(out)), key=lambda i: (-scores[i].score, i))
-    if params.variant == "code":
-        order = code_selection(scores, order, code_k(params.pop_size, state.n_evals, params.max_evals))
-    else:
-        order = order[:n_selected(params.pop_size, state.n_evals, params.max_evals)]
+    k = plan(params.pop_size, state.n_evals, params.max_evals, params.variant).trainings
+    order = code_selection(scores, order, k) if params.variant == "code" else order[:k]
     chosen = set(order)
     candidates = tuple(dataclasses.replace(c, score=s, selected=i in chosen) for i, (c, s) in enumerate(zip(out, scores)))
     costs = {"surrogate_env_steps": scored.candidate_env_steps, "surrogate_cpu_s": scored.candidate_cpu_s,
@@ -107,11 +107,26 @@ def ask(state: State, params: Params, rng: np.random.Generator) -> tuple[Proposa
     return Proposal(candidates, costs), dataclasses.replace(new.state(state), errors=MappingProxyType(errors))
 
 
+def plan(pop_size: int, n_evals: int, max_evals: int, variant: str = "paper") -> GenerationPlan:
+    """A generation's sizes: 2N candidates (N by variation, N by local search), the top k trained,
+    k = ``n_selected`` (``code_k`` for the code variant). ``ask`` selects exactly this k."""
+    k = code_k(pop_size, n_evals, max_evals) if variant == "code" else n_selected(pop_size, n_evals, max_evals)
+    return GenerationPlan(k, 2 * pop_size)
+
+
 def tell(state: State, params: Params, generation: Generation) -> State:
     """Pool updating (lines 31-34): N_cur grows, S and A gain the re-evaluated designs (P, the top N,
     is read off them by the next ``ask``); this generation's local-search parent is used up."""
     used = {c.parent_eval_id for c in generation.candidates if c.origin == "local_search"}
     return state.advanced(generation, local_search_used=state.local_search_used | used)
+
+
+def audit_extras(state: State, params: Params, candidates: tuple[Candidate, ...], generation: int
+                 ) -> tuple[Candidate, ...]:
+    """An audited generation's other scores of the same candidates: the RFEA forest's (Fig. 13) and
+    e_m under both of Eq. 7's readings, each from its own stream, so the run draws what it would unaudited."""
+    candidates = rf_audit_scores(state, candidates, params.seed, generation)
+    return reading_audit_errors(params.task, state, candidates, params.seed, params.variant, params.rollout)
 
 
 def pick_parent(pop: list, rng: np.random.Generator, variant: str):

@@ -21,7 +21,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from .encoding import hamming_matrix, one_hot
-from .state import Generation, History, Proposal, Proposer
+from .state import Generation, GenerationPlan, History, Proposal, Proposer
 
 POOL = 1000
 POOLS = ("paper", "mutants")  # BO's values of RunConfig.variant
@@ -80,6 +80,12 @@ class HammingGP:
         return self.mu + self.sd * mean, self.sd ** 2 * cov
 
 
+def plan(pop_size: int, n_evals: int, max_evals: int, variant: str = "paper") -> GenerationPlan:
+    """A batch of N (capped by the evaluations left), every pick trained."""
+    batch = min(pop_size, max_evals - n_evals)
+    return GenerationPlan(batch, batch)
+
+
 def ask(state: State, params: Params, rng: np.random.Generator) -> tuple[Proposal, State]:
     """Fit the GP, draw a pool, pick a batch by Thompson sampling; every pick is selected."""
     new = Proposer(state)
@@ -100,7 +106,7 @@ def ask(state: State, params: Params, rng: np.random.Generator) -> tuple[Proposa
     mean, cov = gp.posterior(one_hot(pool))
     jitter = 1e-9 * max(float(np.abs(np.diag(cov)).max()), 1e-12)
     L = np.linalg.cholesky(cov + jitter * np.eye(len(pool)))
-    batch = min(params.pop_size, params.max_evals - state.n_evals)
+    batch = plan(params.pop_size, state.n_evals, params.max_evals).trainings
     chosen: list[int] = []
     while len(chosen) < batch:
         draw = mean + L @ rng.standard_normal(len(pool))  # ALGO LOGIC: one joint posterior sample per slot

@@ -31,7 +31,7 @@ import numpy as np
 
 from ..body import ACTION_HIGH, ACTION_LOW
 from .designs import EvaluatedDesign
-from .noise import ADDITIVE, CODE, COLUMN, PAPER, additive_noise, check_reading, check_variant, random_actions
+from .noise import ADDITIVE, CODE, COLUMN, PAPER, additive_noise, check_noise_variant, check_reading, random_actions
 from .replay import RolloutFn, replay_batch
 
 
@@ -52,7 +52,7 @@ def perturbed_actions(actions: np.ndarray, rng: np.random.Generator, variant: st
                       reading: str = COLUMN) -> list[np.ndarray]:
     """a*_m + r_j for j = 0..l_m-1 (one (T,) draw per column, in order): column j replaced by
     random actions (``column``) or random numbers added to it (``additive``)."""
-    check_variant(variant)
+    check_noise_variant(variant)
     check_reading(reading)
     a = np.asarray(actions, dtype=np.float64)
     if a.ndim != 2 or a.size == 0:
@@ -78,7 +78,7 @@ def error_replays(design: EvaluatedDesign, rng: np.random.Generator, variant: st
 def error_from_returns(design: EvaluatedDesign, returns: Sequence[float], variant: str = PAPER,
                        reading: str = COLUMN) -> ErrorEstimate:
     """e_m from the returns of ``error_replays(design, ...)`` (in the same order)."""
-    check_variant(variant)
+    check_noise_variant(variant)
     r = np.asarray(returns, dtype=np.float64)
     l_m = design.n_actuators
     expected = l_m + 1 if variant == PAPER else l_m
@@ -118,7 +118,7 @@ def estimate_errors(task: str, designs: Sequence[EvaluatedDesign],
     Every replay of design m resets with m's ``reset_seed`` (the seed its a* was recorded with);
     ``seed`` only for designs that have none (archives before it was stored).
     """
-    check_variant(variant)
+    check_noise_variant(variant)
     ids = [d.eval_id for d in designs]
     if len(set(ids)) != len(ids):
         raise ValueError("designs must have distinct eval_ids")

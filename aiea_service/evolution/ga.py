@@ -16,7 +16,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from .state import Candidate, Generation, History, Proposal, Proposer, RealDesign
+from .state import Candidate, Generation, GenerationPlan, History, Proposal, Proposer, RealDesign
 
 
 @dataclass(frozen=True)
@@ -41,6 +41,17 @@ def survivors(pop_size: int, n_evals: int, max_evals: int) -> int:
     return max(1, min(pop_size - 1, max(2, math.ceil(pop_size * s))))
 
 
+def n_children(pop_size: int, kept: int, n_evals: int, max_evals: int) -> int:
+    """The children that replace all but the ``kept`` survivors, capped by the evaluations left."""
+    return min(pop_size - kept, max_evals - n_evals)
+
+
+def plan(pop_size: int, n_evals: int, max_evals: int, variant: str = "paper") -> GenerationPlan:
+    """A generation's sizes when every survivor is a success: ``n_children`` proposed, all trained."""
+    k = n_children(pop_size, survivors(pop_size, n_evals, max_evals), n_evals, max_evals)
+    return GenerationPlan(k, k)
+
+
 def survivors_of(state: State, pop_size: int, max_evals: int) -> list[RealDesign]:
     """The population's best ``survivors(...)`` designs, best first (ties: earlier evaluation)."""
     pop = sorted((d for d in state.designs if d.eval_id in state.population and d.status == "ok"),
@@ -52,15 +63,15 @@ def ask(state: State, params: Params, rng: np.random.Generator) -> tuple[Proposa
     """The children that replace the non-survivors, every one selected for training."""
     new = Proposer(state)
     keep = survivors_of(state, params.pop_size, params.max_evals)
-    n_children = min(params.pop_size - len(keep), params.max_evals - state.n_evals)
+    need = n_children(params.pop_size, len(keep), state.n_evals, params.max_evals)
     out = []
-    while len(out) < n_children:
+    while len(out) < need:
         parent = keep[int(rng.integers(len(keep)))]  # ALGO LOGIC: uniformly drawn survivor
         if params.use_crossover and len(keep) >= 2:
             others = [d for d in keep if d.eval_id != parent.eval_id]  # two different parents
             other = others[int(rng.integers(len(others)))]
             # ALGO LOGIC: GAC, crossover (p 0.9, swap 0.3) then mutation (0.1) of both children
-            out += new.crossover_children(parent, other, rng, n_children - len(out))
+            out += new.crossover_children(parent, other, rng, need - len(out))
         else:
             out.append(new.mutant(parent, rng))
     return Proposal(tuple(_selected(c) for c in out)), new.state(state)  # every child is trained

@@ -14,7 +14,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from ..body import ACTUATORS, actuator_count, as_grid
-from .noise import PAPER, check_variant, random_actions
+from .noise import PAPER, check_noise_variant, random_actions
 
 
 @dataclass(frozen=True)
@@ -52,7 +52,7 @@ def inherit_actions(child_body: object, matched_body: object, matched_actions: n
     The fill draws are one ``random_actions(rng, (T_m, n_filled), variant)`` call, assigned to the
     filled columns in ascending order; nothing is drawn when every column is inherited.
     """
-    check_variant(variant)
+    check_noise_variant(variant)
     source = column_sources(child_body, matched_body)
     a = np.asarray(matched_actions, dtype=np.float64)
     n_m = actuator_count(matched_body)

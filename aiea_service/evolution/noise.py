@@ -26,7 +26,9 @@ READINGS = (COLUMN, ADDITIVE)
 CODE_RAW_LOW = -1.6
 
 
-def check_variant(variant: str) -> str:
+def check_noise_variant(variant: str) -> str:
+    """Refuse a noise variant these functions do not draw (a run's variant is checked once, for its
+    algorithm, by ``registry.check_variant``; this guards direct callers)."""
     if variant not in VARIANTS:
         raise ValueError(f"variant must be one of {VARIANTS}, got {variant!r}")
     return variant
@@ -34,7 +36,7 @@ def check_variant(variant: str) -> str:
 
 def random_actions(rng: np.random.Generator, shape: tuple[int, ...], variant: str = PAPER) -> np.ndarray:
     """Random actions of the given shape in env space (see the module docstring for the variants)."""
-    check_variant(variant)
+    check_noise_variant(variant)
     if variant == PAPER:
         return rng.uniform(ACTION_LOW, ACTION_HIGH, size=shape)
     return np.clip(rng.uniform(CODE_RAW_LOW, ACTION_HIGH, size=shape), ACTION_LOW, ACTION_HIGH)
@@ -49,7 +51,7 @@ def check_reading(reading: str) -> str:
 def additive_noise(rng: np.random.Generator, shape: tuple[int, ...], variant: str = PAPER) -> np.ndarray:
     """Zero-centred random numbers for the additive reading: one uniform draw per element, as
     ``random_actions`` makes, less the midpoint of its range (unclipped)."""
-    check_variant(variant)
+    check_noise_variant(variant)
     if variant == PAPER:
         return rng.uniform(ACTION_LOW, ACTION_HIGH, size=shape) - (ACTION_LOW + ACTION_HIGH) / 2
     return rng.uniform(CODE_RAW_LOW, ACTION_HIGH, size=shape) - (CODE_RAW_LOW + ACTION_HIGH) / 2

@@ -11,9 +11,10 @@ from dataclasses import dataclass
 import numpy as np
 
 from .encoding import one_hot
-from .ga import State, survivors_of
+from .ga import State, n_children, survivors_of
+from .ga import plan as ga_plan
 from .ga import tell as ga_tell
-from .state import Candidate, Generation, History, Proposal, Proposer
+from .state import Candidate, Generation, GenerationPlan, History, Proposal, Proposer
 
 TREES = 300
 
@@ -45,11 +46,17 @@ def rf_audit_scores(state: History, candidates: tuple[Candidate, ...], seed: int
     return tuple(dataclasses.replace(c, rf_score=float(p)) for c, p in zip(candidates, pred))
 
 
+def plan(pop_size: int, n_evals: int, max_evals: int, variant: str = "paper") -> GenerationPlan:
+    """The GA's trainings (``ga.plan``), proposed twice over for the forest to pick from."""
+    k = ga_plan(pop_size, n_evals, max_evals).trainings
+    return GenerationPlan(k, 2 * k)
+
+
 def ask(state: State, params: Params, rng: np.random.Generator) -> tuple[Proposal, State]:
     """Twice the children the GA would train, the forest's best half selected."""
     new = Proposer(state)
     keep = survivors_of(state, params.pop_size, params.max_evals)
-    need = min(params.pop_size - len(keep), params.max_evals - state.n_evals)
+    need = n_children(params.pop_size, len(keep), state.n_evals, params.max_evals)
     out = []
     for _ in range(2 * need):  # ALGO LOGIC: twice the offspring the GA needs
         parent = keep[int(rng.integers(len(keep)))]

@@ -23,9 +23,7 @@ from dataclasses import dataclass
 from typing import Any, Protocol, runtime_checkable
 
 from .evaluator import Evaluator, RealRequest, RealResult, eval_seed
-from .readings import reading_audit_errors
-from .registry import ALGORITHMS, Algorithm, check_variant
-from .rfea import rf_audit_scores
+from .registry import Algorithm, check_variant, get
 from .state import Candidate, Generation, History, Proposal, Proposer, RealDesign, generation_rng
 
 AUDIT_IDS = 1_000_000_000  # audit evaluations: eval_id = AUDIT_IDS + candidate_id, off the budget's ids
@@ -78,7 +76,7 @@ def run_search(config, store: Store, evaluator: Evaluator, run_id: str,
                on_progress: Callable[[dict], None] | None = None, should_stop: Callable[[], bool] | None = None,
                ) -> RunOutcome:
     """Run (or resume) ``config`` (a RunConfig) to its budget of real evaluations."""
-    algorithm = ALGORITHMS[config.algorithm]
+    algorithm = get(config.algorithm)
     check_variant(config.algorithm, config.variant)
     params = algorithm.params(config, evaluator.rollout)
     budget, n = config.budget(), config.pop_size
@@ -103,10 +101,8 @@ def run_search(config, store: Store, evaluator: Evaluator, run_id: str,
         ids = itertools.count(state.n_evals)
         cands = tuple(dataclasses.replace(c, eval_id=next(ids)) if c.selected else c for c in proposal.candidates)
         audited = generation in getattr(config, "audit", ()) and generation > 0
-        if audited and algorithm.scored_by_inheritance:
-            cands = rf_audit_scores(state, cands, config.seed, generation)  # Fig. 13: RF on the same candidates
-            cands = reading_audit_errors(config.task, state, cands, config.seed, config.variant,  # Eq. 7, both readings
-                                         evaluator.rollout)
+        if audited and algorithm.audit_extras is not None:  # e.g. AIEA's: Fig. 13's forest, Eq. 7's readings
+            cands = algorithm.audit_extras(state, params, cands, generation)
         if not store.candidates_written(generation):
             store.write_candidates(generation, list(cands), dict(proposal.costs))
         selected = [c for c in cands if c.selected]

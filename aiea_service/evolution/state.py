@@ -13,6 +13,7 @@ from __future__ import annotations
 import dataclasses
 from collections.abc import Mapping
 from dataclasses import dataclass, field
+from typing import NamedTuple
 
 import numpy as np
 
@@ -60,6 +61,14 @@ class Proposal:
 
     candidates: tuple[Candidate, ...]
     costs: Mapping[str, float] = field(default_factory=dict)
+
+
+class GenerationPlan(NamedTuple):
+    """The sizes of one generation after the first, as the algorithm's ``ask`` makes it when every
+    training succeeds (each module's ``plan``; the cost estimate replays them without training)."""
+
+    trainings: int  # candidates selected for real training: the budget this generation spends
+    candidates: int  # candidates proposed: what an audited generation trains off budget
 
 
 @dataclass(frozen=True)

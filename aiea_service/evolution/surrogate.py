@@ -22,7 +22,7 @@ from .designs import EvaluatedDesign
 from .error_estimation import ErrorEstimate, estimate_errors
 from .inheritance import inherit_actions
 from .matching import match_all
-from .noise import COLUMN, PAPER, check_variant
+from .noise import COLUMN, PAPER, check_noise_variant
 from .replay import RolloutFn, replay_batch
 
 
@@ -81,7 +81,7 @@ def score_generation(task: str, candidates: Sequence[object], designs: Sequence[
     Random draws, in order: the fill columns of each candidate (candidate order), then the
     perturbations of each uncached matched design (ascending eval_id; from ``error_rng`` if given).
     """
-    check_variant(variant)
+    check_noise_variant(variant)
     bodies = [as_body(c) for c in candidates]
     if error_cache is None:
         error_cache = {}

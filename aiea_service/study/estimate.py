@@ -8,12 +8,13 @@ optimizer's call overhead). The model is ``seconds per body per update = a + b /
 short ``aiea bench ppo --bodies G`` runs (:meth:`UpdateCost.fit`). Under ``sb3`` every body
 trains alone: one flat cost per update.
 
-Group sizes follow the algorithms' own rules, replayed without training: generation 0 trains
-the population; AIEA and AIEA-noE train k = min(N_max - N_cur, max(1, ceil(lambda N))) per
-generation, lambda = 0.6 (1 - N_cur / N_max), shrinking as the budget is used; GA, GAC and
-RFEA train the children that replace all but the survivors; BO a batch of N. An audited
-generation also trains all its candidates off budget (2N for the AIEA family, twice the
-children for RFEA), in one more group.
+Group sizes are the algorithms' own, replayed without training: generation 0 trains the
+population; every later generation trains what the registry entry's ``plan`` says its ``ask``
+selects (AIEA: k = min(N_max - N_cur, max(1, ceil(lambda N))), lambda = 0.6 (1 - N_cur / N_max),
+shrinking as the budget is used; GA, GAC and RFEA: the children that replace all but the
+survivors; BO: a batch of N). An audited generation of an algorithm with a model also trains
+all its candidates off budget (``plan``'s candidates: 2N for the AIEA family, twice the children
+for RFEA), in one more group.
 """
 
 from __future__ import annotations
@@ -26,12 +27,8 @@ import time
 from dataclasses import dataclass
 from pathlib import Path
 
-from ..evolution.aiea import n_selected
-from ..evolution.ga import survivors
-from ..evolution.registry import names
-from .spec import SURROGATE_ALGORITHMS, StudySpec
-
-INHERITANCE = names("scored_by_inheritance")  # aiea, aiea-noe, aieac
+from ..evolution import registry
+from .spec import StudySpec
 
 
 @dataclass(frozen=True)
@@ -67,22 +64,20 @@ class UpdateCost:
                 "model": "seconds per body per update = per_body_s + per_group_s / G"}
 
 
-def generation_groups(algorithm: str, pop_size: int, budget: int, audit: tuple[int, ...] = ()) -> list[tuple[int, bool]]:
-    """``(trainings, audit?)`` of each evaluate call of one run, in order, by the algorithm's rules."""
+def generation_groups(algorithm: str, pop_size: int, budget: int, audit: tuple[int, ...] = (),
+                      variant: str = "paper") -> list[tuple[int, bool]]:
+    """``(trainings, audit?)`` of each evaluate call of one run, in order: generation 0 (the run
+    loop's random population), then the registry entry's ``plan`` of each generation."""
+    entry = registry.get(algorithm)
     out = [(min(pop_size, budget), False)]  # generation 0: the random initial population
     used, gen = out[0][0], 0
     while used < budget:
         gen += 1
-        if algorithm in INHERITANCE:
-            k, candidates = n_selected(pop_size, used, budget), 2 * pop_size
-        elif algorithm == "bo":
-            k = min(pop_size, budget - used)
-            candidates = k
-        else:  # ga, gac, rfea: children replace all but the survivors
-            k = min(pop_size - survivors(pop_size, used, budget), budget - used)
-            candidates = 2 * k if algorithm == "rfea" else k
+        k, candidates = entry.plan(pop_size, used, budget, variant)
+        if k < 1:  # the run loop refuses such a generation too: it would never end
+            raise ValueError(f"{algorithm}'s plan trains nothing in generation {gen} ({used}/{budget} used)")
         out.append((k, False))
-        if gen in audit and algorithm in SURROGATE_ALGORITHMS:
+        if gen in audit and entry.uses_surrogate:
             out.append((candidates, True))
         used += k
     return out
@@ -95,14 +90,16 @@ def split(n: int, slots: int) -> list[int]:
     return [n // parts + (1 if i < n % parts else 0) for i in range(parts)]
 
 
-def rollout_steps(algorithm: str, pop_size: int, budget: int, max_steps: int, audit: tuple[int, ...] = ()) -> int:
+def rollout_steps(algorithm: str, pop_size: int, budget: int, max_steps: int, audit: tuple[int, ...] = (),
+                  variant: str = "paper") -> int:
     """Body-steps of a run's open-loop rollouts (the AIEA family's surrogate): each generation after
     the first replays 2N candidates' inherited a* (up to an episode each), and each really evaluated
     design matched once gets its error estimate (Eq. 7: one replay per actuator column and one
     reference; ~8 for a random 5x5 body). Other algorithms' surrogates do not simulate."""
-    if algorithm not in INHERITANCE:
+    if not registry.get(algorithm).scored_by_inheritance:
         return 0
-    generations = sum(1 for _, audited in generation_groups(algorithm, pop_size, budget, audit) if not audited) - 1
+    groups = generation_groups(algorithm, pop_size, budget, audit, variant)
+    generations = sum(1 for _, audited in groups if not audited) - 1
     return generations * 2 * pop_size * max_steps + budget * ERROR_REPLAYS * max_steps
 
 
@@ -111,7 +108,7 @@ ERROR_REPLAYS = 8  # error-estimation replays per real design (measured: 4,400 b
 
 def estimate_study(spec: StudySpec, cost: UpdateCost | float, overhead_s: float = 2.0, cores: int = 1,
                    slots: int = 1, rollout_s_per_step: float = 0.0, startup_s: float = 0.0,
-                   seeds: tuple[int, ...] | None = None) -> dict:
+                   seeds: tuple[int, ...] | None = None, variant: str = "paper") -> dict:
     """CPU-hours and wall-clock of a study's trainings.
 
     ``cost``: an :class:`UpdateCost` (batched) or flat seconds per update (sb3: every group is one
@@ -120,7 +117,9 @@ def estimate_study(spec: StudySpec, cost: UpdateCost | float, overhead_s: float 
     upper bound: they do not learn), plus ``overhead_s``. Wall-clock: ``concurrent`` members at
     once over ``cores`` (each member's groups one after the other), never less than the longest
     member. Surrogate rollouts and the forest come on top (a few % of AIEA's PPO time). Members
-    are the study's own (``StudySpec.seeds_of``, ``audited``); ``seeds``: only those (a shard).
+    are the study's own (``StudySpec.seeds_of``, ``audited``); ``seeds``: only those (a shard);
+    ``variant``: the members' RunConfig.variant (a study's members run the default, ``paper``;
+    :func:`estimate_run` passes its run's).
     """
     from ..config import RunConfig
     from ..tasks import get_task
@@ -147,8 +146,9 @@ def estimate_study(spec: StudySpec, cost: UpdateCost | float, overhead_s: float 
                     continue
                 audit = spec.audit if spec.audited(a, seed) else ()
                 member_s, n = 0.0, 0
-                extra_s = startup_s + rollout_s_per_step * rollout_steps(a, spec.pop_size, budget, task.max_steps, audit)
-                for size, _ in generation_groups(a, spec.pop_size, budget, audit):
+                extra_s = startup_s + rollout_s_per_step * rollout_steps(a, spec.pop_size, budget, task.max_steps,
+                                                                         audit, variant)
+                for size, _ in generation_groups(a, spec.pop_size, budget, audit, variant):
                     for g in ([1] * size if engine == "sb3" else split(size, slots)):
                         s_body = cost.per_body(g) * (spec.ppo_envs * updates + eval_steps / per_update_steps)
                         member_s += g * (s_body + overhead_s)
@@ -261,12 +261,12 @@ def estimate_run(config, cost: UpdateCost | None = None, cores: int | None = Non
     if cost is None:
         cost, source = default_cost(engine)
     est = estimate_study(spec, cost, overhead_s=REFERENCE_OVERHEAD_S[engine], cores=cores or os.cpu_count() or 1,
-                         rollout_s_per_step=REFERENCE_ROLLOUT_S, startup_s=REFERENCE_STARTUP_S)
+                         rollout_s_per_step=REFERENCE_ROLLOUT_S, startup_s=REFERENCE_STARTUP_S, variant=config.variant)
     updates = est["per_task"][config.task]["updates"]
     out = {"task": config.task, "algorithm": config.algorithm, "trainings": est["trainings"], "ppo_updates": updates,
            "budget": config.budget(), "cpu_minutes": est["cpu_hours"] * 60, "wall_minutes": est["wall_hours"] * 60,
            "engine": engine, "cost_source": source, "update_cost": est["update_cost"]}
-    rollouts = " and the surrogate's rollouts" if config.algorithm in INHERITANCE else ""
+    rollouts = " and the surrogate's rollouts" if registry.get(config.algorithm).scored_by_inheritance else ""
     out["text"] = (f"~{minutes(est['cpu_hours'])} CPU, ~{minutes(est['wall_hours'])} wall: {est['trainings']} PPO "
                    f"trainings of {updates} updates{rollouts} ({engine} engine)")
     return out

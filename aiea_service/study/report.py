@@ -20,19 +20,31 @@ import numpy as np
 from matplotlib.figure import Figure
 from matplotlib.ticker import MaxNLocator
 
-from ..evolution.registry import ALGORITHMS
+from ..evolution.registry import ALGORITHMS, FOREST
 from .markdown_html import html_page
 from .spec import StudySpec
 from .stats import ALPHA, SIGNS, WILCOXON_METHODS, min_attainable_p
 from .tables import study_stats
 
-NAMES = {a.name: a.label for a in ALGORITHMS.values()}  # aiea -> AIEA, aiea-noe -> AIEA-noE, ...
 PHASES = (("ppo_cpu_s", "PPO"), ("record_cpu_s", "a* recording"), ("surrogate_cpu_s", "surrogate"),
           ("error_cpu_s", "error estimation"))
 
 
+# The registry is read when a report is written (an algorithm registered later has its label and
+# colour); a member of an algorithm no longer registered keeps its name and matplotlib's colour.
 def _n(a: str) -> str:
-    return NAMES.get(a, a)
+    """The algorithm's label (aiea -> AIEA, aiea-noe -> AIEA-noE, ...)."""
+    return ALGORITHMS[a].label if a in ALGORITHMS else a
+
+
+def _colour(a: str) -> str | None:
+    """The algorithm's colour, the dashboard's (None: matplotlib's next)."""
+    return ALGORITHMS[a].colour if a in ALGORITHMS else None
+
+
+def _forest_scored(a: str) -> bool:
+    """The member's own score is the RFEA forest, over its own offspring (not AIEA's candidates)."""
+    return a in ALGORITHMS and ALGORITHMS[a].audit_scores == FOREST
 
 
 def _f(x: float | None, digits: int = 3) -> str:
@@ -79,7 +91,8 @@ def _curve_figure(task: str, st: dict, path: Path) -> None:
         lo, hi = np.array(band["low"], dtype=float), np.array(band["high"], dtype=float)
         x = np.arange(1, len(m) + 1)
         late = len(band["incomplete_seeds"])
-        (line,) = ax.plot(x, m, label=f"{_n(a)} (n={len(band['seeds'])}" + (f", {late} unfinished)" if late else ")"))
+        (line,) = ax.plot(x, m, color=_colour(a),
+                          label=f"{_n(a)} (n={len(band['seeds'])}" + (f", {late} unfinished)" if late else ")"))
         ax.fill_between(x, lo, hi, color=line.get_color(), alpha=0.2, linewidth=0)
     ax.set_xlabel("real evaluations")
     ax.set_ylabel("best reward so far")
@@ -103,12 +116,12 @@ def _accuracy_figure(task: str, per_alg: dict[str, list[dict]], path: Path) -> N
         g = [e["generation"] for e in gens]
         tau = [nan(e["tau_mean"]) for e in gens]
         rank = [nan(e["survivor_rank_mean"]) for e in gens]
-        (line,) = ax_tau.plot(g, tau, marker="o", label=_n(a))
+        (line,) = ax_tau.plot(g, tau, marker="o", color=_colour(a), label=_n(a))
         for e in gens:  # each seed, faint
             ax_tau.scatter([e["generation"]] * len(e["tau"]), [nan(v) for v in e["tau"]],
                            color=line.get_color(), alpha=0.3, s=12)
         ax_rank.plot(g, rank, marker="o", color=line.get_color(), label=_n(a))
-        if a != "rfea" and any(e.get("tau_rf_mean") is not None for e in gens):
+        if not _forest_scored(a) and any(e.get("tau_rf_mean") is not None for e in gens):
             label = f"RF on {_n(a)}'s candidates"
             ax_tau.plot(g, [nan(e.get("tau_rf_mean")) for e in gens], marker="s", linestyle="--",
                         color=line.get_color(), label=label)
@@ -299,7 +312,7 @@ def _accuracy_sentences(st: dict) -> list[str]:
                 continue
             taus = [v for g in gens for v in g["tau"] if v is not None and np.isfinite(v)]
             what = ("its own offspring, a candidate set of its own: not comparable with another algorithm's tau"
-                    if a == "rfea" else "its own candidates (no forest score stored for them, so no comparison "
+                    if _forest_scored(a) else "its own candidates (no forest score stored for them, so no comparison "
                     "with RF on the same set)")
             out.append(f"{t}, {_n(a)}: mean Kendall tau {_f(float(np.mean(taus)), 2) if taus else '—'} over "
                        f"{len(taus)} (seed, generation) pair(s), on {what}.")
@@ -560,7 +573,7 @@ def _accuracy_section(st: dict, out_dir: Path, figures: list[str]) -> list[str]:
         for a, gens in per_alg.items():
             for g in gens:
                 cands = sorted(set(g["candidates"]))
-                rf = a == "rfea"
+                rf = _forest_scored(a)
                 # statistics from before tau_inheritance existed: an AIEA member's own tau is inheritance's
                 ti, tr = (None, g["tau_mean"]) if rf else (g.get("tau_inheritance_mean", g["tau_mean"]),
                                                             g.get("tau_rf_mean"))
@@ -623,7 +636,7 @@ def _km_figure(task: str, claim: dict, path: Path) -> None:
             x = [0.0] + [t / scale for t in km["times"]]
             y = [1.0] + km["survival"]
             longest = max((v["time"] for v in sv["per_seed"].values()), default=0.0) / scale
-            ax.step(x + [max(longest, x[-1])], y + [y[-1]], where="post",
+            ax.step(x + [max(longest, x[-1])], y + [y[-1]], where="post", color=_colour(a),
                     label=f"{_n(a)} ({sv['reached']}/{sv['n']} reached)")
         ax.set_xlabel(label)
         ax.set_ylabel("seeds not yet at the target")

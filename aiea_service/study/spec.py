@@ -14,14 +14,9 @@ from typing import Literal
 
 from pydantic import BaseModel, ConfigDict, Field, field_validator, model_validator
 
-from ..config import ALGORITHMS, RunConfig
+from ..config import RunConfig
+from ..evolution.registry import AlgorithmName as Algorithm
 from ..evolution.registry import names
-
-# Algorithms that rank candidates with a model: audits (every candidate also trained) measure it.
-SURROGATE_ALGORITHMS = names("uses_surrogate")  # aiea, aiea-noe, aieac, bo, rfea
-
-Algorithm = Literal[ALGORITHMS]
-
 
 
 def paper_tasks() -> tuple[str, ...]:
@@ -115,7 +110,7 @@ class StudySpec(BaseModel):
         return self.seeds if own is None else tuple(s for s in self.seeds if s in own)
 
     def audited(self, algorithm: str, seed: int) -> bool:
-        if algorithm not in SURROGATE_ALGORITHMS or not self.audit:
+        if algorithm not in names("uses_surrogate") or not self.audit:  # audits measure a model: none, nothing
             return False
         return self.audit_seeds is None or seed in self.audit_seeds.get(algorithm, ())
 

@@ -19,12 +19,16 @@ class AlgorithmInfo(BaseModel):
     label: str = Field(description="as the paper and the study report write it")
     summary: str
     uses_surrogate: bool = Field(description="ranks candidates with a model (audits measure it)")
-    keeps_population: bool = Field(description="an explicit population (survivors + children)")
+    audit_scores: str | None = Field(description="what its candidates are ranked by (inheritance | forest | gp | "
+                                                 "another model's name); null: no model")
     variants: list[str] = Field(description="its RunConfig.variant values, the default first")
+    colour: str = Field(description="#rrggbb: its line in the dashboard's charts and the study report's figures",
+                        pattern="^#[0-9a-fA-F]{6}$")
 
 
 @router.get("/algorithms", operation_id="list_algorithms", response_model=list[AlgorithmInfo])
 def list_algorithms() -> list[dict]:
     """Every algorithm a run can use, in the registry's order."""
     return [{"name": a.name, "label": a.label, "summary": a.summary, "uses_surrogate": a.uses_surrogate,
-             "keeps_population": a.keeps_population, "variants": list(a.variants)} for a in ALGORITHMS.values()]
+             "audit_scores": a.audit_scores, "variants": list(a.variants), "colour": a.colour}
+            for a in ALGORITHMS.values()]

@@ -13,7 +13,8 @@ from fastapi.exceptions import RequestValidationError
 
 from aiea_service.archive import InvalidNameError, LeaseHeldError, RunExistsError, RunReader, check_name, lease_live
 from aiea_service.archive.manifest import RUN_STATUSES, TERMINAL
-from aiea_service.config import ALGORITHMS, RunConfig
+from aiea_service.config import RunConfig
+from aiea_service.evolution.registry import AlgorithmName
 from workers.manager import TooManyRunsError
 
 from .. import queries
@@ -52,7 +53,7 @@ def create_run(manager: ManagerDep, root: ArchiveRoot,
 
 @router.get("", operation_id="list_runs", response_model=RunList)
 async def list_runs(root: ArchiveRoot, request: Request, task: str | None = Query(None, max_length=200),
-                    algorithm: Literal[ALGORITHMS] | None = None,
+                    algorithm: AlgorithmName | None = None,
                     status: Literal[(*RUN_STATUSES, queries.DAMAGED)] | None = None,
                     limit: int = Query(100, ge=1, le=1000), offset: int = Query(0, ge=0)) -> Response:
     """Runs of the archive, however they were launched, newest first."""

@@ -89,7 +89,7 @@ export function describeError(err) {
 
 /** fetch JSON; POSTs carry the Bearer token. Throws ApiError for non-2xx. */
 // The algorithm registry (GET /api/algorithms: name, label, summary, uses_surrogate,
-// keeps_population, variants), fetched once per page load.
+// audit_scores, variants, colour), fetched once per page load.
 let algorithmList = null;
 export function algorithms() {
   if (!algorithmList) {

@@ -2,19 +2,14 @@
 
 const SVG_NS = "http://www.w3.org/2000/svg";
 
-export const ALGO_COLORS = {
-  aiea: "#2563eb",
-  "aiea-noe": "#7c3aed",
-  aieac: "#0891b2",
-  ga: "#dc2626",
-  gac: "#ea580c",
-  bo: "#16a34a",
-  rfea: "#a16207",
-};
+// An algorithm's colour is the registry's (GET /api/algorithms, `colour`; the study report's
+// figures use the same): the view passes the list it fetched. EXTRA: for a run of an algorithm
+// the registry no longer lists, or when the list could not be fetched.
 const EXTRA = ["#db2777", "#4b5563", "#65a30d", "#0d9488", "#9333ea", "#b45309"];
 
-export function algoColor(name, i = 0) {
-  return ALGO_COLORS[name] || EXTRA[i % EXTRA.length];
+export function algoColor(name, i = 0, registry = []) {
+  const entry = registry.find((a) => a.name === name);
+  return (entry && entry.colour) || EXTRA[i % EXTRA.length];
 }
 
 // viridis-like stops for a sequential scale (generation colouring)

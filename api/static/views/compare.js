@@ -1,6 +1,6 @@
 // Compare view: best-so-far vs real evaluations of several runs; mean ± s.d. band per task+algorithm group.
 
-import { ACTIVE, api, debounced, describeError, liveStream } from "../api.js";
+import { ACTIVE, algorithms, api, debounced, describeError, liveStream } from "../api.js";
 import { algoColor, drawChart } from "../charts.js";
 import { fmt, h, statusBadge } from "../dom.js";
 import { compareStats } from "./compare_stats.js";
@@ -86,6 +86,7 @@ export function compareView(root, params) {
 
   let anyActive = false;
   async function refresh() {
+    const registry = await algorithms().catch(() => []); // colours; without them the charts still draw
     const results = await Promise.all(
       ids.map(async (id) => {
         try {
@@ -116,7 +117,7 @@ export function compareView(root, params) {
     for (const [k, members] of groups) {
       const [task, algorithm] = k.split("|");
       if (!algoIdx.has(algorithm)) algoIdx.set(algorithm, algoIdx.size);
-      const color = algoColor(algorithm, algoIdx.get(algorithm));
+      const color = algoColor(algorithm, algoIdx.get(algorithm), registry);
       const tag = tasks.size > 1 ? ` · ${task}` : "";
       const dash = tasks.size > 1 ? ["", "6 3", "2 3", "8 3 2 3"][[...tasks].indexOf(task) % 4] : undefined;
       if (members.length > 1) {
@@ -170,7 +171,7 @@ export function compareView(root, params) {
                 { "data-run-id": r.id },
                 h("td", {}, h("a", { href: `#/runs/${encodeURIComponent(r.id)}` }, r.id)),
                 h("td", {}, r.run.task),
-                h("td", {}, h("span", { class: "swatch", style: { background: algoColor(r.run.algorithm, algoIdx.get(r.run.algorithm) || 0) } }), " ", r.run.algorithm),
+                h("td", {}, h("span", { class: "swatch", style: { background: algoColor(r.run.algorithm, algoIdx.get(r.run.algorithm) || 0, registry) } }), " ", r.run.algorithm),
                 h("td", { class: "num" }, fmt(r.run.seed)),
                 h("td", {}, statusBadge(r.run.status)),
                 h("td", { class: "num" }, `${fmt(r.run.evals_used)} / ${fmt(r.run.budget)}`),
