@@ -4,16 +4,16 @@ the cost estimate's and the accuracy report's sets all derive from it (and say t
 import pytest
 from pydantic import ValidationError
 
-from aiea_service.config import ALGORITHMS, RunConfig
+from aiea_service.config import RunConfig
 from aiea_service.evolution import registry
 
 
 def test_config_values_are_the_registry():
     schema = RunConfig.model_json_schema()["properties"]
-    assert tuple(schema["algorithm"]["enum"]) == ALGORITHMS == registry.NAMES == tuple(registry.ALGORITHMS)
-    assert schema["variant"]["enum"] == ["paper", "code", "mutants"] == list(registry.VARIANTS)
-    with pytest.raises(ValidationError, match="Input should be 'aiea', 'aiea-noe', 'aieac', 'ga', 'gac', 'bo' or "
-                                              "'rfea'"):
+    assert tuple(schema["algorithm"]["enum"]) == registry.names() == tuple(registry.ALGORITHMS)
+    assert schema["variant"]["enum"] == ["paper", "code", "mutants"] == list(registry.variants())
+    with pytest.raises(ValidationError, match=r"unknown algorithm 'cmaes'; one of aiea \| aiea-noe \| aieac \| ga \| "
+                                              r"gac \| bo \| rfea"):
         RunConfig(task="Walker-v0", algorithm="cmaes")
     with pytest.raises(ValidationError, match=r"algorithm 'bo' has no variant 'code' \(it has paper \| mutants\)"):
         RunConfig(task="Walker-v0", algorithm="bo", variant="code")
@@ -28,18 +28,30 @@ def test_cli_help_lists_the_registry(capsys):
     assert "aiea | aiea-noe | aieac | ga | gac | bo | rfea (any case; default aiea)" in out
 
 
-def test_study_and_accuracy_sets_are_the_registry():
-    from typing import get_args
+def test_the_entries_say_what_the_paper_says():
+    """The flags the study, estimate and accuracy audit read, now derived from ``audit_scores``."""
+    assert registry.names("uses_surrogate") == ("aiea", "aiea-noe", "aieac", "bo", "rfea")
+    assert registry.names("scored_by_inheritance") == ("aiea", "aiea-noe", "aieac")
+    assert {a.name: a.audit_scores for a in registry.ALGORITHMS.values()} == {
+        "aiea": "inheritance", "aiea-noe": "inheritance", "aieac": "inheritance", "ga": None, "gac": None,
+        "bo": "gp", "rfea": "forest"}
+    assert registry.names("audit_extras") == ("aiea", "aiea-noe", "aieac")  # Fig. 13's forest, Eq. 7's readings
+    assert {a.name: a.label for a in registry.ALGORITHMS.values()} == {
+        "aiea": "AIEA", "aiea-noe": "AIEA-noE", "aieac": "AIEAC", "ga": "GA", "gac": "GAC", "bo": "BO", "rfea": "RFEA"}
+    colours = [a.colour for a in registry.ALGORITHMS.values()]
+    assert len(set(colours)) == len(colours)  # one line each in a chart
 
-    from aiea_service.evolution.accuracy import INHERITANCE_ALGORITHMS
-    from aiea_service.study import estimate, report, spec
 
-    assert spec.SURROGATE_ALGORITHMS == ("aiea", "aiea-noe", "aieac", "bo", "rfea") == registry.names("uses_surrogate")
-    assert get_args(spec.Algorithm) == registry.NAMES
-    assert estimate.INHERITANCE == INHERITANCE_ALGORITHMS == ("aiea", "aiea-noe", "aieac")
-    assert report.NAMES == {"aiea": "AIEA", "aiea-noe": "AIEA-noE", "aieac": "AIEAC", "ga": "GA", "gac": "GAC",
-                            "bo": "BO", "rfea": "RFEA"}
-    assert registry.names("keeps_population") == ("ga", "gac", "rfea")
+def test_register_refuses_what_would_break_a_run_id_or_a_chart():
+    aiea = registry.ALGORITHMS["aiea"]
+    import dataclasses
+
+    for bad, words in [(dict(), "already registered"), (dict(name="My-Algo"), "lower case"),
+                       (dict(name="a--b"), "no '--'"), (dict(name="x", colour="blue"), "not #rrggbb"),
+                       (dict(name="x", variants=()), "at least one variant")]:
+        with pytest.raises(ValueError, match=words):
+            registry.register(dataclasses.replace(aiea, **bad))
+    assert "x" not in registry.ALGORITHMS
 
 
 def test_every_entry_asks_and_tells_over_its_own_frozen_state():
