@@ -1,5 +1,6 @@
 """``GET /api/algorithms`` serves the algorithm registry; the dashboard reads it instead of its own lists."""
 
+import re
 from pathlib import Path
 
 from aiea_service.evolution.registry import ALGORITHMS
@@ -14,10 +15,11 @@ def test_algorithms_route_is_the_registry_and_open(client):
     assert [a["name"] for a in got] == list(ALGORITHMS) == ["aiea", "aiea-noe", "aieac", "ga", "gac", "bo", "rfea"]
     aiea, bo, rfea = got[0], got[5], got[6]
     assert aiea == {"name": "aiea", "label": "AIEA", "summary": ALGORITHMS["aiea"].summary, "uses_surrogate": True,
-                    "keeps_population": False, "variants": ["paper", "code"]}
-    assert bo["variants"] == ["paper", "mutants"] and bo["uses_surrogate"] and not bo["keeps_population"]
-    assert rfea["uses_surrogate"] and rfea["keeps_population"]
+                    "audit_scores": "inheritance", "variants": ["paper", "code"], "colour": ALGORITHMS["aiea"].colour}
+    assert bo["variants"] == ["paper", "mutants"] and bo["uses_surrogate"] and bo["audit_scores"] == "gp"
+    assert rfea["uses_surrogate"] and rfea["audit_scores"] == "forest"
     assert {a["name"] for a in got if not a["uses_surrogate"]} == {"ga", "gac"}
+    assert all(re.fullmatch("#[0-9a-f]{6}", a["colour"]) for a in got) and len({a["colour"] for a in got}) == len(got)
 
 
 def test_algorithms_route_is_in_the_openapi_schema(client):
@@ -26,8 +28,10 @@ def test_algorithms_route_is_in_the_openapi_schema(client):
 
 
 def test_dashboard_has_no_algorithm_list_of_its_own():
-    for f in ("api.js", "views/launch.js", "views/runs.js"):
+    for f in ("api.js", "charts.js", "views/launch.js", "views/runs.js", "views/compare.js"):
         text = (STATIC / f).read_text()
         assert '"aiea-noe"' not in text and "ALGORITHMS" not in text, f
         assert "mutants," not in text and "paper,code" not in text, f  # variants come from the registry too
     assert 'api("/api/algorithms")' in (STATIC / "api.js").read_text()
+    charts = (STATIC / "charts.js").read_text()
+    assert not any(a.colour in charts for a in ALGORITHMS.values())  # the colours come from the route too
