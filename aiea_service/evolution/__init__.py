@@ -10,8 +10,8 @@
 - ``replay``: F(s, A) through an injectable batched rollout function
 - ``surrogate``: a whole generation scored in batched rollout calls
 - ``state``: the shared records (Candidate, RealDesign, Proposal, Generation, History, Proposer)
-- ``aiea``, ``ga``, ``bo``, ``rfea``: the algorithms, each ``ask``/``tell`` over its frozen State/Params
-- ``registry``: the one table of algorithms (names, labels, ask/tell, flags, variants)
+- ``aiea``, ``ga``, ``bo``, ``rfea``: the algorithms, each ``plan``/``ask``/``tell`` over its frozen State/Params
+- ``registry``: the one table of algorithms (names, labels, colours, variants, the hooks) and ``register``
 - ``run``: the one run loop (ask, write, train, tell; resume = tell folded over the stored generations)
 
 Pure numpy: importing this package does not import Taichi.
