@@ -68,13 +68,22 @@ def _help(info: FieldInfo) -> str:
     return f"{text} (default {_shown_default(info)})".strip()
 
 
+def _schema_choices(model: type[BaseModel], name: str) -> list[str] | None:
+    """A field's allowed values as its JSON schema lists them (a registry-checked name has no
+    Literal, but its schema's enum is the registry's names, read now)."""
+    prop = model.model_json_schema()["properties"].get(name, {})
+    enum = prop.get("enum") or next((a["enum"] for a in prop.get("anyOf", ()) if "enum" in a), None)
+    return [str(v) for v in enum] if enum else None
+
+
 def add_config_flags(parser: argparse.ArgumentParser, model: type[BaseModel]) -> None:
     """A flag for every field of ``model`` but OWN_FLAGS, and one per field of each nested part."""
     for name, info in model.model_fields.items():
         if name in OWN_FLAGS:
             continue
-        parser.add_argument(_flag(name), dest=name, default=None, choices=_choices(info.annotation),
-                            metavar=_metavar(info), help=_help(info))
+        choices = _choices(info.annotation) or _schema_choices(model, name)
+        parser.add_argument(_flag(name), dest=name, default=None, choices=choices,
+                            metavar=None if choices else _metavar(info), help=_help(info))
     for part, prefix in NESTED.items():
         sub = model.model_fields[part].annotation
         group = parser.add_argument_group(f"{part} settings", f"RunConfig.{part}: {sub.__doc__.strip()}")

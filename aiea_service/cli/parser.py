@@ -17,10 +17,10 @@ def _run_flags(s) -> None:
     """RunConfig's fields as flags (cli/config_flags.py derives them from the model), and the few
     spelled here: the preset, the algorithm in any case, the audit list."""
     from ..config import RunConfig
-    from ..evolution.registry import NAMES as ALGORITHM_NAMES  # the algorithm registry (no Taichi)
+    from ..evolution.registry import names  # the algorithm registry (no Taichi), read as the parser is built
     from .config_flags import add_config_flags
 
-    s.add_argument("--algorithm", default="aiea", help=f"{' | '.join(ALGORITHM_NAMES)} (any case; default aiea)")
+    s.add_argument("--algorithm", default="aiea", help=f"{' | '.join(names())} (any case; default aiea)")
     s.add_argument("--preset", default=None, choices=["quick", "paper"],
                    help="quick: population 8, 16 evaluations of 20 updates, generation 1 audited (minutes); "
                         "paper (the default): the paper's settings (about an hour of CPU on Walker-v0); "
