@@ -4,7 +4,7 @@
                                                  [--json OUT]
 
 ``--bodies`` random valid 5x5 bodies (``--body-seed``) x ``--seeds`` training seeds, each group
-of one seed trained by ``batched_ppo.train_bodies`` twice: ``PPOSettings(rollout="numpy")``
+of one seed trained by ``control.batched.train_bodies`` twice: ``PPOSettings(rollout="numpy")``
 (the Python step loop, the reference) and ``rollout="kernel"`` (the whole rollout in one
 simulator launch). Both start a body from the same weights, noise stream and minibatch order;
 the actor's float32 dot products sum in another order, so pairs part after a few updates
@@ -36,7 +36,7 @@ def main() -> None:
     from scipy import stats
 
     from aiea_service.body import random_body
-    from aiea_service.control.batched_ppo import train_bodies
+    from aiea_service.control.batched import train_bodies
     from aiea_service.control.ppo import PPOSettings
 
     rng = np.random.default_rng(args.body_seed)

@@ -5,7 +5,7 @@
 ``--bodies`` random valid 5x5 bodies (EvoGym's sampling, ``--body-seed``) x ``--seeds``
 training seeds, each trained with ``PPOSettings(updates=...)`` (EvoGym 1.0 values otherwise)
 two ways: ``ppo.train_body`` one at a time (today's path: FastPPO collection + SB3's
-``train()``) and ``batched_ppo.train_bodies`` with all bodies of one seed in one group. Both
+``train()``) and ``control.batched.train_bodies`` with all bodies of one seed in one group. Both
 give a body the same initial weights, noise stream and minibatch order, so the pairs differ
 only by float rounding, which the chaotic simulation amplifies; the question is whether the
 distributions agree. Reported: mean, std, median per engine, Welch's t-test and Mann-Whitney
@@ -36,7 +36,7 @@ def main() -> None:
     from scipy import stats
 
     from aiea_service.body import random_body
-    from aiea_service.control.batched_ppo import train_bodies
+    from aiea_service.control.batched import train_bodies
     from aiea_service.control.ppo import PPOSettings, train_body
 
     rng = np.random.default_rng(args.body_seed)

@@ -59,7 +59,7 @@ def main() -> None:
     args = ap.parse_args()
 
     from aiea_service.body import random_body
-    from aiea_service.control.batched_ppo import train_bodies
+    from aiea_service.control.batched import train_bodies
     from aiea_service.control.ppo import PPOSettings
 
     rng = np.random.default_rng(args.body_seed)

@@ -4,7 +4,7 @@ Engines (``PPOSettings.engine``, ``RunConfig.ppo_engine``, ``aiea run --ppo-engi
 
 - ``sb3``: :func:`aiea_service.control.ppo.train_body` for each body in turn (SB3's PPO with the
   fast collection path; every body trains alone). Each body's timings are its own.
-- ``batched``: :func:`aiea_service.control.batched_ppo.train_bodies`, the group's bodies in one
+- ``batched``: :func:`aiea_service.control.batched.train_bodies`, the group's bodies in one
   batched learner. Its cost is the group's: each body's ``wall_s`` / ``cpu_s`` (and the
   train/eval split) is the group's total divided evenly by the group size, and
   ``timings["group_size"]`` says so.
@@ -110,7 +110,7 @@ def _train_alone(task, body, seed, settings, progress) -> TrainingResult | Train
 
 
 def _train_batched(task, bodies, seeds, settings, device, progress) -> list[TrainingResult | TrainingFailure]:
-    from .batched_ppo import train_bodies
+    from .batched import train_bodies
 
     w0, c0 = time.perf_counter(), time.process_time()
     try:

@@ -11,7 +11,7 @@ own grouping (one task and one PPO settings per group) then trains them together
 What stays as it was for each member:
 
 - **Results.** The learner makes a body's result independent of its companions, group size
-  and slot (``control/batched_ppo``), so a brokered member's results equal its unbrokered ones.
+  and slot (``control/batched``), so a brokered member's results equal its unbrokered ones.
 - **Exactly once.** Requests get batch-unique ids on the way in and their own back on the way
   out; each result goes to its own member only, reported through its own ``progress`` in its
   own thread, once, and its ``evaluate`` returns them in request order.

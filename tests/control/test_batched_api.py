@@ -3,7 +3,7 @@
 import numpy as np
 import pytest
 
-from aiea_service.control.batched_ppo import train_bodies
+from aiea_service.control.batched import train_bodies
 from aiea_service.control.ppo import PPOSettings
 
 A = np.array([[3, 3, 3], [3, 0, 3], [4, 0, 4]])

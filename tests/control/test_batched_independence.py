@@ -6,7 +6,7 @@ import pytest
 import torch
 
 from aiea_service.body import random_body
-from aiea_service.control.batched_ppo import train_bodies
+from aiea_service.control.batched import train_bodies
 from aiea_service.control.ppo import PPOSettings, evaluate, load_policy
 
 pytestmark = pytest.mark.slow  # real PPO: groups of twelve trained against each body alone

@@ -1,7 +1,5 @@
 """control.engine.train_group: the engine dispatch, per-body failures, cost split, cancellation."""
 
-import importlib.util
-
 import numpy as np
 import pytest
 
@@ -12,7 +10,6 @@ from aiea_service.control.ppo import PPOSettings, TrainingResult, train_body
 
 TINY = PPOSettings(updates=2, n_steps=16, eval_every=2)
 NO_ACTUATOR = np.array([[1, 2], [2, 1]], dtype=np.int8)  # a valid-looking body PPO cannot train (no action)
-HAS_BATCHED = importlib.util.find_spec("aiea_service.control.batched_ppo") is not None
 
 
 def bodies(n, seed=4):
@@ -79,13 +76,10 @@ class FakeBatched:
 
 
 def test_batched_group_failure_is_isolated_body_by_body(monkeypatch):
-    import sys
-    import types
+    from aiea_service.control import batched
 
     fake = FakeBatched()
-    module = types.ModuleType("aiea_service.control.batched_ppo")
-    module.train_bodies = fake
-    monkeypatch.setitem(sys.modules, "aiea_service.control.batched_ppo", module)
+    monkeypatch.setattr(batched, "train_bodies", fake)
     good = bodies(2)
     settings = PPOSettings(updates=2, n_steps=16, eval_every=2, engine="batched")
     out = train_group("Walker-v0", [good[0], NO_ACTUATOR, good[1]], [1, 2, 3], settings)
@@ -98,7 +92,6 @@ def test_batched_group_failure_is_isolated_body_by_body(monkeypatch):
 
 
 @pytest.mark.slow  # real PPO
-@pytest.mark.skipif(not HAS_BATCHED, reason="the batched learner (issue 12, control/batched_ppo.py) is not merged")
 def test_batched_group_equals_each_body_alone():
     """Through the dispatch: a body's batched result does not depend on its companions."""
     settings = PPOSettings(updates=2, n_steps=16, eval_every=2, engine="batched")

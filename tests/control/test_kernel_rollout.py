@@ -12,9 +12,8 @@ import pytest
 import torch
 
 from aiea_service.body import random_body
-from aiea_service.control.batched import GroupTrainer
+from aiea_service.control.batched import GroupTrainer, train_bodies
 from aiea_service.control.batched.rollout import collect
-from aiea_service.control.batched_ppo import train_bodies
 from aiea_service.control.ppo import PPOSettings, evaluate, load_policy
 from aiea_service.sim.policy_rollout import fused_task
 from aiea_service.tasks import get_task
@@ -134,7 +133,7 @@ import numpy as np
 from aiea_service.sim import kernels as K
 K.init("cpu", int(sys.argv[1]))
 from aiea_service.body import random_body
-from aiea_service.control.batched_ppo import train_bodies
+from aiea_service.control.batched import train_bodies
 from aiea_service.control.ppo import PPOSettings
 bodies = [random_body(np.random.default_rng(21))] + [random_body(np.random.default_rng(s)) for s in (5, 6)]
 s = PPOSettings(updates=2, eval_every=1, n_steps=32, n_minibatches=2, rollout="kernel")

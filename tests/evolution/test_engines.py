@@ -1,7 +1,6 @@
 """Runs with either PPO engine: an interrupted-and-resumed run equals an uninterrupted one (real
 tiny PPO), a resume keeps the engine the run was made with, and old manifests read as sb3."""
 
-import importlib.util
 import json
 
 import numpy as np
@@ -12,9 +11,7 @@ from aiea_service.evolution.evaluator import LocalEvaluator, RealRequest, defaul
 from aiea_service.runs import resume_run, start_run, verify_run
 from tests.test_runs import rows
 
-HAS_BATCHED = importlib.util.find_spec("aiea_service.control.batched_ppo") is not None
-ENGINES = ["sb3", pytest.param("batched", marks=pytest.mark.skipif(
-    not HAS_BATCHED, reason="the batched learner (issue 12, control/batched_ppo.py) is not merged"))]
+ENGINES = ["sb3", "batched"]
 
 
 class Crash(Exception):

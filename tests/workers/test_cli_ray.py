@@ -1,6 +1,5 @@
 """`aiea run` with the (default) Ray evaluator: the archive's real rows name the Ray node and task."""
 
-import importlib.util
 import json
 
 import pyarrow.dataset as ds
@@ -12,11 +11,7 @@ TINY = ["--task", "Walker-v0", "--pop-size", "2", "--max-evals", "3", "--ppo-upd
         "--eval-every", "1"]
 
 
-HAS_BATCHED = importlib.util.find_spec("aiea_service.control.batched_ppo") is not None
-
-
-@pytest.mark.parametrize("engine", ["sb3", pytest.param("batched", marks=pytest.mark.skipif(
-    not HAS_BATCHED, reason="the batched learner (issue 12, control/batched_ppo.py) is not merged"))])
+@pytest.mark.parametrize("engine", ["sb3", "batched"])
 def test_aiea_run_on_ray(ray_session, tmp_path, capsys, engine):
     from aiea_service.cli import main
 

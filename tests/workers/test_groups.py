@@ -2,7 +2,6 @@
 request order, a dead worker retries its whole group, cancel stops a group in flight."""
 
 import dataclasses
-import importlib.util
 import sys
 import threading
 import time
@@ -16,9 +15,7 @@ from tests.workers.test_retries import CrashingSettings
 
 pytestmark = pytest.mark.slow  # Ray session, real PPO groups
 
-HAS_BATCHED = importlib.util.find_spec("aiea_service.control.batched_ppo") is not None
-ENGINES = ["sb3", pytest.param("batched", marks=pytest.mark.skipif(
-    not HAS_BATCHED, reason="the batched learner (issue 12, control/batched_ppo.py) is not merged"))]
+ENGINES = ["sb3", "batched"]
 
 
 @pytest.fixture(scope="module", autouse=True)
