@@ -64,11 +64,11 @@ KILL_SCRIPT = r"""
 import sys
 from aiea_service.config import RunConfig
 from aiea_service.runs import start_run
-from tests.evolution.test_run import FakePPO
+from tests.fakes import FakeEvaluator
 cfg = RunConfig(task="Walker-v0", algorithm=sys.argv[2], seed=4, pop_size=4, max_evals=14, ppo_updates=1,
                 ppo_steps=16, eval_every=1, run_id="k")
 
-class Slow(FakePPO):
+class Slow(FakeEvaluator):
     def evaluate(self, requests, progress=None):
         import time
         def slow(r):
@@ -84,11 +84,11 @@ start_run(cfg, sys.argv[1], evaluator=Slow())
 @pytest.mark.parametrize("algorithm, kill_at", [("aiea", 3), ("aiea", 8), ("aiea", 12), ("ga", 8)])
 def test_resume_after_kill_9_equals_uninterrupted(tmp_path, algorithm, kill_at):
     """kill -9 after ``kill_at`` committed files: during trainings, surrogate scoring or a write."""
-    from tests.evolution.test_run import FakePPO
+    from tests.fakes import FakeEvaluator
 
     cfg = RunConfig(task="Walker-v0", algorithm=algorithm, seed=4, pop_size=4, max_evals=14, ppo_updates=1,
                     ppo_steps=16, eval_every=1, run_id="k")
-    start_run(cfg, tmp_path / "ref", evaluator=FakePPO())
+    start_run(cfg, tmp_path / "ref", evaluator=FakeEvaluator())
     root = tmp_path / "crash"
     env = {**os.environ, "PYTHONPATH": str(ROOT)}
     proc = subprocess.Popen([sys.executable, "-c", KILL_SCRIPT, str(root), algorithm], env=env, cwd=ROOT,
@@ -100,7 +100,7 @@ def test_resume_after_kill_9_equals_uninterrupted(tmp_path, algorithm, kill_at):
     os.kill(proc.pid, signal.SIGKILL)
     proc.wait()
     assert json.loads((root / "k" / "manifest.json").read_text())["status"] == "running"
-    again = FakePPO()
+    again = FakeEvaluator()
     summary = resume_run("k", root, evaluator=again)
     assert summary.status == "completed" and summary.evals_used == 14
     got, want = rows(root, "k"), rows(tmp_path / "ref", "k")
@@ -110,11 +110,11 @@ def test_resume_after_kill_9_equals_uninterrupted(tmp_path, algorithm, kill_at):
 
 
 def test_failed_training_row(tmp_path):
-    from tests.evolution.test_run import FakePPO
+    from tests.fakes import FakeEvaluator
 
     cfg = RunConfig(task="Walker-v0", seed=1, pop_size=3, max_evals=5, ppo_updates=1, ppo_steps=16, eval_every=1,
                     run_id="f")
-    s = start_run(cfg, tmp_path, evaluator=FakePPO(fail_ids={0}))
+    s = start_run(cfg, tmp_path, evaluator=FakeEvaluator(fail={0}))
     assert s.evals_used == 5
     r0 = next(r for r in rows(tmp_path, "f") if r["kind"] == "real" and r["eval_id"] == 0)
     assert r0["status"] == "failed" and r0["real_reward"] is None and "boom" in r0["error"]

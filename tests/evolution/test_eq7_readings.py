@@ -15,7 +15,7 @@ from aiea_service.evolution.memory_store import MemoryStore
 from aiea_service.evolution.run import run_search
 from aiea_service.runs import start_run
 
-from .test_fig13_accuracy import NumpyFakePPO
+from .test_fig13_accuracy import numpy_fake_ppo
 from .test_run import config
 
 
@@ -46,9 +46,9 @@ def _gen1(store):
 
 def test_audited_generation_stores_both_readings_and_the_run_selects_with_its_own():
     col, add, plain = MemoryStore(), MemoryStore(), MemoryStore()
-    run_search(config(audit=(1,)), col, NumpyFakePPO(), "c")
-    run_search(config(audit=(1,), error_reading="additive"), add, NumpyFakePPO(), "a")
-    run_search(config(error_reading="additive"), plain, NumpyFakePPO(), "p")
+    run_search(config(audit=(1,)), col, numpy_fake_ppo(), "c")
+    run_search(config(audit=(1,), error_reading="additive"), add, numpy_fake_ppo(), "a")
+    run_search(config(error_reading="additive"), plain, numpy_fake_ppo(), "p")
     c1, a1 = _gen1(col), _gen1(add)
     # generation 1's candidates and r-hat do not depend on the reading; both readings are stored on both runs
     assert [c.body.tobytes() for c in c1] == [c.body.tobytes() for c in a1]
@@ -85,7 +85,7 @@ def test_accuracy_ranks_r_hat_and_both_readings_on_the_same_candidates():
 
 
 def test_cli_accuracy_json_and_stored_setting(tmp_path, capsys):
-    start_run(config(audit=(1,), error_reading="additive", run_id="r"), tmp_path, evaluator=NumpyFakePPO())
+    start_run(config(audit=(1,), error_reading="additive", run_id="r"), tmp_path, evaluator=numpy_fake_ppo())
     assert main(["accuracy", "r", "--archive", str(tmp_path), "--json"]) == 0
     (g,) = json.loads(capsys.readouterr().out)
     for k in ("tau_r_hat", "tau_error_column", "tau_error_additive"):

@@ -12,22 +12,21 @@ from aiea_service.evolution.rfea import forest_predictions
 from aiea_service.evolution.run import run_search
 from aiea_service.evolution.state import History
 from aiea_service.runs import start_run
+from tests.fakes import FakeEvaluator
 
 from .helpers import FakeRollout
-from .test_run import FakePPO, config
+from .test_run import config
 
 
-class NumpyFakePPO(FakePPO):
-    """FakePPO with a numpy stand-in for the rollouts too: these tests are about bookkeeping."""
-
-    def rollout(self, task, bodies, actions, on_short="stop", seeds=None):
-        return FakeRollout(lambda b, a: float(a.sum() + b.sum()))(task, bodies, actions, on_short, seeds)
+def numpy_fake_ppo() -> FakeEvaluator:
+    """The fake PPO with a numpy stand-in for the rollouts too: these tests are about bookkeeping."""
+    return FakeEvaluator(rollouts=FakeRollout(lambda b, a: float(a.sum() + b.sum())))
 
 
 def test_audited_aiea_generation_stores_the_forests_score_of_the_same_candidates():
     audited, plain = MemoryStore(), MemoryStore()
-    run_search(config(audit=(1,)), audited, NumpyFakePPO(), "r")
-    run_search(config(), plain, NumpyFakePPO(), "r")
+    run_search(config(audit=(1,)), audited, numpy_fake_ppo(), "r")
+    run_search(config(), plain, numpy_fake_ppo(), "r")
     g1 = audited.candidates[1]
     assert all(c.rf_score is not None for c in g1)
     assert all(c.rf_score is None for g in audited.candidates if g != 1 for c in audited.candidates[g])
@@ -69,7 +68,7 @@ def test_accuracy_has_both_taus_and_both_survivor_ranks():
 
 
 def test_cli_accuracy_json_prints_both(tmp_path, capsys):
-    start_run(config(audit=(1,), run_id="a"), tmp_path, evaluator=NumpyFakePPO())
+    start_run(config(audit=(1,), run_id="a"), tmp_path, evaluator=numpy_fake_ppo())
     assert main(["accuracy", "a", "--archive", str(tmp_path), "--json"]) == 0
     (g,) = json.loads(capsys.readouterr().out)
     assert g["generation"] == 1 and g["candidates"] == 8

@@ -1,53 +1,14 @@
 """The run loop: budget, selection size, failed trainings, resume equality (with a fake PPO)."""
 
-import hashlib
-
 import numpy as np
 import pytest
 
-from aiea_service.body import actuator_count
 from aiea_service.config import RunConfig
 from aiea_service.evolution.aiea import n_selected, survival_rate
-from aiea_service.evolution.evaluator import LocalEvaluator, RealResult
+from aiea_service.evolution.evaluator import LocalEvaluator
 from aiea_service.evolution.memory_store import MemoryStore
 from aiea_service.evolution.run import run_search
-
-
-class Crash(Exception):
-    pass
-
-
-class FakePPO:
-    """Deterministic stand-in for PPO (fitness from the body's bytes, short a*), real rollouts.
-
-    Isolates the loop's rules from learning; the real PPO path is tested in tests/control and
-    by test_tiny_real_run below.
-    """
-
-    def __init__(self, fail_ids=(), crash_after: int | None = None):
-        self.fail_ids, self.crash_after, self.trained = set(fail_ids), crash_after, []
-        self.local = LocalEvaluator()
-
-    def evaluate(self, requests, progress=None):
-        out = []
-        for req in requests:
-            if self.crash_after is not None and len(self.trained) >= self.crash_after:
-                raise Crash("killed")
-            self.trained.append(req.eval_id)
-            h = int(hashlib.sha1(req.body.tobytes()).hexdigest()[:8], 16)
-            rng = np.random.default_rng(req.seed)
-            if req.eval_id in self.fail_ids:
-                res = RealResult(req.eval_id, "failed", error="RuntimeError: boom")
-            else:
-                res = RealResult(req.eval_id, "ok", fitness=(h % 1000) / 100.0,
-                                 actions=rng.uniform(0.6, 1.6, (12, actuator_count(req.body))).astype(np.float32))
-            out.append(res)
-            if progress:
-                progress(res)
-        return out
-
-    def rollout(self, *a, **k):
-        return self.local.rollout(*a, **k)
+from tests.fakes import Crash, FakeEvaluator
 
 
 def config(**kw):
@@ -67,7 +28,7 @@ def test_lambda_schedule_and_k():
 @pytest.mark.parametrize("algorithm", ["aiea", "aiea-noe", "aieac", "ga", "gac", "bo", "rfea"])
 def test_budget_is_used_exactly(algorithm):
     store = MemoryStore()
-    s = run_search(config(algorithm=algorithm), store, FakePPO(), "r")
+    s = run_search(config(algorithm=algorithm), store, FakeEvaluator(), "r")
     assert s.status == "completed" and s.evals_used == 11 == len(store.reals)
     bodies = [c.body.tobytes() for c, _ in store.reals.values()]
     assert len(set(bodies)) == len(bodies)  # never the same body trained twice
@@ -76,7 +37,7 @@ def test_budget_is_used_exactly(algorithm):
 
 def test_aiea_generation_shape():
     store = MemoryStore()
-    run_search(config(), store, FakePPO(), "r")
+    run_search(config(), store, FakeEvaluator(), "r")
     g1 = store.candidates[1]
     assert [c.origin for c in g1] == ["mutation"] * 4 + ["local_search"] * 4
     assert sum(c.selected for c in g1) == n_selected(4, 4, 11)
@@ -90,7 +51,7 @@ def test_aiea_generation_shape():
 
 def test_failed_training_uses_budget_and_is_never_a_parent():
     store = MemoryStore()
-    s = run_search(config(), store, FakePPO(fail_ids={1}), "r")
+    s = run_search(config(), store, FakeEvaluator(fail={1}), "r")
     assert s.evals_used == 11 and store.reals[1][1].status == "failed"
     parents = {c.parent_eval_id for g, cs in store.candidates.items() if g > 0 for c in cs}
     assert 1 not in parents and s.best_eval_id != 1
@@ -102,12 +63,12 @@ def test_failed_training_uses_budget_and_is_never_a_parent():
                                                     pytest.param("bo", 6, marks=pytest.mark.slow), ("rfea", 6)])
 def test_resume_after_a_crash_equals_an_uninterrupted_run(algorithm, crash_after):
     ref = MemoryStore()
-    run_search(config(algorithm=algorithm), ref, FakePPO(), "r")
+    run_search(config(algorithm=algorithm), ref, FakeEvaluator(), "r")
     store = MemoryStore()
     with pytest.raises(Crash):
-        run_search(config(algorithm=algorithm), store, FakePPO(crash_after=crash_after), "r")
+        run_search(config(algorithm=algorithm), store, FakeEvaluator(crash_after=crash_after), "r")
     assert len(store.reals) == crash_after
-    again = FakePPO()
+    again = FakeEvaluator()
     s = run_search(config(algorithm=algorithm), store, again, "r")
     assert s.evals_used == 11
     assert again.trained == list(range(crash_after, 11))  # nothing trained twice, nothing lost
@@ -132,7 +93,7 @@ def test_tiny_real_run():
 
 def test_rfea_trains_the_forests_picks_of_twice_the_offspring():
     store = MemoryStore()
-    run_search(config(algorithm="rfea"), store, FakePPO(), "r")
+    run_search(config(algorithm="rfea"), store, FakeEvaluator(), "r")
     g1 = store.candidates[1]
     chosen = [c for c in g1 if c.selected]
     assert len(g1) == 2 * len(chosen)
@@ -143,7 +104,7 @@ def test_bo_proposes_distinct_new_valid_bodies():
     from aiea_service.body import is_valid
 
     store = MemoryStore()
-    run_search(config(algorithm="bo"), store, FakePPO(), "r")
+    run_search(config(algorithm="bo"), store, FakeEvaluator(), "r")
     g1 = store.candidates[1]
     assert len(g1) == 4 and all(c.selected and is_valid(c.body) for c in g1)
     assert len({c.body.tobytes() for c in g1}) == 4
@@ -154,7 +115,7 @@ def test_audit_trains_every_candidate_off_budget_and_never_as_parent():
     from aiea_service.evolution.run import AUDIT_IDS
 
     store = MemoryStore()
-    s = run_search(config(audit=(1,)), store, FakePPO(), "r")
+    s = run_search(config(audit=(1,)), store, FakeEvaluator(), "r")
     assert s.evals_used == 11 and len(store.reals) == 11  # the budget is untouched
     assert sorted(store.audits) == sorted(AUDIT_IDS + c.candidate_id for c in store.candidates[1])
     parents = {c.parent_eval_id for g, cs in store.candidates.items() if g > 1 for c in cs}

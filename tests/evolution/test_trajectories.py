@@ -35,9 +35,9 @@ def test_a_resumed_run_reproduces_the_recording(name, crash_after):
     config, fail = t.config_of(name)
     store = MemoryStore()
     with pytest.raises(KeyboardInterrupt):
-        run_search(config, store, t.CheapPPO(fail, crash_after=crash_after), "r")
+        run_search(config, store, t.cheap_ppo(fail, crash_after=crash_after), "r")
     before = set(store.reals) | set(store.audits)
-    again = t.CheapPPO(fail)
+    again = t.cheap_ppo(fail)
     run_search(config, store, again, "r")
     assert not before & set(again.trained)  # nothing trained twice
     assert [i for i in again.trained if i < AUDIT_IDS] == sorted(set(range(config.max_evals)) - before)

@@ -18,9 +18,9 @@ from types import SimpleNamespace
 import numpy as np
 
 from aiea_service.config import RunConfig
-from aiea_service.evolution.evaluator import RealResult
 from aiea_service.evolution.memory_store import MemoryStore
 from aiea_service.evolution.run import run_search
+from tests.fakes import FakeEvaluator
 
 FIXTURE = Path(__file__).parent / "fixtures" / "trajectories.json"
 
@@ -45,36 +45,17 @@ RUNS: dict[str, dict] = {
 BASE = dict(task="Walker-v0", seed=5, pop_size=4, max_evals=14, ppo_updates=1, ppo_steps=16, eval_every=1)
 
 
-class CheapPPO:
-    """Fitness from the body's bytes, a* from the request's seed; rollouts: a numpy formula.
+def numpy_rollout(task, bodies, actions, on_short="stop", seeds=None):
+    """The recorder's rollouts: a numpy formula of the body, the actions and the seed."""
+    returns = [float(np.asarray(a).mean() * 3 + np.asarray(b).sum() / 40 + (s or 0) % 7 / 100)
+               for b, a, s in zip(bodies, actions, seeds or [0] * len(bodies))]
+    return SimpleNamespace(returns=np.array(returns), steps=np.array([len(a) for a in actions]))
 
-    ``crash_after``: raise after that many trainings (a killed run, for the resume test)."""
 
-    def __init__(self, fail=(), crash_after: int | None = None):
-        self.fail, self.crash_after, self.trained = set(fail), crash_after, []
-
-    def evaluate(self, requests, progress=None):
-        out = []
-        for req in requests:
-            if self.crash_after is not None and len(self.trained) >= self.crash_after:
-                raise KeyboardInterrupt("killed")
-            self.trained.append(req.eval_id)
-            h = int(hashlib.sha1(req.body.tobytes()).hexdigest()[:8], 16)
-            if req.eval_id in self.fail:
-                res = RealResult(req.eval_id, "failed", error="RuntimeError: boom")
-            else:
-                n = int((req.body >= 3).sum())
-                acts = np.random.default_rng(req.seed).uniform(0.6, 1.6, (7, n)).astype(np.float32)
-                res = RealResult(req.eval_id, "ok", fitness=(h % 1000) / 100.0, actions=acts)
-            out.append(res)
-            if progress:
-                progress(res)
-        return out
-
-    def rollout(self, task, bodies, actions, on_short="stop", seeds=None):
-        returns = [float(np.asarray(a).mean() * 3 + np.asarray(b).sum() / 40 + (s or 0) % 7 / 100)
-                   for b, a, s in zip(bodies, actions, seeds or [0] * len(bodies))]
-        return SimpleNamespace(returns=np.array(returns), steps=np.array([len(a) for a in actions]))
+def cheap_ppo(fail=(), crash_after: int | None = None) -> FakeEvaluator:
+    """The fake PPO the recording was made with (an a* of 7 rows, numpy rollouts); ``crash_after``
+    trainings: a KeyboardInterrupt (a killed run, for the resume test)."""
+    return FakeEvaluator(steps=7, fail=fail, crash_after=crash_after, crash=KeyboardInterrupt, rollouts=numpy_rollout)
 
 
 def config_of(name: str) -> tuple[RunConfig, set]:
@@ -108,7 +89,7 @@ def describe(store: MemoryStore, costs: bool = True) -> dict:
 def run(name: str) -> MemoryStore:
     config, fail = config_of(name)
     store = MemoryStore()
-    run_search(config, store, CheapPPO(fail), "r")
+    run_search(config, store, cheap_ppo(fail), "r")
     return store
 
 
