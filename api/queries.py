@@ -302,11 +302,6 @@ def run_dirs(root: Path) -> list[Path]:
     return out
 
 
-def scan_manifests(root: Path) -> list[Manifest]:
-    """Every readable run manifest under the archive root (unreadable runs are left out)."""
-    return [m for m in scan(root) if isinstance(m, Manifest)]
-
-
 def scan(root: Path) -> list[Manifest | tuple[Path, str]]:
     """Every run folder, newest first: its manifest, or ``(folder, reason)`` when it is damaged (from the
     archive's index: manifests are parsed again only when they change)."""

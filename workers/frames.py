@@ -37,7 +37,3 @@ def submit_frames(task: str, body: list, actions: list, every: int) -> ray.Objec
     """Start :func:`rollout_frames` on the connected cluster; await ``ref.future()`` (the coordinator)."""
     return frames_task.remote(task, body, actions, every)
 
-
-def compute_frames(task: str, body: list, actions: list, every: int, timeout: float = 300.0) -> dict:
-    """Run :func:`rollout_frames` on the connected Ray cluster and wait for it (call from a thread)."""
-    return ray.get(frames_task.remote(task, body, actions, every), timeout=timeout)
