@@ -1,7 +1,7 @@
 """The evolutionary search over bodies: structure operators and the action-inheritance surrogate.
 
-- ``structures``: EvoGym's mutation, uniform crossover, body hash, dedupe registry (sampling and
-  validity: ``aiea_service.body``)
+- ``structures``: EvoGym's mutation, uniform crossover, body hash, ``DesignIndex`` (the bodies a run may
+  still propose; sampling and validity: ``aiea_service.body``)
 - ``designs``: a really evaluated design (body, a*, fitness) as the surrogate sees it
 - ``matching``: nearest evaluated design by Hamming distance (Eq. 4)
 - ``noise``: random fill / perturbation actions per variant (paper, code)
@@ -24,7 +24,7 @@ from .matching import Match, hamming, match, match_all
 from .noise import CODE, PAPER, VARIANTS
 from .structures import (
     CrossoverResult,
-    Registry,
+    DesignIndex,
     SearchExhaustedError,
     body_hash,
     crossover,
@@ -33,7 +33,7 @@ from .structures import (
 from .surrogate import GenerationScores, SurrogateScore, score_generation
 
 __all__ = [
-    "CODE", "PAPER", "VARIANTS", "CrossoverResult", "ErrorEstimate", "EvaluatedDesign", "GenerationScores",
-    "Inheritance", "Match", "Registry", "SearchExhaustedError", "SurrogateScore", "body_hash", "crossover",
+    "CODE", "PAPER", "VARIANTS", "CrossoverResult", "DesignIndex", "ErrorEstimate", "EvaluatedDesign",
+    "GenerationScores", "Inheritance", "Match", "SearchExhaustedError", "SurrogateScore", "body_hash", "crossover",
     "estimate_errors", "hamming", "inherit_actions", "match", "match_all", "mutate", "score_generation",
 ]

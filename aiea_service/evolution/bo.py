@@ -89,12 +89,12 @@ def ask(state: State, params: Params, rng: np.random.Generator) -> tuple[Proposa
     pool, origin, parent = [], [], []
     while len(pool) < params.pool_size:  # ALGO LOGIC: uniform valid bodies; --variant mutants: every other one a mutant
         if params.variant == "paper" or len(pool) % 2 == 0:
-            pool.append(new.registry.new_random(rng))
+            pool.append(new.index.new_random(rng))
             origin.append("init")  # drawn like the initial population
             parent.append(None)
         else:
             p = top[int(rng.integers(len(top)))]
-            pool.append(new.registry.new_mutant(p.body, rng))
+            pool.append(new.index.new_mutant(p.body, rng))
             origin.append("mutation")
             parent.append(p.eval_id)
     mean, cov = gp.posterior(one_hot(pool))

@@ -59,7 +59,7 @@ class Store(Protocol):
 def initial_population(state: History, n: int, rng) -> Proposal:
     """Generation 0: N new random bodies, every one selected (Algorithm 1, line 1)."""
     new = Proposer(state)
-    return Proposal(tuple(new.candidate(new.registry.new_random(rng), "init", None, selected=True) for _ in range(n)))
+    return Proposal(tuple(new.candidate(new.index.new_random(rng), "init", None, selected=True) for _ in range(n)))
 
 
 def resumed_state(algorithm: Algorithm, params: Any, candidates: list[Candidate], reals: list[RealDesign]):

@@ -17,7 +17,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from .designs import EvaluatedDesign
-from .structures import Registry
+from .structures import DesignIndex
 from .surrogate import SurrogateScore
 
 
@@ -111,11 +111,11 @@ class History:
 
 class Proposer:
     """Numbers one generation's new candidates and keeps their bodies new (never evaluated in the
-    run, never twice in the generation: ``structures.Registry``)."""
+    run, never twice in the generation: ``structures.DesignIndex``)."""
 
     def __init__(self, state: History):
-        self.registry = Registry(d.body for d in state.designs)
-        self.registry.start_generation()
+        self.index = DesignIndex(d.body for d in state.designs)
+        self.index.start_generation()
         self.generation = state.generation
         self.next_id = state.next_candidate_id
 
@@ -127,13 +127,13 @@ class Proposer:
         return c
 
     def mutant(self, parent: RealDesign, rng: np.random.Generator, origin: str = "mutation") -> Candidate:
-        return self.candidate(self.registry.new_mutant(parent.body, rng), origin, parent.eval_id)
+        return self.candidate(self.index.new_mutant(parent.body, rng), origin, parent.eval_id)
 
     def crossover_children(self, parent: RealDesign, other: RealDesign, rng: np.random.Generator,
                            room: int) -> list[Candidate]:
-        """Candidates from one pair (``Registry.new_offspring``), at most ``room`` of them: child i of
+        """Candidates from one pair (``DesignIndex.new_offspring``), at most ``room`` of them: child i of
         parent i, origin ``crossover`` when the crossover draw applied it (else a mutant of its parent)."""
-        off = self.registry.new_offspring(parent.body, other.body, rng, n_children=min(2, room))
+        off = self.index.new_offspring(parent.body, other.body, rng, n_children=min(2, room))
         pairs = ((parent, other), (other, parent))
         return [self.candidate(body, "crossover", own.eval_id, second.eval_id)
                 if off.crossover.applied else self.candidate(body, "mutation", own.eval_id)

@@ -138,7 +138,7 @@ def body_hash(body: object) -> str:
     return hashlib.sha1(f"aiea-body-v1:{h}x{w}:".encode() + grid.tobytes(order="C")).hexdigest()
 
 
-class Registry:
+class DesignIndex:
     """Which bodies a run may still propose.
 
     A candidate is refused when its body was already really evaluated in the run, or was already

@@ -11,7 +11,7 @@ import pytest
 
 from aiea_service.evolution import aiea, ga
 from aiea_service.evolution.state import RealDesign
-from aiea_service.evolution.structures import Registry
+from aiea_service.evolution.structures import DesignIndex
 
 from .helpers import FakeRollout
 
@@ -64,7 +64,7 @@ def test_crossover_children_share_swap_rate_and_mutation(algorithm):
 
 
 def test_new_offspring_statistics():
-    reg, rng = Registry([A3, B4]), np.random.default_rng(0)
+    reg, rng = DesignIndex([A3, B4]), np.random.default_rng(0)
     offs = [reg.new_offspring(A3, B4, rng) for _ in range(1500)]
     applied = np.mean([o.crossover.applied for o in offs])
     assert abs(applied - P_CROSS) < 4 * np.sqrt(P_CROSS * (1 - P_CROSS) / len(offs))

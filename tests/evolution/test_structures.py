@@ -6,7 +6,7 @@ import numpy as np
 import pytest
 
 from aiea_service.body import VOXEL_PROBS, SearchExhaustedError, is_valid, random_body, sample_voxels
-from aiea_service.evolution.structures import Registry, body_hash, crossover, mutate, perturb_voxels
+from aiea_service.evolution.structures import DesignIndex, body_hash, crossover, mutate, perturb_voxels
 
 from .helpers import BODY_C, BODY_M
 
@@ -220,7 +220,7 @@ def test_hash_is_canonical_and_stable():
 
 
 # ------------------------------------------------------------------ dedupe
-def test_registry_rejects_evaluated_and_same_generation():
+def test_design_index_rejects_evaluated_and_same_generation():
     def refusal(reg, body):  # (evaluated, generated) counts of a search that only proposes ``body``
         try:
             reg.search(lambda: body, max_draws=1)
@@ -228,7 +228,7 @@ def test_registry_rejects_evaluated_and_same_generation():
             return exc.evaluated, exc.generated
         return None
 
-    reg = Registry(evaluated=[BODY_M])
+    reg = DesignIndex(evaluated=[BODY_M])
     assert refusal(reg, BODY_M) == (1, 0)
     assert refusal(reg, BODY_C) is None and refusal(reg, BODY_C.copy()) == (0, 1)  # already generated
     reg.start_generation()
@@ -241,8 +241,8 @@ def test_registry_rejects_evaluated_and_same_generation():
         reg.add_evaluated("not-a-hash")
 
 
-def test_registry_search_is_bounded_and_says_why():
-    reg = Registry(evaluated=[BODY_M])
+def test_design_index_search_is_bounded_and_says_why():
+    reg = DesignIndex(evaluated=[BODY_M])
     proposals = iter([None, BODY_M, BODY_C])
     assert np.array_equal(reg.search(lambda: next(proposals), max_draws=3), BODY_C)
     with pytest.raises(SearchExhaustedError) as err:
@@ -256,9 +256,9 @@ def test_registry_search_is_bounded_and_says_why():
     assert len(calls) == 4
 
 
-def test_registry_new_mutants_and_random_bodies_are_distinct():
+def test_design_index_new_mutants_and_random_bodies_are_distinct():
     rng = np.random.default_rng(11)
-    reg = Registry(evaluated=[BODY_M])
+    reg = DesignIndex(evaluated=[BODY_M])
     kids = [reg.new_mutant(BODY_M, rng) for _ in range(20)] + [reg.new_random(rng) for _ in range(20)]
     hashes = [body_hash(k) for k in kids]
     assert len(set(hashes)) == 40 and body_hash(BODY_M) not in hashes

@@ -2,7 +2,7 @@ import numpy as np
 import pytest
 
 from aiea_service.body import random_body
-from aiea_service.evolution.structures import Registry
+from aiea_service.evolution.structures import DesignIndex
 from aiea_service.evolution.surrogate import score_generation
 
 from .helpers import BODY_C, BODY_M, FakeRollout, design
@@ -18,7 +18,7 @@ def archive():
 
 
 def mutants(parent, n, seed):
-    reg = Registry(evaluated=[parent])
+    reg = DesignIndex(evaluated=[parent])
     rng = np.random.default_rng(seed)
     return [reg.new_mutant(parent, rng, rate=0.05) for _ in range(n)]
 
