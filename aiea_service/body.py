@@ -20,6 +20,10 @@ ACTUATORS = (H_ACT, V_ACT)
 BODY_CODES = (EMPTY, RIGID, SOFT, H_ACT, V_ACT)  # FIXED is terrain only, never part of a body
 NAMES = {EMPTY: "empty", RIGID: "rigid", SOFT: "soft", H_ACT: "h_act", V_ACT: "v_act", FIXED: "fixed"}
 
+#: A voxel's edge in simulator units (EvoGym's ObjectCreator places corner c of a body at X*0.1 + c*0.1);
+#: the tasks' thresholds and sight lines are multiples of it (docs/evogym-physics.md §1).
+VOXEL_SIZE = 0.1
+
 #: The range of an actuator's action (target length ratio), EvoGym's clip.
 ACTION_LOW, ACTION_HIGH = 0.6, 1.6
 

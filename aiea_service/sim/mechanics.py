@@ -12,10 +12,10 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from ..body import EMPTY, FIXED, H_ACT, RIGID, SOFT, V_ACT
+from ..body import EMPTY, FIXED, H_ACT, RIGID, SOFT, V_ACT, VOXEL_SIZE
 from .world import World, WorldObject
 
-CELL = 0.1
+CELL = VOXEL_SIZE  # the short name the geometry below reads
 DIAG_L0 = math.sqrt(CELL * CELL + CELL * CELL)
 
 # Spring constants (ObjectCreator.h): main = boundary edges, struct = diagonals.

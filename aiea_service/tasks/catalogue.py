@@ -8,11 +8,11 @@ from __future__ import annotations
 
 import math
 
+from ..body import VOXEL_SIZE
 from . import rewards as R
 from . import special as S
 from .spec import TaskSpec
 
-V = 0.1
 FLOOR = ("vel_com", "ort", "rel_pos", "floor:5")
 PACKAGE = ("vel_com", "obj_rel_com", "obj_vel", "rel_pos")
 BEAM = ("obj_rel_com", "vel_com", "obj_vel", "obj_ort", "rel_pos")
@@ -42,10 +42,10 @@ _TASKS = [
              init_state=S.flip_state, on_reset=S.flip_reset, evogym_class="Flipping",
              quirks="episode ends (no bonus) when the robot's com x < 0.1"),
     TaskSpec("Balancer-v0", "Balancer-v0.json", (15, 3), 600, "easy", ("ort", "rel_pos"),
-             R.balance(17 * V, 5.0 * V), evogym_class="Balance",
+             R.balance(17 * VOXEL_SIZE, 5.0 * VOXEL_SIZE), evogym_class="Balance",
              quirks="observation is orientation + rel_pos only (an unused helper computes target offsets)"),
     TaskSpec("Balancer-v1", "Balancer-v1.json", (10, 1), 600, "medium", ("ort", "rel_pos"),
-             R.balance(17.5 * V, 6 * V), evogym_class="BalanceJump"),
+             R.balance(17.5 * VOXEL_SIZE, 6 * VOXEL_SIZE), evogym_class="BalanceJump"),
     # ---------------------------------------------------------------- traversing (traverse.py)
     TaskSpec("UpStepper-v0", "UpStepper-v0.json", (1, 1), 600, "medium", FLOOR,
              R.traverse(69, flip_band=(math.pi / 2 - math.pi / 12, 3 * math.pi / 2 + math.pi / 12)), uses=ORT,
@@ -61,7 +61,7 @@ _TASKS = [
     TaskSpec("PlatformJumper-v0", "PlatformJumper-v0.json", (1, 6), 1000, "hard", FLOOR,
              R.traverse(fall_y=0.4, flip_band=FLIP_STRICT), uses=ORT, terrain=PLATFORMS7,
              evogym_class="FloatingPlatform", quirks="falling below y 0.4 costs -3 and ends the episode"),
-    TaskSpec("GapJumper-v0", "GapJumper-v0.json", (1, 6), 1000, "hard", FLOOR, R.traverse(fall_y=4 * V),
+    TaskSpec("GapJumper-v0", "GapJumper-v0.json", (1, 6), 1000, "hard", FLOOR, R.traverse(fall_y=4 * VOXEL_SIZE),
              terrain=PLATFORMS5, evogym_class="Gaps"),
     TaskSpec("Traverser-v0", "Traverser-v0.json", (1, 9), 600, "hard", FLOOR, R.traverse(59),
              terrain=S.TRAVERSER_TERRAIN, scene=S.traverser_scene, evogym_class="BlockSoup",
@@ -75,9 +75,9 @@ _TASKS = [
              objects=("package",), evogym_class="CarrySmallRectToTable",
              quirks="the package-to-table term is computed and overwritten: reward is robot progress to x 4.0 "
                     "plus the drop penalty (height 0.6, or 0.4 once the package is past x 2.0)"),
-    TaskSpec("Pusher-v0", "Pusher-v0.json", (1, 1), 500, "easy", PACKAGE, R.push(99 * 0.1), objects=("package",),
+    TaskSpec("Pusher-v0", "Pusher-v0.json", (1, 1), 500, "easy", PACKAGE, R.push(99 * VOXEL_SIZE), objects=("package",),
              evogym_class="PushSmallRect"),
-    TaskSpec("Pusher-v1", "Pusher-v1.json", (13, 1), 600, "medium", PACKAGE, R.push(69 * V),
+    TaskSpec("Pusher-v1", "Pusher-v1.json", (13, 1), 600, "medium", PACKAGE, R.push(69 * VOXEL_SIZE),
              objects=("package",), evogym_class="PushSmallRectOnOppositeSide"),
     TaskSpec("Thrower-v0", "Thrower-v0.json", (1, 1), 300, "medium", PACKAGE, R.throw, objects=("package",),
              evogym_class="ThrowSmallRect", quirks="the motion penalty flips sign when the robot's com x < 0"),

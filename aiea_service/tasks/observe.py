@@ -11,11 +11,11 @@ from __future__ import annotations
 
 import numpy as np
 
+from ..body import VOXEL_SIZE
 from .geometry import orientation
 
 FIXED_WIDTH = {"vel_com": 2, "ort": 1, "obj_rel_com": 2, "obj_vel": 2, "obj_ort": 1, "goal": 3}
 SIGHT_RANGE = 5
-VOXEL = 0.1
 
 
 def component_width(name: str, n_robot_points: int) -> int:
@@ -48,7 +48,7 @@ def sight_lines(com: np.ndarray, pts: np.ndarray, valid: np.ndarray, s: int, bel
             best = np.where(win, ty, np.inf).min(axis=1)
             elev = np.where(win.any(axis=1), best, cy[:, 0] + SIGHT_RANGE)
             out[:, k] = elev - cy[:, 0]
-    return np.clip(out, 0, SIGHT_RANGE) * VOXEL
+    return np.clip(out, 0, SIGHT_RANGE) * VOXEL_SIZE
 
 
 class Observer:
@@ -91,7 +91,7 @@ class Observer:
         self.static_pts = np.zeros((self.batch, width, 2))
         self.static_ok = np.zeros((self.batch, width), dtype=bool)
         for b, p in enumerate(per):
-            self.static_pts[b, : len(p)] = p / VOXEL
+            self.static_pts[b, : len(p)] = p / VOXEL_SIZE
             self.static_ok[b, : len(p)] = True
         self.dyn_mask = dyn
 
@@ -138,8 +138,8 @@ class Observer:
                 parts.append(state["goal_obs"])
             elif c.startswith(("floor:", "ceil:")):
                 s = int(c.split(":")[1])
-                # EvoGym computes these in voxel units (positions / 0.1).
-                pv = pos / VOXEL
+                # EvoGym computes these in voxel units (positions / VOXEL_SIZE).
+                pv = pos / VOXEL_SIZE
                 rc = _mean(pv, robot)
                 pts = np.concatenate([self.static_pts, pv], axis=1)
                 ok = np.concatenate([self.static_ok, self.dyn_mask], axis=1)

@@ -12,10 +12,9 @@ import math
 
 import numpy as np
 
+from ..body import VOXEL_SIZE
 from .geometry import hull_areas
 from .spec import StepContext
-
-VOXEL = 0.1
 
 
 def _x(ctx, name="robot"):
@@ -35,10 +34,10 @@ def walk_to(goal_voxels: float, bonus: float = 1.0):
 
     def reward(ctx: StepContext):
         x0, x1 = _x(ctx)
-        goal = x1 > goal_voxels * VOXEL
+        goal = x1 > goal_voxels * VOXEL_SIZE
         return _bonus(x1 - x0, goal, bonus), goal
 
-    reward.fused = ("walk_to", goal_voxels * VOXEL, bonus)  # the in-kernel rollout's form (sim.policy_rollout)
+    reward.fused = ("walk_to", goal_voxels * VOXEL_SIZE, bonus)  # the in-kernel rollout's form (sim.policy_rollout)
     return reward
 
 
@@ -51,7 +50,7 @@ def traverse(goal_voxels: float | None = None, flip_band: tuple[float, float] | 
         r = x1 - x0
         done = np.zeros_like(r, dtype=bool)
         if goal_voxels is not None:
-            goal = x1 > goal_voxels * VOXEL
+            goal = x1 > goal_voxels * VOXEL_SIZE
             r, done = _bonus(r, goal, 2.0), done | goal
         if fall_y is not None:
             fall = ctx.com1["robot"][:, 1] < fall_y
@@ -80,7 +79,7 @@ def flip(ctx: StepContext):
     ctx.state["num_flips"] = n
     r = (n * 2 * math.pi + o2) - before
     x1 = ctx.com1["robot"][:, 0]
-    return r, x1 < 1 * VOXEL
+    return r, x1 < 1 * VOXEL_SIZE
 
 
 def balance(target_x: float, target_y: float):
@@ -103,7 +102,7 @@ def climb(goal_voxels: float | None, x_weight: float = 0.0):
             r = r + (x1 - x0) * x_weight
         if goal_voxels is None:
             return r, np.zeros_like(r, dtype=bool)
-        goal = y1 > goal_voxels * VOXEL
+        goal = y1 > goal_voxels * VOXEL_SIZE
         return _bonus(r, goal, 1.0), goal
 
     return reward
@@ -116,9 +115,9 @@ def carry(thresh_height_voxels: float, goal_voxels: float = 99):
         b0, b1 = ctx.com0["package"], ctx.com1["package"]
         x0, x1 = _x(ctx)
         r = (b1[:, 0] - b0[:, 0]) * 0.5 + (x1 - x0) * 0.5
-        low = b1[:, 1] < thresh_height_voxels * VOXEL
+        low = b1[:, 1] < thresh_height_voxels * VOXEL_SIZE
         r = r + np.where(low, 10 * (b1[:, 1] - b0[:, 1]), 0.0)
-        goal = x1 > goal_voxels * VOXEL
+        goal = x1 > goal_voxels * VOXEL_SIZE
         return _bonus(r, goal, 1.0), goal
 
     return reward
@@ -128,8 +127,8 @@ def carry_to_table(ctx: StepContext):
     """CarrySmallRectToTable as coded: the package-distance term is overwritten (spec §9.1)."""
     b0, b1 = ctx.com0["package"], ctx.com1["package"]
     x0, x1 = _x(ctx)
-    r = np.abs(40 * VOXEL - x0) - np.abs(40 * VOXEL - x1)
-    thresh = np.where(b1[:, 0] > 20 * VOXEL, 4.0 * VOXEL, 6.0 * VOXEL)
+    r = np.abs(40 * VOXEL_SIZE - x0) - np.abs(40 * VOXEL_SIZE - x1)
+    thresh = np.where(b1[:, 0] > 20 * VOXEL_SIZE, 4.0 * VOXEL_SIZE, 6.0 * VOXEL_SIZE)
     r = r + np.where(b1[:, 1] < thresh, 10 * (b1[:, 1] - b0[:, 1]), 0.0)
     return r, np.zeros_like(r, dtype=bool)
 
@@ -142,7 +141,7 @@ def push(goal_x: float):
         x0, x1 = _x(ctx)
         r = (b1[:, 0] - b0[:, 0]) * 0.75 + (x1 - x0) * 0.5
         r = r + (np.abs(x0 - b0[:, 0]) - np.abs(x1 - b1[:, 0]))
-        r = r + np.where(b1[:, 1] < 0.0 * VOXEL, 10 * (b1[:, 1] - b0[:, 1]), 0.0)
+        r = r + np.where(b1[:, 1] < 0.0 * VOXEL_SIZE, 10 * (b1[:, 1] - b0[:, 1]), 0.0)
         goal = x1 > goal_x
         return _bonus(r, goal, 1.0), goal
 
@@ -161,7 +160,7 @@ def catch(ctx: StepContext):
     b0, b1 = ctx.com0["package"], ctx.com1["package"]
     x0, x1 = _x(ctx)
     r = np.abs(x0 - b0[:, 0]) - np.abs(x1 - b1[:, 0])
-    r = r + np.where(b1[:, 1] < 5.0 * VOXEL, 10 * (b1[:, 1] - b0[:, 1]), 0.0)
+    r = r + np.where(b1[:, 1] < 5.0 * VOXEL_SIZE, 10 * (b1[:, 1] - b0[:, 1]), 0.0)
     return r, np.zeros_like(r, dtype=bool)
 
 
@@ -169,9 +168,9 @@ def lift(ctx: StepContext):
     b0, b1 = ctx.com0["package"], ctx.com1["package"]
     y0, y1 = _y(ctx)
     r = (b1[:, 1] - b0[:, 1]) * 10
-    goal = 5.5 * VOXEL
+    goal = 5.5 * VOXEL_SIZE
     r = r + (np.abs(goal - b0[:, 0]) - np.abs(goal - b1[:, 0])) * 10
-    r = r + np.where(y1 < 3 * VOXEL, 20 * (y1 - y0), 0.0)
+    r = r + np.where(y1 < 3 * VOXEL_SIZE, 20 * (y1 - y0), 0.0)
     return r, np.zeros_like(r, dtype=bool)
 
 
@@ -182,7 +181,7 @@ def topple(ctx: StepContext):
     r = r + np.abs(b1[:, 0] - b0[:, 0]) * 1.0
     r = r + np.abs(b1[:, 1] - b0[:, 1]) * 3.0
     r = r + (b0[:, 1] - b1[:, 1]) * 10
-    done = b1[:, 0] < 2 * VOXEL
+    done = b1[:, 0] < 2 * VOXEL_SIZE
     return _bonus(r, done, 1.0), done
 
 
@@ -191,7 +190,7 @@ def slide(ctx: StepContext):
     x0, x1 = _x(ctx)
     r = np.abs(b0[:, 0] - x0) - np.abs(b1[:, 0] - x1)
     r = r + (b1[:, 0] - b0[:, 0]) * 1.0
-    done = b1[:, 0] < 2 * VOXEL
+    done = b1[:, 0] < 2 * VOXEL_SIZE
     return _bonus(r, done, 1.0), done
 
 

@@ -13,10 +13,9 @@ from functools import lru_cache
 
 import numpy as np
 
+from ..body import VOXEL_SIZE
 from ..sim.world import World, load_world, make_object
 from .spec import StepContext
-
-VOXEL = 0.1
 
 
 # --------------------------------------------------------------------- BidirectionalWalker-v0
@@ -47,7 +46,7 @@ def biwalk_obs(ctx: StepContext | None, state: dict, com: np.ndarray) -> None:
     """Goal observation uses the goal current *before* this step's reward update (as EvoGym)."""
     for i, goals in enumerate(state["goals"]):
         j = min(int(state["current"][i]), len(goals) - 1)
-        gx = goals[j] * 0.1
+        gx = goals[j] * VOXEL_SIZE
         state["goal_obs"][i] = (state["current"][i], gx, gx - com[i, 0])
 
 
@@ -60,9 +59,9 @@ def biwalk_reward(ctx: StepContext):
         j = int(st["current"][i])
         reached = True
         while reached and j != len(goals):
-            g = goals[j] * 0.1
+            g = goals[j] * VOXEL_SIZE
             r[i] = abs(g - x0[i]) - abs(g - x1[i])
-            reached = abs(g - x1[i]) < 2 * 0.1
+            reached = abs(g - x1[i]) < 2 * VOXEL_SIZE
             if reached:
                 j += 1
         st["current"][i] = j
