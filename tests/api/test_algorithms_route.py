@@ -11,8 +11,8 @@ def test_algorithms_route_is_the_registry_and_open(client):
     r = client.get("/api/algorithms")  # no token: GET routes are read-only and open
     assert r.status_code == 200
     got = r.json()
-    assert [a["name"] for a in got] == list(ALGORITHMS) == ["aiea", "aiea-noe", "aieac", "ga", "gac", "bo", "rfea"]
-    aiea, bo, rfea = got[0], got[5], got[6]
+    assert [a["name"] for a in got] == list(ALGORITHMS)  # every entry, in the registry's order
+    aiea, bo, rfea = ({a["name"]: a for a in got}[n] for n in ("aiea", "bo", "rfea"))
     assert aiea == {"name": "aiea", "label": "AIEA", "summary": ALGORITHMS["aiea"].summary, "uses_surrogate": True,
                     "keeps_population": False, "variants": ["paper", "code"]}
     assert bo["variants"] == ["paper", "mutants"] and bo["uses_surrogate"] and not bo["keeps_population"]

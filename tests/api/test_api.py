@@ -34,7 +34,7 @@ def test_health_and_tasks(client, archive):
     h = client.get("/api/health").json()
     assert h["status"] == "ok" and h["active_runs"] == 0 and h["archive"] == archive.name and h["version"]
     tasks = client.get("/api/tasks").json()
-    assert len(tasks) == len(TASKS) == 32
+    assert [t["id"] for t in tasks] == list(TASKS)  # the whole catalogue, in its order
     walker = next(t for t in tasks if t["id"] == "Walker-v0")
     assert walker == {"id": "Walker-v0", "difficulty": "easy", "max_steps": 500, "budget": 100}
 

@@ -12,8 +12,8 @@ def test_config_values_are_the_registry():
     schema = RunConfig.model_json_schema()["properties"]
     assert tuple(schema["algorithm"]["enum"]) == ALGORITHMS == registry.NAMES == tuple(registry.ALGORITHMS)
     assert schema["variant"]["enum"] == ["paper", "code", "mutants"] == list(registry.VARIANTS)
-    with pytest.raises(ValidationError, match="Input should be 'aiea', 'aiea-noe', 'aieac', 'ga', 'gac', 'bo' or "
-                                              "'rfea'"):
+    *others, last = (f"'{n}'" for n in registry.NAMES)
+    with pytest.raises(ValidationError, match=f"Input should be {', '.join(others)} or {last}"):
         RunConfig(task="Walker-v0", algorithm="cmaes")
     with pytest.raises(ValidationError, match=r"algorithm 'bo' has no variant 'code' \(it has paper \| mutants\)"):
         RunConfig(task="Walker-v0", algorithm="bo", variant="code")
@@ -25,7 +25,7 @@ def test_cli_help_lists_the_registry(capsys):
     with pytest.raises(SystemExit):
         main(["run", "--help"])
     out = " ".join(capsys.readouterr().out.split())
-    assert "aiea | aiea-noe | aieac | ga | gac | bo | rfea (any case; default aiea)" in out
+    assert f"{' | '.join(registry.NAMES)} (any case; default aiea)" in out
 
 
 def test_study_and_accuracy_sets_are_the_registry():

@@ -7,6 +7,7 @@ from aiea_service.config import RunConfig
 from aiea_service.evolution.aiea import n_selected, survival_rate
 from aiea_service.evolution.evaluator import LocalEvaluator
 from aiea_service.evolution.memory_store import MemoryStore
+from aiea_service.evolution.registry import NAMES
 from aiea_service.evolution.run import run_search
 from tests.fakes import Crash, FakeEvaluator
 
@@ -25,7 +26,7 @@ def test_lambda_schedule_and_k():
     assert n_selected(20, 90, 100) == 2
 
 
-@pytest.mark.parametrize("algorithm", ["aiea", "aiea-noe", "aieac", "ga", "gac", "bo", "rfea"])
+@pytest.mark.parametrize("algorithm", NAMES)
 def test_budget_is_used_exactly(algorithm):
     store = MemoryStore()
     s = run_search(config(algorithm=algorithm), store, FakeEvaluator(), "r")

@@ -19,7 +19,7 @@ SMALL = np.array([[3, 3, 3], [3, 0, 3]])
 
 
 def test_catalogue_has_all_32_evogym_ids_and_paper_difficulties():
-    assert len(TASKS) == 32 and "WingspanMazimizer-v0" in TASKS
+    assert len(TASKS) == 32 and "WingspanMazimizer-v0" in TASKS  # the contract: every id EvoGym 2.0.0 registers
     counts = {d: sum(t.difficulty == d for t in TASKS.values()) for d in ("easy", "medium", "hard")}
     assert counts == {"easy": 11, "medium": 11, "hard": 10}  # the paper's 11/11/9 plus Traverser-v0
     assert get_task("HeightMaximizer-v0").difficulty == "medium"
