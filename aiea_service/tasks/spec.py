@@ -3,13 +3,21 @@ small reward function (docs/evogym-physics.md §8-§9). No Taichi here: safe for
 
 from __future__ import annotations
 
+import random
 from collections.abc import Callable
 from dataclasses import dataclass, field
+from typing import TYPE_CHECKING, Any, Protocol
 
 import numpy as np
 
+if TYPE_CHECKING:  # annotations only: the world loader stays unimported until a task builds its world
+    from ..sim.world import World
+
 BUDGETS = {"easy": 100, "medium": 150, "hard": 200}  # the paper's real-evaluation budgets
 UNSTABLE_PENALTY = -3.0
+
+#: A task's mutable per-instance state (flip counters, goals): arrays of one row per instance, or lists.
+TaskState = dict[str, Any]
 
 
 @dataclass
@@ -25,7 +33,7 @@ class StepContext:
     com1: dict[str, np.ndarray]
     unstable: np.ndarray
     step: np.ndarray  # (B,) step index after this step (1 for the first step)
-    state: dict = field(default_factory=dict)  # per-task state (flip counters, goals), mutable
+    state: TaskState = field(default_factory=dict)
     ort0: np.ndarray | None = None  # robot orientation before / after the step (if the task uses it)
     ort1: np.ndarray | None = None
     points0: np.ndarray | None = None  # robot points before / after (B, N_max, 2) (shape tasks)
@@ -33,7 +41,44 @@ class StepContext:
     n_points: np.ndarray | None = None
 
 
+#: ctx -> (reward (B,), terminated (B,)), the instability penalty left to the runner.
 RewardFn = Callable[[StepContext], tuple[np.ndarray, np.ndarray]]
+
+
+# The optional hooks of a task with state or randomness (``special.py``), as ``TaskBatch`` calls them.
+# Parameters are positional (the names say what each is; implementations may name them their own way).
+
+class SceneFn(Protocol):
+    """A fresh world without the robot, drawn from the instance's ``rng`` (None: the default draw)."""
+
+    def __call__(self, rng: random.Random | None, /) -> World: ...
+
+
+class SceneVariantsFn(Protocol):
+    """Every world ``scene`` can return (the simulator reserves room for the largest)."""
+
+    def __call__(self) -> list[World]: ...
+
+
+class InitStateFn(Protocol):
+    """The task's state for ``batch`` instances, before the first reset."""
+
+    def __call__(self, batch: int, /) -> TaskState: ...
+
+
+class ResetFn(Protocol):
+    """Reset the instances ``index`` of ``state`` (in place), drawing from ``rngs[i]``; ``robot_com`` is
+    the (B, 2) robot centres of mass after the reset."""
+
+    def __call__(self, state: TaskState, index: np.ndarray, rngs: list[random.Random], robot_com: np.ndarray,
+                 /) -> None: ...
+
+
+class ObsStateFn(Protocol):
+    """Update ``state`` (in place) for the coming observation, before the reward sees ``ctx`` (None at a
+    reset); ``robot_com`` is the (B, 2) robot centres of mass."""
+
+    def __call__(self, ctx: StepContext | None, state: TaskState, robot_com: np.ndarray, /) -> None: ...
 
 
 @dataclass(frozen=True)
@@ -61,15 +106,15 @@ class TaskSpec:
     objects: tuple[str, ...] = ()
     evogym_class: str = ""
     terrain: tuple[str, ...] = ()  # objects the floor/ceil sight lines look at
-    scene: Callable | None = None  # rng -> World without robot (Catcher-v0, Traverser-v0)
-    scene_variants: Callable | None = None  # () -> every World ``scene`` can return
+    scene: SceneFn | None = None  # Catcher-v0, Traverser-v0
+    scene_variants: SceneVariantsFn | None = None
     uses: frozenset[str] = frozenset()  # extra context: "ort", "points"
-    init_state: Callable | None = None  # (batch) -> state dict
-    on_reset: Callable | None = None  # (state, index, rngs, robot com) -> None
-    obs_state: Callable | None = None  # (ctx or None, state, robot com) -> None (before observing)
+    init_state: InitStateFn | None = None
+    on_reset: ResetFn | None = None
+    obs_state: ObsStateFn | None = None
     quirks: str = ""  # where EvoGym's code differs from its docs, matched on purpose
 
-    def base_world(self, rng=None):
+    def base_world(self, rng: random.Random | None = None) -> World:
         from ..sim.world import load_world
 
         return self.scene(rng) if self.scene is not None else load_world(self.world)

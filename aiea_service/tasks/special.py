@@ -15,7 +15,7 @@ import numpy as np
 
 from ..body import VOXEL_SIZE
 from ..sim.world import World, load_world, make_object
-from .spec import StepContext
+from .spec import StepContext, TaskState
 
 
 # --------------------------------------------------------------------- BidirectionalWalker-v0
@@ -30,19 +30,19 @@ def draw_goals(rng: random.Random, lower: int = 20, upper: int = 50, total: int 
     return goals
 
 
-def biwalk_state(batch: int) -> dict:
+def biwalk_state(batch: int) -> TaskState:
     return {"goals": [[35] for _ in range(batch)], "current": np.zeros(batch, dtype=np.int64),
             "goal_obs": np.zeros((batch, 3))}
 
 
-def biwalk_reset(state: dict, index: np.ndarray, rngs: list, com: np.ndarray) -> None:
+def biwalk_reset(state: TaskState, index: np.ndarray, rngs: list[random.Random], com: np.ndarray) -> None:
     for i in index:
         state["goals"][i] = draw_goals(rngs[i])
         state["current"][i] = 0
     biwalk_obs(None, state, com)
 
 
-def biwalk_obs(ctx: StepContext | None, state: dict, com: np.ndarray) -> None:
+def biwalk_obs(ctx: StepContext | None, state: TaskState, com: np.ndarray) -> None:
     """Goal observation uses the goal current *before* this step's reward update (as EvoGym)."""
     for i, goals in enumerate(state["goals"]):
         j = min(int(state["current"][i]), len(goals) - 1)
@@ -70,11 +70,11 @@ def biwalk_reward(ctx: StepContext):
 
 
 # --------------------------------------------------------------------- Flipper-v0
-def flip_state(batch: int) -> dict:
+def flip_state(batch: int) -> TaskState:
     return {"num_flips": np.zeros(batch, dtype=np.int64)}
 
 
-def flip_reset(state: dict, index: np.ndarray, rngs: list, com: np.ndarray) -> None:
+def flip_reset(state: TaskState, index: np.ndarray, rngs: list[random.Random], com: np.ndarray) -> None:
     state["num_flips"][index] = 0
 
 
