@@ -1,10 +1,12 @@
 """Random actions for filling columns (Alg. 2) and perturbing them (Eq. 7), per variant.
 
-``paper``: i.i.d. U(0.6, 1.6), the env's valid action range (the paper says only "random actions";
-the issue fixes U(0.6, 1.6)). ``code``: the authors' i.i.d. U(-1.6, 1.6), which the env clips to
-[0.6, 1.6], so about 68.75 % of the draws act as 0.6 (full contraction) (docs/authors-code.md §3, §4).
-The code variant's draws are returned already clipped: the env would clip them identically, and the
-stored matrices then stay in env space.
+The paper names no distribution: its fill uses "random actions" (Sec. III-C) and its perturbation
+r_j "random numbers" (Sec. III-D). ``paper``: i.i.d. U(0.6, 1.6), the env's valid action range
+(docs/evogym-physics.md §8.1), this project's reading of those words. ``code``: what the authors'
+released code draws, i.i.d. U(-1.6, 1.6), which the env clips to [0.6, 1.6], so 2.2 / 3.2 = 68.75 %
+of the draws act as 0.6 (full contraction) (docs/authors-code.md §3 for the fill, §4 for the
+perturbation). The code variant's draws are returned already clipped: the env would clip them
+identically, and the stored matrices then stay in env space.
 
 Eq. 7's two readings of a*_m + r_j (``RunConfig.error_reading``): ``column`` (default, the authors'
 code) replaces column j with ``random_actions``; ``additive`` (the paper's formula, r_j zero but in
