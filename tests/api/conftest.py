@@ -32,7 +32,7 @@ def policy_zip() -> bytes:
     return buf.getvalue()
 
 
-class FakeEvaluator:
+class InstantEvaluator:
     """Instant (or ``delay`` seconds per training) stand-in for RayEvaluator."""
 
     def __init__(self, delay: float = 0.0, steps: int = 8, fail_eval_ids: tuple[int, ...] = ()):
@@ -79,7 +79,7 @@ class Factory:
         self.kwargs = kwargs
 
     def __call__(self, manager):
-        return FakeEvaluator(self.delay, **self.kwargs)
+        return InstantEvaluator(self.delay, **self.kwargs)
 
 
 @pytest.fixture(autouse=True)

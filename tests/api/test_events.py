@@ -11,7 +11,7 @@ import anyio
 from aiea_service.archive import RunReader, RunWriter
 from aiea_service.config import RunConfig
 
-from .conftest import AUTH, TINY, TOKEN, FakeEvaluator, launch
+from .conftest import AUTH, TINY, TOKEN, InstantEvaluator, launch
 
 
 def parse(text: str) -> list[dict]:
@@ -124,7 +124,7 @@ def test_runs_written_by_another_process_stream_the_same(client, archive):
 
     def cli():
         try:
-            start_run(config, archive, evaluator=FakeEvaluator(delay=0.03))
+            start_run(config, archive, evaluator=InstantEvaluator(delay=0.03))
         finally:
             done.set()
 
