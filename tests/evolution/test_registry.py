@@ -1,6 +1,8 @@
 """One algorithm registry: the config's allowed values, the CLI help, the study's sets and labels,
 the cost estimate's and the accuracy report's sets all derive from it (and say the same as before)."""
 
+import re
+
 import pytest
 from pydantic import ValidationError
 
@@ -12,8 +14,7 @@ def test_config_values_are_the_registry():
     schema = RunConfig.model_json_schema()["properties"]
     assert tuple(schema["algorithm"]["enum"]) == registry.names() == tuple(registry.ALGORITHMS)
     assert schema["variant"]["enum"] == ["paper", "code", "mutants"] == list(registry.variants())
-    with pytest.raises(ValidationError, match=r"unknown algorithm 'cmaes'; one of aiea \| aiea-noe \| aieac \| ga \| "
-                                              r"gac \| bo \| rfea"):
+    with pytest.raises(ValidationError, match=re.escape(f"unknown algorithm 'cmaes'; one of {' | '.join(registry.names())}")):
         RunConfig(task="Walker-v0", algorithm="cmaes")
     with pytest.raises(ValidationError, match=r"algorithm 'bo' has no variant 'code' \(it has paper \| mutants\)"):
         RunConfig(task="Walker-v0", algorithm="bo", variant="code")
@@ -25,7 +26,7 @@ def test_cli_help_lists_the_registry(capsys):
     with pytest.raises(SystemExit):
         main(["run", "--help"])
     out = " ".join(capsys.readouterr().out.split())
-    assert "aiea | aiea-noe | aieac | ga | gac | bo | rfea (any case; default aiea)" in out
+    assert f"{' | '.join(registry.names())} (any case; default aiea)" in out
 
 
 def test_the_entries_say_what_the_paper_says():
