@@ -30,7 +30,7 @@ def plan(pop_size: int, n_evals: int, max_evals: int, variant: str = "paper") ->
 def ask(state: State, params: Params, rng: np.random.Generator) -> tuple[Proposal, State]:
     new = Proposer(state)
     k = plan(params.pop_size, state.n_evals, params.max_evals).trainings
-    out = tuple(new.candidate(new.registry.new_random(rng), "init", None, selected=True) for _ in range(k))
+    out = tuple(new.candidate(new.index.new_random(rng), "init", None, selected=True) for _ in range(k))
     return Proposal(out), new.state(state)
 
 
