@@ -23,6 +23,7 @@ os.environ.setdefault("ENABLE_TAICHI_HEADER_PRINT", "0")  # keep stdout clean fo
 import taichi as ti  # noqa: E402
 
 from . import physics as P  # noqa: E402
+from .layout import N_REGIONS, Count, Region  # noqa: E402
 from .physics import ivec4, mat42, vec2  # noqa: E402
 
 # Instance status codes.
@@ -75,26 +76,15 @@ def init(arch: str = "cpu", threads: int | None = None) -> str:
         return _arch_name
 
 
-# Per-instance packed arrays: every instance owns one row of F (float state and constants),
-# one row of I (topology, counts) and one row of IO (actions in; status and snapshot out).
-# Few kernel arguments keep the launch cheap (Taichi pays per array argument).
-F_REGIONS = ("pos", "vel", "vt", "plast", "fc", "frc", "ps", "vs", "accp", "accv", "pos0",
-             "l0", "k", "goal", "rest", "bbox")
-I_REGIONS = ("cnt", "fixed", "sab", "dv", "rigid", "act")
-IO_REGIONS = ("actions", "live", "status", "done", "snap_pos", "snap_vel")
-OFF = {name: i for i, name in enumerate(F_REGIONS + I_REGIONS + IO_REGIONS)}
-N_OFF = len(OFF)
-# columns of the counts region
-NP, NS, NV, NW, NR, NE, NACT, WLD, NRP, NPCAP = range(10)
-N_COUNTS = 10
-
+# The packed rows' regions (Region: index into O) and the counts' columns (Count) are
+# layout.py's tables.
 
 
 @ti.func
 def offsets(O: ti.template()):
-    """Every region's column offset, loaded once per instance and step (index with OFF[name])."""
-    o = ti.Vector([0] * N_OFF, ti.i32)
-    for r in ti.static(range(N_OFF)):
+    """Every region's column offset, loaded once per instance and step (index with Region.<name>)."""
+    o = ti.Vector([0] * N_REGIONS, ti.i32)
+    for r in ti.static(range(N_REGIONS)):
         o[r] = O[r]
     return o
 
@@ -135,16 +125,16 @@ def spring(F: ti.template(), I: ti.template(), bi: ti.i32, o_x: ti.i32, o_sab: t
 @ti.func
 def actuate(F: ti.template(), I: ti.template(), IO: ti.template(), bi: ti.i32, o: ti.template()):
     """Goal lengths of the actuated edges from this step's actions (docs/evogym-physics.md §4)."""
-    o_act = o[OFF["act"]]
-    o_actions = o[OFF["actions"]]
-    for e in range(I[bi, o[OFF["cnt"]] + NE]):
+    o_act = o[Region.act]
+    o_actions = o[Region.actions]
+    for e in range(I[bi, o[Region.cnt] + Count.n_act_edges]):
         sid = I[bi, o_act + 3 * e]
         a1 = I[bi, o_act + 3 * e + 1]
         a2 = I[bi, o_act + 3 * e + 2]
         second = 0.0
         if a2 >= 0:
             second = IO[bi, o_actions + a2]
-        F[bi, o[OFF["goal"]] + sid] = P.goal_length(F[bi, o[OFF["l0"]] + sid], IO[bi, o_actions + a1], second,
+        F[bi, o[Region.goal] + sid] = P.goal_length(F[bi, o[Region.l0] + sid], IO[bi, o_actions + a1], second,
                                                     a2 >= 0)
 
 
@@ -190,17 +180,17 @@ def contacts(F: ti.template(), I: ti.template(), bi: ti.i32, o: ti.template(), s
              st_f: ti.template()):
     """Phase 1: contact forces into fc from positions and true velocities at the start of the
     substep; the voxels' boxes (bbox) stay for phase 6."""
-    o_pos = o[OFF["pos"]]
-    o_vt = o[OFF["vt"]]
-    o_fc = o[OFF["fc"]]
-    o_bb = o[OFF["bbox"]]
-    o_dv = o[OFF["dv"]]
-    o_cnt = o[OFF["cnt"]]
-    n_points = I[bi, o_cnt + NP]
-    n_dyn = I[bi, o_cnt + NV]
-    wid = I[bi, o_cnt + WLD]
-    rp_off = I[bi, o_cnt + NRP]
-    np_cap = I[bi, o_cnt + NPCAP]
+    o_pos = o[Region.pos]
+    o_vt = o[Region.vt]
+    o_fc = o[Region.fc]
+    o_bb = o[Region.bbox]
+    o_dv = o[Region.dv]
+    o_cnt = o[Region.cnt]
+    n_points = I[bi, o_cnt + Count.n_points]
+    n_dyn = I[bi, o_cnt + Count.n_dyn_voxels]
+    wid = I[bi, o_cnt + Count.world]
+    rp_off = I[bi, o_cnt + Count.n_robot_points]
+    np_cap = I[bi, o_cnt + Count.np_capacity]
     gh = st_i.shape[1]
     gw = st_i.shape[2]
     for i in range(2 * n_points):
@@ -283,21 +273,21 @@ def contacts(F: ti.template(), I: ti.template(), bi: ti.i32, o: ti.template(), s
 @ti.func
 def relax(F: ti.template(), I: ti.template(), bi: ti.i32, o: ti.template()):
     """Phase 2: rest lengths relax toward the actuation goal (this is how actuation acts)."""
-    for s in range(I[bi, o[OFF["cnt"]] + NS]):
-        _a, _b, _dx, _dy, dist = spring(F, I, bi, o[OFF["pos"]], o[OFF["sab"]], s)
-        F[bi, o[OFF["rest"]] + s] = P.relaxed_rest(dist, F[bi, o[OFF["goal"]] + s])
+    for s in range(I[bi, o[Region.cnt] + Count.n_springs]):
+        _a, _b, _dx, _dy, dist = spring(F, I, bi, o[Region.pos], o[Region.sab], s)
+        F[bi, o[Region.rest] + s] = P.relaxed_rest(dist, F[bi, o[Region.goal] + s])
 
 
 @ti.func
 def stage_forces(F: ti.template(), I: ti.template(), bi: ti.i32, o: ti.template()):
     """Force on every point at an RK4 stage state (ps, vs) into frc (docs/evogym-physics.md §3)."""
-    o_ps = o[OFF["ps"]]
-    o_vs = o[OFF["vs"]]
-    o_frc = o[OFF["frc"]]
-    o_fc = o[OFF["fc"]]
+    o_ps = o[Region.ps]
+    o_vs = o[Region.vs]
+    o_frc = o[Region.frc]
+    o_fc = o[Region.fc]
     # Point terms first (drag, gravity, frozen contact forces, ground), then the springs'
     # scatter-add: the same terms EvoGym sums, in one fewer pass over the points.
-    for i in range(I[bi, o[OFF["cnt"]] + NP]):
+    for i in range(I[bi, o[Region.cnt] + Count.n_points]):
         vx = F[bi, o_vs + 2 * i]
         fx, fy = P.point_force(vx, F[bi, o_vs + 2 * i + 1], F[bi, o_fc + 2 * i], F[bi, o_fc + 2 * i + 1])
         y = F[bi, o_ps + 2 * i + 1]
@@ -307,9 +297,9 @@ def stage_forces(F: ti.template(), I: ti.template(), bi: ti.i32, o: ti.template(
             fx += P.ground_friction(vx, ng)
         F[bi, o_frc + 2 * i] = fx
         F[bi, o_frc + 2 * i + 1] = fy
-    for s in range(I[bi, o[OFF["cnt"]] + NS]):
-        a, b, dx, dy, dist = spring(F, I, bi, o_ps, o[OFF["sab"]], s)
-        mag = P.spring_scale(dist, F[bi, o[OFF["rest"]] + s], F[bi, o[OFF["k"]] + s])
+    for s in range(I[bi, o[Region.cnt] + Count.n_springs]):
+        a, b, dx, dy, dist = spring(F, I, bi, o_ps, o[Region.sab], s)
+        mag = P.spring_scale(dist, F[bi, o[Region.rest] + s], F[bi, o[Region.k] + s])
         F[bi, o_frc + 2 * a] -= dx * mag
         F[bi, o_frc + 2 * a + 1] -= dy * mag
         F[bi, o_frc + 2 * b] += dx * mag
@@ -319,23 +309,23 @@ def stage_forces(F: ti.template(), I: ti.template(), bi: ti.i32, o: ti.template(
 @ti.func
 def rk4(F: ti.template(), I: ti.template(), bi: ti.i32, o: ti.template()):
     """Phase 3: RK4 over dt with contact forces and rest lengths frozen; fixed points stay."""
-    o_pos = o[OFF["pos"]]
-    o_vel = o[OFF["vel"]]
-    o_accp = o[OFF["accp"]]
-    o_accv = o[OFF["accv"]]
-    n_points = I[bi, o[OFF["cnt"]] + NP]
+    o_pos = o[Region.pos]
+    o_vel = o[Region.vel]
+    o_accp = o[Region.accp]
+    o_accv = o[Region.accv]
+    n_points = I[bi, o[Region.cnt] + Count.n_points]
     for i in range(2 * n_points):
-        F[bi, o[OFF["ps"]] + i] = F[bi, o_pos + i]
-        F[bi, o[OFF["vs"]] + i] = F[bi, o_vel + i]
+        F[bi, o[Region.ps] + i] = F[bi, o_pos + i]
+        F[bi, o[Region.vs] + i] = F[bi, o_vel + i]
     for stage in range(4):
         stage_forces(F, I, bi, o)
-        P.rk4_stage(F, bi, o_pos, o_vel, o[OFF["ps"]], o[OFF["vs"]], o[OFF["frc"]], o_accp, o_accv, 2 * n_points,
+        P.rk4_stage(F, bi, o_pos, o_vel, o[Region.ps], o[Region.vs], o[Region.frc], o_accp, o_accv, 2 * n_points,
                     stage)
     for i in range(n_points):
-        if I[bi, o[OFF["fixed"]] + i] == 0:
+        if I[bi, o[Region.fixed] + i] == 0:
             for k in ti.static(range(2)):
                 F[bi, o_pos + 2 * i + k] = P.rk4_advance(F[bi, o_pos + 2 * i + k], F[bi, o_accp + 2 * i + k])
-                F[bi, o[OFF["vel"]] + 2 * i + k] = P.rk4_advance(F[bi, o_vel + 2 * i + k], F[bi, o_accv + 2 * i + k])
+                F[bi, o[Region.vel] + 2 * i + k] = P.rk4_advance(F[bi, o_vel + 2 * i + k], F[bi, o_accv + 2 * i + k])
 
 
 @ti.func
@@ -344,13 +334,13 @@ def strain_limit(F: ti.template(), I: ti.template(), bi: ti.i32, o: ti.template(
 
     Violations are rare, so first look, then correct if needed.
     """
-    o_pos = o[OFF["pos"]]
-    o_frc = o[OFF["frc"]]
-    o_sab = o[OFF["sab"]]
-    o_l0 = o[OFF["l0"]]
-    o_fixed = o[OFF["fixed"]]
-    n_springs = I[bi, o[OFF["cnt"]] + NS]
-    n2 = 2 * I[bi, o[OFF["cnt"]] + NP]
+    o_pos = o[Region.pos]
+    o_frc = o[Region.frc]
+    o_sab = o[Region.sab]
+    o_l0 = o[Region.l0]
+    o_fixed = o[Region.fixed]
+    n_springs = I[bi, o[Region.cnt] + Count.n_springs]
+    n2 = 2 * I[bi, o[Region.cnt] + Count.n_points]
     violated = False
     for s in range(n_springs):
         _a, _b, _dx, _dy, dist = spring(F, I, bi, o_pos, o_sab, s)
@@ -378,11 +368,11 @@ def strain_limit(F: ti.template(), I: ti.template(), bi: ti.i32, o: ti.template(
 @ti.func
 def rigid_limit(F: ti.template(), I: ti.template(), bi: ti.i32, o: ti.template()):
     """Phase 4b: rigid voxels' edges, sequentially (ignores fixed flags, as EvoGym does)."""
-    o_pos = o[OFF["pos"]]
-    for r in range(I[bi, o[OFF["cnt"]] + NR]):
-        s = I[bi, o[OFF["rigid"]] + r]
-        a, b, dx, dy, dist = spring(F, I, bi, o_pos, o[OFF["sab"]], s)
-        mag = P.rigid_strain_magnitude(dist, F[bi, o[OFF["l0"]] + s])
+    o_pos = o[Region.pos]
+    for r in range(I[bi, o[Region.cnt] + Count.n_rigid_edges]):
+        s = I[bi, o[Region.rigid] + r]
+        a, b, dx, dy, dist = spring(F, I, bi, o_pos, o[Region.sab], s)
+        mag = P.rigid_strain_magnitude(dist, F[bi, o[Region.l0] + s])
         if mag != 0.0:
             F[bi, o_pos + 2 * a] -= dx * mag * P.RIGID_STEP
             F[bi, o_pos + 2 * a + 1] -= dy * mag * P.RIGID_STEP
@@ -394,9 +384,9 @@ def rigid_limit(F: ti.template(), I: ti.template(), bi: ti.i32, o: ti.template()
 def self_intersections(F: ti.template(), I: ti.template(), bi: ti.i32, o: ti.template()) -> ti.i32:
     """Phase 6: twice the overlapping pairs of non-neighbouring robot surface voxels, on the
     start-of-substep boxes (docs/evogym-physics.md §3)."""
-    o_bb = o[OFF["bbox"]]
-    o_dv = o[OFF["dv"]]
-    n_rsurf = I[bi, o[OFF["cnt"]] + NW]
+    o_bb = o[Region.bbox]
+    o_dv = o[Region.dv]
+    n_rsurf = I[bi, o[Region.cnt] + Count.n_robot_surface]
     hits = 0
     for i in range(n_rsurf):
         for j in range(i + 1, n_rsurf):
@@ -419,23 +409,23 @@ def boxes_overlap(F: ti.template(), bi: ti.i32, o_bb: ti.i32, i: ti.i32, j: ti.i
 def finish(F: ti.template(), I: ti.template(), IO: ti.template(), bi: ti.i32, o: ti.template(), done: ti.i32,
            unstable: bool):
     """Substeps done and status out; the snapshot too, unless the instance became unstable or exploded."""
-    IO[bi, o[OFF["done"]]] = done
+    IO[bi, o[Region.done]] = done
     if unstable:
-        IO[bi, o[OFF["status"]]] = UNSTABLE
+        IO[bi, o[Region.status]] = UNSTABLE
     else:
-        o_pos = o[OFF["pos"]]
-        o_vel = o[OFF["vel"]]
-        n2 = 2 * I[bi, o[OFF["cnt"]] + NP]
+        o_pos = o[Region.pos]
+        o_vel = o[Region.vel]
+        n2 = 2 * I[bi, o[Region.cnt] + Count.n_points]
         finite = True
         for i in range(n2):
             if P.escaped(F[bi, o_pos + i], F[bi, o_vel + i]):
                 finite = False
         if finite:
             for i in range(n2):
-                IO[bi, o[OFF["snap_pos"]] + i] = F[bi, o_pos + i]
-                IO[bi, o[OFF["snap_vel"]] + i] = F[bi, o_vel + i]
+                IO[bi, o[Region.snap_pos] + i] = F[bi, o_pos + i]
+                IO[bi, o[Region.snap_vel] + i] = F[bi, o_vel + i]
         else:
-            IO[bi, o[OFF["status"]]] = FAILED
+            IO[bi, o[Region.status]] = FAILED
 
 
 # --------------------------------------------------------------------------- kernels
@@ -452,19 +442,19 @@ def reset_kernel(F: ti.types.ndarray(), I: ti.types.ndarray(), O: ti.types.ndarr
 @ti.func
 def reset_instance(F: ti.template(), I: ti.template(), IO: ti.template(), bi: ti.i32, o: ti.template()):
     """Instance bi back to its initial state: points at rest, goal lengths the rest lengths, status OK."""
-    o_cnt = o[OFF["cnt"]]
-    n2 = 2 * I[bi, o_cnt + NP]
+    o_cnt = o[Region.cnt]
+    n2 = 2 * I[bi, o_cnt + Count.n_points]
     for i in range(n2):
-        x = F[bi, o[OFF["pos0"]] + i]
-        F[bi, o[OFF["pos"]] + i] = x
-        F[bi, o[OFF["plast"]] + i] = x
-        F[bi, o[OFF["vel"]] + i] = 0.0
-        F[bi, o[OFF["vt"]] + i] = 0.0
-        IO[bi, o[OFF["snap_pos"]] + i] = x
-        IO[bi, o[OFF["snap_vel"]] + i] = 0.0
-    for s in range(I[bi, o_cnt + NS]):
-        F[bi, o[OFF["goal"]] + s] = F[bi, o[OFF["l0"]] + s]
-    IO[bi, o[OFF["status"]]] = OK
+        x = F[bi, o[Region.pos0] + i]
+        F[bi, o[Region.pos] + i] = x
+        F[bi, o[Region.plast] + i] = x
+        F[bi, o[Region.vel] + i] = 0.0
+        F[bi, o[Region.vt] + i] = 0.0
+        IO[bi, o[Region.snap_pos] + i] = x
+        IO[bi, o[Region.snap_vel] + i] = 0.0
+    for s in range(I[bi, o_cnt + Count.n_springs]):
+        F[bi, o[Region.goal] + s] = F[bi, o[Region.l0] + s]
+    IO[bi, o[Region.status]] = OK
 
 
 @ti.kernel
@@ -493,7 +483,7 @@ def step_kernel(n_sub: ti.i32, F: ti.types.ndarray(), I: ti.types.ndarray(), O: 
                 IO: ti.types.ndarray(), st_i: ti.types.ndarray(), st_f: ti.types.ndarray()):
     for bi in range(F.shape[0]):
         o = offsets(O)
-        if IO[bi, o[OFF["live"]]] != 0.0 and IO[bi, o[OFF["status"]]] == OK:
+        if IO[bi, o[Region.live]] != 0.0 and IO[bi, o[Region.status]] == OK:
             step_instance(n_sub, F, I, IO, st_i, st_f, bi, o)
 
 
@@ -502,7 +492,7 @@ def step_instance(n_sub: ti.i32, F: ti.template(), I: ti.template(), IO: ti.temp
                   st_f: ti.template(), bi: ti.i32, o: ti.template()):
     """One env step of instance bi (its actions already in IO): actuate, n_sub substeps, finish."""
     actuate(F, I, IO, bi, o)
-    n_rsurf = I[bi, o[OFF["cnt"]] + NW]
+    n_rsurf = I[bi, o[Region.cnt] + Count.n_robot_surface]
     done = 0
     unstable = False
     for _sub in range(n_sub):
@@ -512,7 +502,7 @@ def step_instance(n_sub: ti.i32, F: ti.template(), I: ti.template(), IO: ti.temp
             rk4(F, I, bi, o)
             strain_limit(F, I, bi, o)
             rigid_limit(F, I, bi, o)
-            P.true_velocity(F, bi, o[OFF["pos"]], o[OFF["plast"]], o[OFF["vt"]], 2 * I[bi, o[OFF["cnt"]] + NP])
+            P.true_velocity(F, bi, o[Region.pos], o[Region.plast], o[Region.vt], 2 * I[bi, o[Region.cnt] + Count.n_points])
             if self_intersections(F, I, bi, o) > n_rsurf:
                 unstable = True
             else:

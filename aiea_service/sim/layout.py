@@ -10,6 +10,7 @@ grid too, with the ids of their (pinned) points so that forces on them are still
 from __future__ import annotations
 
 from dataclasses import dataclass, field
+from enum import IntEnum
 
 import numpy as np
 
@@ -17,11 +18,67 @@ from ..body import FIXED, RIGID, actuator_count
 from .mechanics import CELL, ObjectMechanics, actuated_edges, build_world
 from .world import World
 
-COUNT_FIELDS = (
-    "n_points", "n_springs", "n_dyn_voxels", "n_robot_surface", "n_rigid_edges",
-    "n_act_edges", "n_actuators", "world", "n_robot_points", "np_capacity",
-)
-C = {name: i for i, name in enumerate(COUNT_FIELDS)}
+
+class Count(IntEnum):
+    """Columns of an instance's counts region (``cnt``): the lengths the kernels loop over.
+    Both layouts store these columns (simd_layout's ``cnt`` too)."""
+
+    n_points = 0  # simulated points (the robot's first, then the other dynamic objects')
+    n_springs = 1
+    n_dyn_voxels = 2  # surface voxels of the dynamic objects: the contact pass's voxels
+    n_robot_surface = 3  # the robot's surface voxels (the first of those): the self-intersection test
+    n_rigid_edges = 4
+    n_act_edges = 5  # actuated springs
+    n_actuators = 6  # action columns
+    world = 7  # index into the plan's static grid table
+    n_robot_points = 8
+    np_capacity = 9  # the batch's point capacity NP: static points are stored after it
+
+
+N_COUNTS = len(Count)
+
+# Per-instance packed rows: every instance owns one row of F (float state, scratch and
+# constants), one row of I (counts and topology) and one row of IO (actions in; status and
+# snapshot out); few kernel arguments keep the launch cheap (Taichi pays per array argument).
+# Region -> what it holds; its size per instance is make_plan's, its column offset the plan's
+# ``offsets[Region.<name>]``.
+F_REGIONS = {
+    "pos": "x, y of every simulated point, then of the world's static points (after NP)",
+    "vel": "point velocities (RK4 state)",
+    "vt": "finite-difference ('true') velocities of the last substep: what contacts read",
+    "plast": "positions at the end of the previous substep (for vt)",
+    "fc": "contact forces of this substep, frozen through RK4",
+    "frc": "forces at an RK4 stage; the strain pass's corrections",
+    "ps": "RK4 stage positions",
+    "vs": "RK4 stage velocities",
+    "accp": "RK4 accumulated position increments",
+    "accv": "RK4 accumulated velocity increments",
+    "pos0": "initial positions (reset)",
+    "l0": "springs' rest lengths at rest",
+    "k": "springs' stiffness",
+    "goal": "springs' goal lengths (actuation)",
+    "rest": "springs' current rest lengths (relaxing toward goal)",
+    "bbox": "boxes of the dynamic voxels (xmin, ymin, xmax, ymax), start of the substep",
+}
+I_REGIONS = {
+    "cnt": "the counts (Count)",
+    "fixed": "per point: 1 if pinned (a FIXED voxel's corner)",
+    "sab": "per spring: its two point ids",
+    "dv": "per dynamic surface voxel: 4 corner ids (TL, TR, BR, BL), surface mask, object, row, column",
+    "rigid": "spring ids of the rigid voxels' edges (top, right, bottom, left per voxel)",
+    "act": "per actuated spring: its id and its one or two action columns (-1: none)",
+}
+IO_REGIONS = {
+    "actions": "this step's actions, one column per actuator",
+    "live": "1.0 if the instance is stepped",
+    "status": "OK, UNSTABLE or FAILED (kernels)",
+    "done": "substeps run in the last step",
+    "snap_pos": "positions after the last good step (what the tasks observe)",
+    "snap_vel": "velocities after the last good step",
+}
+# Index of every region into the plan's offsets (O in the kernels).
+Region = IntEnum("Region", [(name, i) for i, name in enumerate((*F_REGIONS, *I_REGIONS, *IO_REGIONS))])
+N_REGIONS = len(Region)
 
 
 @dataclass
@@ -145,7 +202,7 @@ def _box(corners: np.ndarray) -> list[float]:
 class Plan:
     """Column layout, capacities and the static-grid table shared by every row of a batch."""
 
-    offsets: np.ndarray  # (N_OFF,) int32 column offsets of every region
+    offsets: np.ndarray  # (N_REGIONS,) int32 column offsets of every region (index: Region)
     sizes: dict[str, int]  # region sizes (per instance)
     capacity: dict[str, int]  # NP, NS, NV, NR, NE, NA, NSTAT
     widths: tuple[int, int, int]  # columns of F, I, IO
@@ -156,7 +213,7 @@ class Plan:
 
 @dataclass
 class BatchArrays:
-    """Packed per-instance rows (see kernels.F_REGIONS / I_REGIONS / IO_REGIONS)."""
+    """Packed per-instance rows (F_REGIONS, I_REGIONS, IO_REGIONS)."""
 
     F: np.ndarray  # (B, LF) float64: state, scratch and float constants
     I: np.ndarray  # (B, LI) int32: counts and topology
@@ -174,8 +231,6 @@ class BatchArrays:
 
 def make_plan(instances: list[InstanceLayout]) -> Plan:
     """Capacities and static grids big enough for every given instance (and their worlds)."""
-    from .kernels import F_REGIONS, I_REGIONS, IO_REGIONS, N_COUNTS, OFF
-
     worlds: dict[tuple, int] = {}
     cells_of: list[tuple] = []
     for inst in instances:
@@ -216,28 +271,42 @@ def make_plan(instances: list[InstanceLayout]) -> Plan:
     sizes.update(pos=2 * (np_ + cap["NSTAT"]), vt=2 * (np_ + cap["NSTAT"]))  # static points ride along
     sizes.update(l0=ns, k=ns, goal=ns, rest=ns, bbox=4 * nv, cnt=N_COUNTS, fixed=np_, sab=2 * ns,
                  dv=8 * nv, rigid=cap["NR"], act=3 * cap["NE"], actions=cap["NA"], live=1, status=1, done=1)
-    offsets = np.zeros(len(OFF), dtype=np.int32)
+    offsets = np.zeros(N_REGIONS, dtype=np.int32)
     widths = []
     for group in (F_REGIONS, I_REGIONS, IO_REGIONS):
         col = 0
         for name in group:
-            offsets[OFF[name]] = col
+            offsets[Region[name]] = col
             col += sizes[name]
         widths.append(col)
     return Plan(offsets, sizes, cap, tuple(widths), worlds, static_i, static_f)
 
 
+def count_row(plan: Plan, inst: InstanceLayout) -> np.ndarray:
+    """The instance's counts region (Count's columns) under ``plan``."""
+    row = np.zeros(N_COUNTS, dtype=np.int32)
+    row[Count.n_points] = len(inst.pos0)
+    row[Count.n_springs] = len(inst.springs)
+    row[Count.n_dyn_voxels] = len(inst.dyn_voxels)
+    row[Count.n_robot_surface] = inst.n_robot_surface
+    row[Count.n_rigid_edges] = len(inst.rigid_edges)
+    row[Count.n_act_edges] = len(inst.act_edges)
+    row[Count.n_actuators] = inst.n_actuators
+    row[Count.world] = plan.worlds[inst.world_key]
+    row[Count.n_robot_points] = inst.n_robot_points
+    row[Count.np_capacity] = plan.capacity["NP"]
+    return row
+
+
 def pack_rows(plan: Plan, instances: list[InstanceLayout]) -> tuple[np.ndarray, np.ndarray]:
     """F and I rows of the given instances under an existing plan."""
-    from .kernels import OFF
-
     cap = plan.capacity
     np_ = cap["NP"]
     F = np.zeros((len(instances), plan.widths[0]))
     I = np.zeros((len(instances), plan.widths[1]), dtype=np.int32)
 
     def put(arr, name, b, values):
-        o = plan.offsets[OFF[name]]
+        o = plan.offsets[Region[name]]
         flat = np.asarray(values).ravel()
         if len(flat) > plan.sizes[name]:
             raise ValueError(f"instance {b} does not fit the batch's {name} capacity")
@@ -246,11 +315,9 @@ def pack_rows(plan: Plan, instances: list[InstanceLayout]) -> tuple[np.ndarray, 
     for b, inst in enumerate(instances):
         if inst.world_key not in plan.worlds:
             raise ValueError("instance world was not reserved when the batch was built")
-        put(I, "cnt", b, [len(inst.pos0), len(inst.springs), len(inst.dyn_voxels), inst.n_robot_surface,
-                          len(inst.rigid_edges), len(inst.act_edges), inst.n_actuators, plan.worlds[inst.world_key],
-                          inst.n_robot_points, np_])
+        put(I, "cnt", b, count_row(plan, inst))
         put(F, "pos0", b, inst.pos0)
-        o = plan.offsets[OFF["pos"]] + 2 * np_
+        o = plan.offsets[Region.pos] + 2 * np_
         F[b, o: o + 2 * len(inst.static_pos)] = inst.static_pos.ravel()
         put(F, "l0", b, inst.rest0)
         put(F, "k", b, inst.stiffness)

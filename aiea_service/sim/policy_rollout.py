@@ -23,7 +23,8 @@ from dataclasses import dataclass
 import taichi as ti
 
 from . import kernels as K
-from .kernels import NRP, OFF, offsets, reset_instance, step_instance
+from .kernels import offsets, reset_instance, step_instance
+from .layout import Count, Region
 
 GRAIN = K.THREAD_GRAIN
 EPS = 1e-8  # VecNormalize's epsilon
@@ -69,8 +70,8 @@ def robot_com(IO: ti.template(), bi: ti.i32, o: ti.template(), n_robot: ti.i32):
     sx = 0.0
     sy = 0.0
     for i in range(n_robot):
-        sx += IO[bi, o[OFF["snap_pos"]] + 2 * i]
-        sy += IO[bi, o[OFF["snap_pos"]] + 2 * i + 1]
+        sx += IO[bi, o[Region.snap_pos] + 2 * i]
+        sy += IO[bi, o[Region.snap_pos] + 2 * i + 1]
     return ti.Vector([sx / n_robot, sy / n_robot])
 
 
@@ -82,13 +83,13 @@ def observe(IO: ti.template(), X: ti.template(), bi: ti.i32, o: ti.template(), n
     vx = 0.0
     vy = 0.0
     for i in range(n_robot):
-        vx += IO[bi, o[OFF["snap_vel"]] + 2 * i]
-        vy += IO[bi, o[OFF["snap_vel"]] + 2 * i + 1]
+        vx += IO[bi, o[Region.snap_vel] + 2 * i]
+        vy += IO[bi, o[Region.snap_vel] + 2 * i + 1]
     X[bi, 0] = vx / n_robot
     X[bi, 1] = vy / n_robot
     for i in range(n_robot):
-        X[bi, 2 + i] = IO[bi, o[OFF["snap_pos"]] + 2 * i] - c[0]
-        X[bi, 2 + n_robot + i] = IO[bi, o[OFF["snap_pos"]] + 2 * i + 1] - c[1]
+        X[bi, 2 + i] = IO[bi, o[Region.snap_pos] + 2 * i] - c[0]
+        X[bi, 2 + n_robot + i] = IO[bi, o[Region.snap_pos] + 2 * i + 1] - c[1]
     for j in range(2 + 2 * n_robot, obs_pad):
         X[bi, j] = 0.0
 
@@ -141,8 +142,8 @@ def act(W: ti.template(), Z: ti.template(), dims: ti.template(), obs: ti.templat
         mean_out[t, bi, a] = m
         act_out[t, bi, a] = x
         env_a = ti.cast(ti.min(ti.max(x, low), high), ti.f64) + offset
-        IO[bi, o[OFF["actions"]] + a] = ti.min(ti.max(env_a, 0.6), 1.6)
-    IO[bi, o[OFF["live"]]] = 1.0
+        IO[bi, o[Region.actions] + a] = ti.min(ti.max(env_a, 0.6), 1.6)
+    IO[bi, o[Region.live]] = 1.0
 
 
 @ti.func
@@ -152,7 +153,7 @@ def after_step(IO: ti.template(), R: ti.template(), X: ti.template(), rew: ti.te
     """Reward, ending and raw observation of instance bi after its step t; returns its flags
     (1 done, 2 time-limit truncation, 4 terminated). A done instance's observation is kept as
     the terminal one (X[bi, obs_pad:]) for the caller to reset it."""
-    status = ti.cast(IO[bi, o[OFF["status"]]], ti.i32)
+    status = ti.cast(IO[bi, o[Region.status]], ti.i32)
     x0 = R[bi, R_CX]
     com = robot_com(IO, bi, o, n_robot)
     R[bi, R_CX] = com[0]
@@ -296,7 +297,7 @@ def rollout_kernel(n_steps: ti.i32, n_envs: ti.i32, n_sub: ti.i32, F: ti.types.n
             for t in range(n_steps):
                 for e in range(n_envs):
                     bi = g * n_envs + e
-                    n_robot = I[bi, o[OFF["cnt"]] + NRP]
+                    n_robot = I[bi, o[Region.cnt] + Count.n_robot_points]
                     act(W, Z, dims, obs, noise, act_out, mean_out, IO, t, bi, g, o, low, high, offset, obs_pad,
                         act_pad, h1, h2)
                     step_instance(n_sub, F, I, IO, st_i, st_f, bi, o)

@@ -12,7 +12,8 @@ Imported only after Taichi is initialised (``simd_kernels`` allocates its scratc
 import taichi as ti
 
 from . import simd_kernels as SK
-from .kernels import NRP, OFF, offsets
+from .kernels import offsets
+from .layout import Count, Region
 from .policy_rollout import GRAIN, act, after_reset, after_step, normalise_body
 from .simd_kernels import ivec, some, vec
 from .simd_layout import LANES
@@ -49,22 +50,22 @@ def lanes_rollout_kernel(n_steps: ti.i32, n_envs: ti.i32, n_sub: ti.i32, F: ti.t
                     if bi < n_inst:
                         act(W, Z, dims, obs, noise, act_out, mean_out, IO, t, bi, bi // n_envs, o, low, high, offset,
                             obs_pad, act_pad, h1, h2)
-                SK.step_block(n_sub, F, I, S, IO, st_i, st_f, st_r, b, bl, o[OFF["actions"]], o[OFF["live"]],
-                              o[OFF["status"]], o[OFF["done"]], o[OFF["snap_pos"]], o[OFF["snap_vel"]])
+                SK.step_block(n_sub, F, I, S, IO, st_i, st_f, st_r, b, bl, o[Region.actions], o[Region.live],
+                              o[Region.status], o[Region.done], o[Region.snap_pos], o[Region.snap_vel])
                 done = ivec(0)
                 for ln in range(LANES):
                     bi = b * LANES + ln
                     if bi < n_inst:
-                        n_robot = Ip[bi, o[OFF["cnt"]] + NRP]
+                        n_robot = Ip[bi, o[Region.cnt] + Count.n_robot_points]
                         if after_step(IO, R, X, rew, flags, t, bi, o, n_robot, goal_x, bonus, max_steps,
                                       obs_pad) != 0:
                             done[ln] = 1
                 if some(done):
-                    SK.reset_block(F, I, IO, b, done, o[OFF["status"]], o[OFF["snap_pos"]], o[OFF["snap_vel"]])
+                    SK.reset_block(F, I, IO, b, done, o[Region.status], o[Region.snap_pos], o[Region.snap_vel])
                     for ln in range(LANES):
                         if done[ln] != 0:
                             bi = b * LANES + ln
-                            after_reset(IO, R, X, bi, o, Ip[bi, o[OFF["cnt"]] + NRP], obs_pad)
+                            after_reset(IO, R, X, bi, o, Ip[bi, o[Region.cnt] + Count.n_robot_points], obs_pad)
                 for ln in range(LANES):
                     bi = b * LANES + ln
                     if bi < n_inst and bi % n_envs == 0:

@@ -20,22 +20,21 @@ import taichi as ti
 from . import kernels as K
 from . import physics as P
 from .kernels import OK, UNSTABLE
+from .layout import Count
 from .physics import mat42
 from .simd_layout import (
-    CNT_NACT,
-    CNT_NP,
-    CNT_NRS,
-    CNT_WORLD,
     EDGE_SIGNS,
-    FO,
-    IO_,
+    LANE_F_WIDTH,
+    LANE_I_WIDTH,
     LANES,
     NODES,
     NPTS,
     NSPR,
     NVOX,
     SIDE,
-    T_OFF,
+    LaneF,
+    LaneI,
+    Topo,
     topology_table,
 )
 
@@ -44,16 +43,6 @@ ivec = ti.types.vector(LANES, ti.i32)
 vec2 = K.vec2
 ivec4 = K.ivec4
 
-P_POS, P_VEL, P_VT, P_PLAST, P_FC = FO["pos"], FO["vel"], FO["vt"], FO["plast"], FO["fc"]
-P_PS, P_VS, P_ACCP, P_ACCV, P_POS0 = FO["ps"], FO["vs"], FO["accp"], FO["accv"], FO["pos0"]
-P_L0, P_K, P_GOAL, P_REST, P_SF, P_BB = FO["l0"], FO["k"], FO["goal"], FO["rest"], FO["sf"], FO["bbox"]
-P_CC, P_TYR = FO["cc"], FO["tyr"]
-Q_EC, Q_VSM, Q_VRIG, Q_PM, Q_SM = IO_["ecode"], IO_["vsm"], IO_["vrig"], IO_["pm"], IO_["sm"]
-Q_DM, Q_STW, Q_CTW = IO_["dm"], IO_["stw"], IO_["ctw"]
-Q_CNT, Q_BN, Q_ACT = IO_["cnt"], IO_["bnode"], IO_["act"]
-T_SAB, T_VC, T_VE, T_INC = T_OFF["sab"], T_OFF["vc"], T_OFF["ve"], T_OFF["inc"]
-T_TWIN, T_PNODE = T_OFF["twin"], T_OFF["pnode"]
-WF, WI = FO["_width"], IO_["_width"]
 
 # Scratch slots in Taichi fields: stores to an ndarray make LLVM reload the array's pointer
 # and shape (no alias information) and so split every vector store into four scalar ones,
@@ -66,8 +55,8 @@ MAX_BLOCKS = 64
 # of its own.
 THREAD_GRAIN = K.THREAD_GRAIN
 K.init()
-SF = ti.Vector.field(LANES, ti.f64, shape=(MAX_BLOCKS, WF))
-SI = ti.Vector.field(LANES, ti.i32, shape=(MAX_BLOCKS, WI))
+SF = ti.Vector.field(LANES, ti.f64, shape=(MAX_BLOCKS, LANE_F_WIDTH))
+SI = ti.Vector.field(LANES, ti.i32, shape=(MAX_BLOCKS, LANE_I_WIDTH))
 ST = ti.field(ti.i32, shape=len(topology_table()))
 ST.from_numpy(topology_table())
 
@@ -87,7 +76,7 @@ def lpos(F: ti.template(), S: ti.template(), b: ti.i32, sb: ti.i32, ln: ti.i32, 
     """Position of point pid in lane ln: a point slot (< NPTS) or a static terrain point."""
     out = vec2(0.0, 0.0)
     if pid < NPTS:
-        out = vec2(F[b, P_POS + 2 * pid][ln], F[b, P_POS + 2 * pid + 1][ln])
+        out = vec2(F[b, LaneF.pos + 2 * pid][ln], F[b, LaneF.pos + 2 * pid + 1][ln])
     else:
         q = pid - NPTS
         out = vec2(S[sb, 2 * q][ln], S[sb, 2 * q + 1][ln])
@@ -98,14 +87,14 @@ def lpos(F: ti.template(), S: ti.template(), b: ti.i32, sb: ti.i32, ln: ti.i32, 
 def lvt(F: ti.template(), b: ti.i32, ln: ti.i32, pid: ti.i32) -> vec2:
     out = vec2(0.0, 0.0)  # static points never move
     if pid < NPTS:
-        out = vec2(F[b, P_VT + 2 * pid][ln], F[b, P_VT + 2 * pid + 1][ln])
+        out = vec2(F[b, LaneF.vt + 2 * pid][ln], F[b, LaneF.vt + 2 * pid + 1][ln])
     return out
 
 
 @ti.func
 def ladd(F: ti.template(), b: ti.i32, ln: ti.i32, pid: ti.i32, v: vec2):
-    F[b, P_FC + 2 * pid][ln] += v[0]
-    F[b, P_FC + 2 * pid + 1][ln] += v[1]
+    F[b, LaneF.fc + 2 * pid][ln] += v[0]
+    F[b, LaneF.fc + 2 * pid + 1][ln] += v[1]
 
 
 @ti.func
@@ -158,7 +147,7 @@ def vpt(F: ti.template(), b: ti.i32, o: ti.i32, pid: ti.i32):
 def twin_xy(F: ti.template(), T: ti.template(), b: ti.i32, o: ti.i32, n: ti.i32, tw: ivec):
     """x, y vectors of node n's point in region o, or of its twin in the lanes where tw is set."""
     x, y = vpt(F, b, o, n)
-    t = T[T_TWIN + n]
+    t = T[Topo.twin + n]
     if t >= 0:
         use = tw != 0
         if some(use):
@@ -170,12 +159,12 @@ def twin_xy(F: ti.template(), T: ti.template(), b: ti.i32, o: ti.i32, n: ti.i32,
 
 @ti.func
 def end_xy(F: ti.template(), I: ti.template(), T: ti.template(), b: ti.i32, o: ti.i32, s: ti.i32, end: ti.i32):
-    return twin_xy(F, T, b, o, T[T_SAB + 2 * s + end], I[b, Q_STW + 2 * s + end])
+    return twin_xy(F, T, b, o, T[Topo.spring_ends + 2 * s + end], I[b, LaneI.spring_twin + 2 * s + end])
 
 
 @ti.func
 def corner_xy(F: ti.template(), I: ti.template(), T: ti.template(), b: ti.i32, v: ti.i32, c: ti.i32):
-    return twin_xy(F, T, b, P_POS, T[T_VC + 4 * v + c], I[b, Q_CTW + 4 * v + c])
+    return twin_xy(F, T, b, LaneF.pos, T[Topo.voxel_corners + 4 * v + c], I[b, LaneI.corner_twin + 4 * v + c])
 
 
 @ti.func
@@ -183,7 +172,7 @@ def to_node(F: ti.template(), I: ti.template(), T: ti.template(), b: ti.i32, o: 
             do: ivec, x: vec, y: vec, add: ti.template()):
     """Set (add: add to) node n's x, y in region o in the lanes of ``do``; in the lanes whose twin
     flag I[b, q_tw] is set, its twin's instead (the write side of twin_xy)."""
-    t = T[T_TWIN + n]
+    t = T[Topo.twin + n]
     tw = ivec(0)
     if t >= 0:
         tw = I[b, q_tw]
@@ -209,13 +198,13 @@ def to_node(F: ti.template(), I: ti.template(), T: ti.template(), b: ti.i32, o: 
 def put_end(F: ti.template(), I: ti.template(), T: ti.template(), b: ti.i32, s: ti.i32, end: ti.i32, do: ivec,
             x: vec, y: vec):
     """Write a spring end's new position in the lanes of ``do`` (to the twin where the end uses it)."""
-    to_node(F, I, T, b, P_POS, T[T_SAB + 2 * s + end], Q_STW + 2 * s + end, do, x, y, False)
+    to_node(F, I, T, b, LaneF.pos, T[Topo.spring_ends + 2 * s + end], LaneI.spring_twin + 2 * s + end, do, x, y, False)
 
 
 @ti.func
 def cached_corner(F: ti.template(), b: ti.i32, v: ti.i32, c: ti.i32):
-    """Corner c of voxel slot v as this substep's box pass gathered it (region cc)."""
-    return F[b, P_CC + 8 * v + 2 * c], F[b, P_CC + 8 * v + 2 * c + 1]
+    """Corner c of voxel slot v as this substep's box pass gathered it (region corners)."""
+    return F[b, LaneF.corners + 8 * v + 2 * c], F[b, LaneF.corners + 8 * v + 2 * c + 1]
 
 
 @ti.func
@@ -223,10 +212,10 @@ def lane_ids(I: ti.template(), T: ti.template(), b: ti.i32, v: ti.i32, ln: ti.i3
     """Point slots of voxel v's corners (TL, TR, BR, BL) in lane ln."""
     out = ivec4(0)
     for c in ti.static(range(4)):
-        n = T[T_VC + 4 * v + c]
+        n = T[Topo.voxel_corners + 4 * v + c]
         out[c] = n
-        if I[b, Q_CTW + 4 * v + c][ln] != 0:
-            out[c] = T[T_TWIN + n]
+        if I[b, LaneI.corner_twin + 4 * v + c][ln] != 0:
+            out[c] = T[Topo.twin + n]
     return out
 
 
@@ -240,10 +229,10 @@ def resolve_vec(F: ti.template(), S: ti.template(), I: ti.template(), T: ti.temp
     inside tests run on vectors, and only a lane whose corner is inside goes on to the scalar
     edge search.
     """
-    rx0 = F[b, P_BB + 4 * rv]
-    ry0 = F[b, P_BB + 4 * rv + 1]
-    rx1 = F[b, P_BB + 4 * rv + 2]
-    ry1 = F[b, P_BB + 4 * rv + 3]
+    rx0 = F[b, LaneF.bbox + 4 * rv]
+    ry0 = F[b, LaneF.bbox + 4 * rv + 1]
+    rx1 = F[b, LaneF.bbox + 4 * rv + 2]
+    ry1 = F[b, LaneF.bbox + 4 * rv + 3]
     dr = rv // SIDE - mv // SIDE
     dc = rv % SIDE - mv % SIDE
     if some(lanes & corner_may_be_inside(F, I, b, mv, rv, dr, dc, rx0, ry0, rx1, ry1)):
@@ -280,7 +269,7 @@ def corner_may_be_inside(F: ti.template(), I: ti.template(), b: ti.i32, mv: ti.i
         shared, cj = shared_corner(ci, dr, dc)
         if shared:
             if dr != 0 and dc != 0:  # edge neighbours share both points of their common edge
-                need = need | (I[b, Q_CTW + 4 * mv + ci] != I[b, Q_CTW + 4 * rv + cj])
+                need = need | (I[b, LaneI.corner_twin + 4 * mv + ci] != I[b, LaneI.corner_twin + 4 * rv + cj])
         else:
             px, py = cached_corner(F, b, mv, ci)
             t = ivec(1)
@@ -308,7 +297,7 @@ def corners_inside(F: ti.template(), S: ti.template(), I: ti.template(), T: ti.t
             if dr == 0 or dc == 0:
                 cand = ivec(0)  # edge neighbours share these points in every lane that has both
             else:
-                cand = lanes & (I[b, Q_CTW + 4 * mv + ci] != I[b, Q_CTW + 4 * rv + cj])
+                cand = lanes & (I[b, LaneI.corner_twin + 4 * mv + ci] != I[b, LaneI.corner_twin + 4 * rv + cj])
         if some(cand):
             px, py = cached_corner(F, b, mv, ci)
             inbox = cand & P.in_box(px, py, rx0, ry0, rx1, ry1)
@@ -325,8 +314,8 @@ def corners_inside(F: ti.template(), S: ti.template(), I: ti.template(), T: ti.t
                             mid = lane_ids(I, T, b, mv, ln)
                             rid = lane_ids(I, T, b, rv, ln)
                             corner_force(F, b, ln, ci, lane_corners(F, S, b, sb, ln, mid),
-                                         lane_corners(F, S, b, sb, ln, rid), mid, rid, I[b, Q_VSM + mv][ln],
-                                         I[b, Q_VSM + rv][ln], 2.0)
+                                         lane_corners(F, S, b, sb, ln, rid), mid, rid, I[b, LaneI.surface + mv][ln],
+                                         I[b, LaneI.surface + rv][ln], 2.0)
 
 
 @ti.func
@@ -340,14 +329,14 @@ def signed(x, k: ti.template()):
 
 @ti.func
 def edge_term(F: ti.template(), T: ti.template(), b: ti.i32, nd: ti.i32, e: ti.template()):
-    s = ti.max(T[T_INC + 8 * nd + e], 0)  # -1 (outside the lattice) is never selected
-    return signed(F[b, P_SF + 2 * s], e), signed(F[b, P_SF + 2 * s + 1], e)
+    s = ti.max(T[Topo.incident + 8 * nd + e], 0)  # -1 (outside the lattice) is never selected
+    return signed(F[b, LaneF.spring_force + 2 * s], e), signed(F[b, LaneF.spring_force + 2 * s + 1], e)
 
 
 @ti.func
 def node_sum(F: ti.template(), I: ti.template(), T: ti.template(), b: ti.i32, i: ti.i32, ax: vec, ay: vec):
-    """ax, ay plus the spring terms of sf on point slot i in the packed kernel's order (simd_layout)."""
-    nd = T[T_PNODE + i]
+    """ax, ay plus the spring terms of spring_force on point slot i in the packed kernel's order (simd_layout)."""
+    nd = T[Topo.slot_node + i]
     e0x, e0y = edge_term(F, T, b, nd, 0)
     e1x, e1y = edge_term(F, T, b, nd, 1)
     e2x, e2y = edge_term(F, T, b, nd, 2)
@@ -355,7 +344,7 @@ def node_sum(F: ti.template(), I: ti.template(), T: ti.template(), b: ti.i32, i:
     # The k-th edge of a point in its lane's order is one of EDGE_CODES[k] (simd_layout.lane_of
     # refuses a body where it is not): 5 selects per coordinate instead of 12.
     for k in ti.static(range(4)):
-        code = I[b, Q_EC + 4 * i + k]
+        code = I[b, LaneI.edge_order + 4 * i + k]
         px = e0x
         py = e0y
         if ti.static(k == 0):
@@ -378,11 +367,11 @@ def node_sum(F: ti.template(), I: ti.template(), T: ti.template(), b: ti.i32, i:
             ax = ti.select(use, ax + px, ax)
             ay = ti.select(use, ay + py, ay)
     for k in ti.static(range(4, 8)):
-        s = T[T_INC + 8 * nd + k]
+        s = T[Topo.incident + 8 * nd + k]
         if s >= 0:
-            use = I[b, Q_DM + 4 * i + k - 4] != 0
-            ax = ti.select(use, ax + signed(F[b, P_SF + 2 * s], k), ax)
-            ay = ti.select(use, ay + signed(F[b, P_SF + 2 * s + 1], k), ay)
+            use = I[b, LaneI.diagonals + 4 * i + k - 4] != 0
+            ax = ti.select(use, ax + signed(F[b, LaneF.spring_force + 2 * s], k), ax)
+            ay = ti.select(use, ay + signed(F[b, LaneF.spring_force + 2 * s + 1], k), ay)
     return ax, ay
 
 
@@ -399,7 +388,7 @@ def spring(F: ti.template(), I: ti.template(), T: ti.template(), b: ti.i32, o: t
 @ti.func
 def unused_twin(I: ti.template(), b: ti.i32, i: ti.i32):
     """Point slot i is a twin (slots NODES and up) that no lane of block b uses."""
-    return i >= NODES and not some(I[b, Q_PM + i] != 0)
+    return i >= NODES and not some(I[b, LaneI.point_used + i] != 0)
 
 
 @ti.func
@@ -413,23 +402,23 @@ def stage_forces(F: ti.template(), I: ti.template(), T: ti.template(), b: ti.i32
     ps, vs) and runs the relaxation (phase 2), whose lengths are that state's; stage 3
     advances pos and vel (rk4_advance) instead of writing a state no stage reads.
     """
-    ox = P_PS  # the stage's state
-    ov = P_VS
+    ox = LaneF.ps  # the stage's state
+    ov = LaneF.vs
     if stage == 0:
-        ox = P_POS
-        ov = P_VEL
+        ox = LaneF.pos
+        ov = LaneF.vel
     for s in range(NSPR):
         _ax, _ay, _cx, _cy, dx, dy, dist = spring(F, I, T, b, ox, s)
         if stage == 0:
-            F[b, P_REST + s] = P.relaxed_rest(dist, F[b, P_GOAL + s])
-        mag = P.spring_scale(dist, F[b, P_REST + s], F[b, P_K + s])
-        F[b, P_SF + 2 * s] = dx * mag
-        F[b, P_SF + 2 * s + 1] = dy * mag
+            F[b, LaneF.rest + s] = P.relaxed_rest(dist, F[b, LaneF.goal + s])
+        mag = P.spring_scale(dist, F[b, LaneF.rest + s], F[b, LaneF.k + s])
+        F[b, LaneF.spring_force + 2 * s] = dx * mag
+        F[b, LaneF.spring_force + 2 * s + 1] = dy * mag
     for i in range(NPTS):
         if unused_twin(I, b, i):
             continue  # no lane has it: nothing reads its force or state, and its pos stays
         vx = F[b, ov + 2 * i]
-        fx, fy = P.point_force(vx, F[b, ov + 2 * i + 1], F[b, P_FC + 2 * i], F[b, P_FC + 2 * i + 1])
+        fx, fy = P.point_force(vx, F[b, ov + 2 * i + 1], F[b, LaneF.fc + 2 * i], F[b, LaneF.fc + 2 * i + 1])
         y = F[b, ox + 2 * i + 1]
         under = y < 0
         if some(under):  # rare: tanh has no vector form, so only then
@@ -441,26 +430,26 @@ def stage_forces(F: ti.template(), I: ti.template(), T: ti.template(), b: ti.i32
                     g[ln] = P.ground_friction(vx[ln], ng[ln])
             fx = ti.select(under, fx + g, fx)
         fx, fy = node_sum(F, I, T, b, i, fx, fy)
-        here = I[b, Q_PM + i] != 0
+        here = I[b, LaneI.point_used + i] != 0
         for k in ti.static(range(2)):
             c = 2 * i + k
             kp = P.rk4_increment(F[b, ov + c])
             kv = P.rk4_increment(fx if ti.static(k == 0) else fy)
-            accp = P.rk4_accumulate(F[b, P_ACCP + c], kp, stage)
-            accv = P.rk4_accumulate(F[b, P_ACCV + c], kv, stage)
+            accp = P.rk4_accumulate(F[b, LaneF.accp + c], kp, stage)
+            accv = P.rk4_accumulate(F[b, LaneF.accv + c], kv, stage)
             if stage < 3:
-                F[b, P_ACCP + c] = accp
-                F[b, P_ACCV + c] = accv
-                F[b, P_PS + c] = P.rk4_next(F[b, P_POS + c], kp, stage)
-                F[b, P_VS + c] = P.rk4_next(F[b, P_VEL + c], kv, stage)
+                F[b, LaneF.accp + c] = accp
+                F[b, LaneF.accv + c] = accv
+                F[b, LaneF.ps + c] = P.rk4_next(F[b, LaneF.pos + c], kp, stage)
+                F[b, LaneF.vs + c] = P.rk4_next(F[b, LaneF.vel + c], kv, stage)
             else:  # the lanes without this point keep theirs
-                F[b, P_POS + c] = ti.select(here, P.rk4_advance(F[b, P_POS + c], accp), F[b, P_POS + c])
-                F[b, P_VEL + c] = ti.select(here, P.rk4_advance(F[b, P_VEL + c], accv), F[b, P_VEL + c])
+                F[b, LaneF.pos + c] = ti.select(here, P.rk4_advance(F[b, LaneF.pos + c], accp), F[b, LaneF.pos + c])
+                F[b, LaneF.vel + c] = ti.select(here, P.rk4_advance(F[b, LaneF.vel + c], accv), F[b, LaneF.vel + c])
 
 
 @ti.func
 def box_of(F: ti.template(), b: ti.i32, v: ti.i32):
-    return F[b, P_BB + 4 * v], F[b, P_BB + 4 * v + 1], F[b, P_BB + 4 * v + 2], F[b, P_BB + 4 * v + 3]
+    return F[b, LaneF.bbox + 4 * v], F[b, LaneF.bbox + 4 * v + 1], F[b, LaneF.bbox + 4 * v + 2], F[b, LaneF.bbox + 4 * v + 3]
 
 
 @ti.kernel
@@ -482,20 +471,20 @@ def reset_block(F: ti.template(), I: ti.template(), IO: ti.template(), b: ti.i32
     """The lanes of block b where m is set back to their initial state (IO snapshot and status too)."""
     on = m != 0
     for i in range(2 * NPTS):
-        x = F[b, P_POS0 + i]
-        F[b, P_POS + i] = ti.select(on, x, F[b, P_POS + i])
-        F[b, P_PLAST + i] = ti.select(on, x, F[b, P_PLAST + i])
-        F[b, P_VEL + i] = ti.select(on, vec(0.0), F[b, P_VEL + i])
-        F[b, P_VT + i] = ti.select(on, vec(0.0), F[b, P_VT + i])
+        x = F[b, LaneF.pos0 + i]
+        F[b, LaneF.pos + i] = ti.select(on, x, F[b, LaneF.pos + i])
+        F[b, LaneF.plast + i] = ti.select(on, x, F[b, LaneF.plast + i])
+        F[b, LaneF.vel + i] = ti.select(on, vec(0.0), F[b, LaneF.vel + i])
+        F[b, LaneF.vt + i] = ti.select(on, vec(0.0), F[b, LaneF.vt + i])
     for s in range(NSPR):
-        F[b, P_GOAL + s] = ti.select(on, F[b, P_L0 + s], F[b, P_GOAL + s])
+        F[b, LaneF.goal + s] = ti.select(on, F[b, LaneF.l0 + s], F[b, LaneF.goal + s])
     for ln in range(LANES):
         if m[ln] != 0:
             inst = b * LANES + ln
-            for k in range(I[b, Q_CNT + CNT_NP][ln]):
-                nd = I[b, Q_BN + k][ln]
+            for k in range(I[b, LaneI.cnt + Count.n_points][ln]):
+                nd = I[b, LaneI.body_slot + k][ln]
                 for c in ti.static(range(2)):
-                    IO[inst, o_sp + 2 * k + c] = F[b, P_POS0 + 2 * nd + c][ln]
+                    IO[inst, o_sp + 2 * k + c] = F[b, LaneF.pos0 + 2 * nd + c][ln]
                     IO[inst, o_sv + 2 * k + c] = 0.0
             IO[inst, o_status] = OK
 
@@ -610,7 +599,7 @@ def pick4(k, a, b, c, d):
 
 @ti.func
 def voxel_vt(F: ti.template(), I: ti.template(), T: ti.template(), b: ti.i32, v: ti.i32, c: ti.i32):
-    return twin_xy(F, T, b, P_VT, T[T_VC + 4 * v + c], I[b, Q_CTW + 4 * v + c])
+    return twin_xy(F, T, b, LaneF.vt, T[Topo.voxel_corners + 4 * v + c], I[b, LaneI.corner_twin + 4 * v + c])
 
 
 @ti.func
@@ -618,7 +607,7 @@ def add_to_corner(F: ti.template(), I: ti.template(), T: ti.template(), b: ti.i3
                   ax: vec, ay: vec):
     """Add (ax, ay) to the contact force of voxel v's corner c in the lanes of m (to the twin where
     the corner uses it): the scalar ladd, lane by lane."""
-    to_node(F, I, T, b, P_FC, T[T_VC + 4 * v + c], Q_CTW + 4 * v + c, m, ax, ay, True)
+    to_node(F, I, T, b, LaneF.fc, T[Topo.voxel_corners + 4 * v + c], LaneI.corner_twin + 4 * v + c, m, ax, ay, True)
 
 
 @ti.func
@@ -665,8 +654,8 @@ def terrain_inside(F: ti.template(), I: ti.template(), T: ti.template(), b: ti.i
     r1x, r1y = ti.select(vox, ctrx, v1x), ti.select(vox, ctry, v1y)
     r2x, r2y = ti.select(vox, cbrx, v2x), ti.select(vox, cbry, v2y)
     r3x, r3y = ti.select(vox, cblx, v3x), ti.select(vox, cbly, v3y)
-    mmask = ti.select(vox, I[b, Q_VSM + i], cell_mask)
-    rmask = ti.select(vox, cell_mask, I[b, Q_VSM + i])
+    mmask = ti.select(vox, I[b, LaneI.surface + i], cell_mask)
+    rmask = ti.select(vox, cell_mask, I[b, LaneI.surface + i])
     inside = inbox & P.inside_quad(r0x - px, r0y - py, r1x - px, r1y - py, r2x - px, r2y - py, r3x - px,
                                    r3y - py)
     if some(inside):
@@ -732,39 +721,39 @@ def contacts_phase(F: ti.template(), I: ti.template(), S: ti.template(), T: ti.t
     """Contact forces into fc; returns the self-intersection hit count of every lane."""
     gh = st_i.shape[1]
     gw = st_i.shape[2]
-    world = I[b, Q_CNT + CNT_WORLD]
+    world = I[b, LaneI.cnt + Count.world]
     # 1. contacts from positions and true velocities at the start of the substep
     for i in range(2 * NPTS):
-        F[b, P_FC + i] = vec(0.0)
+        F[b, LaneF.fc + i] = vec(0.0)
     for v in range(NVOX):  # every profiling part too: the pair and terrain tests read the boxes
-        if not some(I[b, Q_VSM + v] != 0):
+        if not some(I[b, LaneI.surface + v] != 0):
             continue  # a voxel slot no lane has: its box and corners are never read
         x0, y0 = corner_xy(F, I, T, b, v, 0)
-        F[b, P_CC + 8 * v] = x0
-        F[b, P_CC + 8 * v + 1] = y0
+        F[b, LaneF.corners + 8 * v] = x0
+        F[b, LaneF.corners + 8 * v + 1] = y0
         x1, y1 = x0, y0
         for c in range(1, 4):
             px, py = corner_xy(F, I, T, b, v, c)
-            F[b, P_CC + 8 * v + 2 * c] = px
-            F[b, P_CC + 8 * v + 2 * c + 1] = py
+            F[b, LaneF.corners + 8 * v + 2 * c] = px
+            F[b, LaneF.corners + 8 * v + 2 * c + 1] = py
             x0 = ti.min(x0, px)
             x1 = ti.max(x1, px)
             y0 = ti.min(y0, py)
             y1 = ti.max(y1, py)
-        F[b, P_BB + 4 * v] = x0
-        F[b, P_BB + 4 * v + 1] = y0
-        F[b, P_BB + 4 * v + 2] = x1
-        F[b, P_BB + 4 * v + 3] = y1
+        F[b, LaneF.bbox + 4 * v] = x0
+        F[b, LaneF.bbox + 4 * v + 1] = y0
+        F[b, LaneF.bbox + 4 * v + 2] = x1
+        F[b, LaneF.bbox + 4 * v + 3] = y1
     hits = ivec(0)
     for i in range(NVOX):
-        on_i = run & (I[b, Q_VSM + i] != 0)
+        on_i = run & (I[b, LaneI.surface + i] != 0)
         if some(on_i):
             bx0, by0, bx1, by1 = box_of(F, b, i)
             ri = i // SIDE
             ci = i % SIDE
             for j in range(i + 1, NVOX if ti.static(part in (0, 2, 4)) else 0):
                 sx0, sy0, sx1, sy1 = box_of(F, b, j)
-                ov = on_i & (I[b, Q_VSM + j] != 0) & (
+                ov = on_i & (I[b, LaneI.surface + j] != 0) & (
                     ((bx0 > sx1) | (bx1 < sx0) | (by0 > sy1) | (by1 < sy0)) == 0)
                 if some(ov):
                     if ti.static(part != 4):
@@ -776,7 +765,7 @@ def contacts_phase(F: ti.template(), I: ti.template(), S: ti.template(), T: ti.t
                         hits += ti.select(ov, ivec(2), ivec(0))
             # static terrain cells near this voxel, lane by lane, in the lanes whose box reaches
             # the band of heights the lane's terrain occupies (outside it every cell test fails)
-            near = on_i & (by0 <= F[b, P_TYR + 1]) & (by1 >= F[b, P_TYR])
+            near = on_i & (by0 <= F[b, LaneF.terrain_band + 1]) & (by1 >= F[b, LaneF.terrain_band])
             n_near = 0
             if ti.static(part in (0, 3)):
                 n_near = ti.select(near != 0, ivec(1), ivec(0)).sum()
@@ -789,7 +778,7 @@ def contacts_phase(F: ti.template(), I: ti.template(), S: ti.template(), T: ti.t
                         wid = world[ln]
                         cx0, cy0, ncx, ncy = P.grid_window(lx0, ly0, lx1, ly1, gw, gh)
                         mid = lane_ids(I, T, b, i, ln)
-                        mask_i = I[b, Q_VSM + i][ln]
+                        mask_i = I[b, LaneI.surface + i][ln]
                         for cell in range(ncx * ncy):
                             cy = cy0 + cell // ncx
                             cx = cx0 + cell % ncx
@@ -831,19 +820,19 @@ def strain_phase(F: ti.template(), I: ti.template(), S: ti.template(), T: ti.tem
     # it is strained (the same stress test), and the lengths are not computed twice.
     violated = ivec(0)
     for s in range(NSPR):
-        _ax, _ay, _cx, _cy, dx, dy, dist = spring(F, I, T, b, P_POS, s)
-        l0 = F[b, P_L0 + s]
+        _ax, _ay, _cx, _cy, dx, dy, dist = spring(F, I, T, b, LaneF.pos, s)
+        l0 = F[b, LaneF.l0 + s]
         st = P.strained(dist, l0)
-        violated = violated | ti.select((I[b, Q_SM + s] != 0) & st, ivec(1), ivec(0))
+        violated = violated | ti.select((I[b, LaneI.spring_used + s] != 0) & st, ivec(1), ivec(0))
         if some(st):
             mag = P.soft_strain_magnitude(dist, l0)
             # a spring with no correction adds +-0.0: exact no-op on a sum that starts at +0
             nz = mag != 0.0
-            F[b, P_SF + 2 * s] = ti.select(nz, dx * mag * P.SOFT_STEP, vec(0.0))
-            F[b, P_SF + 2 * s + 1] = ti.select(nz, dy * mag * P.SOFT_STEP, vec(0.0))
+            F[b, LaneF.spring_force + 2 * s] = ti.select(nz, dx * mag * P.SOFT_STEP, vec(0.0))
+            F[b, LaneF.spring_force + 2 * s + 1] = ti.select(nz, dy * mag * P.SOFT_STEP, vec(0.0))
         else:
-            F[b, P_SF + 2 * s] = vec(0.0)
-            F[b, P_SF + 2 * s + 1] = vec(0.0)
+            F[b, LaneF.spring_force + 2 * s] = vec(0.0)
+            F[b, LaneF.spring_force + 2 * s + 1] = vec(0.0)
     violated = violated & run
     if some(violated):
         on = violated != 0
@@ -851,21 +840,21 @@ def strain_phase(F: ti.template(), I: ti.template(), S: ti.template(), T: ti.tem
             if unused_twin(I, b, i):
                 continue  # its position is never read
             cx, cy = node_sum(F, I, T, b, i, vec(0.0), vec(0.0))
-            F[b, P_POS + 2 * i] = ti.select(on, F[b, P_POS + 2 * i] + cx, F[b, P_POS + 2 * i])
-            F[b, P_POS + 2 * i + 1] = ti.select(on, F[b, P_POS + 2 * i + 1] + cy,
-                                                F[b, P_POS + 2 * i + 1])
+            F[b, LaneF.pos + 2 * i] = ti.select(on, F[b, LaneF.pos + 2 * i] + cx, F[b, LaneF.pos + 2 * i])
+            F[b, LaneF.pos + 2 * i + 1] = ti.select(on, F[b, LaneF.pos + 2 * i + 1] + cy,
+                                                F[b, LaneF.pos + 2 * i + 1])
 
 
 @ti.func
 def rigid_phase(F: ti.template(), I: ti.template(), S: ti.template(), T: ti.template(), b: ti.i32, run: ivec):
     # 4b. rigid voxels' edges, sequentially in voxel order (Gauss-Seidel)
     for v in range(NVOX):
-        rig = run & (I[b, Q_VRIG + v] != 0)
+        rig = run & (I[b, LaneI.rigid + v] != 0)
         if some(rig):
             for e in range(4):
-                s = T[T_VE + 4 * v + e]
-                ax, ay, cx, cy, dx, dy, dist = spring(F, I, T, b, P_POS, s)
-                mag = P.rigid_strain_magnitude(dist, F[b, P_L0 + s])
+                s = T[Topo.voxel_edges + 4 * v + e]
+                ax, ay, cx, cy, dx, dy, dist = spring(F, I, T, b, LaneF.pos, s)
+                mag = P.rigid_strain_magnitude(dist, F[b, LaneF.l0 + s])
                 do = rig & (mag != 0.0)
                 if some(do):
                     put_end(F, I, T, b, s, 0, do, ax - dx * mag * P.RIGID_STEP, ay - dy * mag * P.RIGID_STEP)
@@ -875,7 +864,7 @@ def rigid_phase(F: ti.template(), I: ti.template(), S: ti.template(), T: ti.temp
 @ti.func
 def velocity_phase(F: ti.template(), I: ti.template(), S: ti.template(), T: ti.template(), b: ti.i32, run: ivec):
     # 5. finite-difference ("true") velocity, used only by contacts
-    P.true_velocity(F, b, P_POS, P_PLAST, P_VT, 2 * NPTS)
+    P.true_velocity(F, b, LaneF.pos, LaneF.plast, LaneF.vt, 2 * NPTS)
 
 
 @ti.kernel
@@ -904,26 +893,26 @@ def step_block(n_sub: ti.i32, F: ti.template(), I: ti.template(), S: ti.template
             if IO[inst, o_live] != 0.0 and IO[inst, o_status] == OK:
                 active[ln] = 1
     if some(active):
-        for q in range(P_FC):  # the block's state and constants into its scratch slot
+        for q in range(LaneF.fc):  # the block's state and constants into its scratch slot
             SF[bl, q] = F[b, q]
-        for q in range(P_POS0, WF):
+        for q in range(LaneF.pos0, LANE_F_WIDTH):
             SF[bl, q] = F[b, q]
-        for q in range(WI):
+        for q in range(LANE_I_WIDTH):
             SI[bl, q] = I[b, q]
         # Actuation (once per env step, scalar per lane): L_goal = L0 * mean of clipped actions.
         for ln in range(LANES):
             if active[ln] != 0:
                 inst = b * LANES + ln
-                for e in range(SI[bl, Q_CNT + CNT_NACT][ln]):
-                    sid = SI[bl, Q_ACT + 3 * e][ln]
-                    a1 = SI[bl, Q_ACT + 3 * e + 1][ln]
-                    a2 = SI[bl, Q_ACT + 3 * e + 2][ln]
+                for e in range(SI[bl, LaneI.cnt + Count.n_act_edges][ln]):
+                    sid = SI[bl, LaneI.act + 3 * e][ln]
+                    a1 = SI[bl, LaneI.act + 3 * e + 1][ln]
+                    a2 = SI[bl, LaneI.act + 3 * e + 2][ln]
                     second = 0.0
                     if a2 >= 0:
                         second = IO[inst, o_act + a2]
-                    SF[bl, P_GOAL + sid][ln] = P.goal_length(SF[bl, P_L0 + sid][ln], IO[inst, o_act + a1], second,
+                    SF[bl, LaneF.goal + sid][ln] = P.goal_length(SF[bl, LaneF.l0 + sid][ln], IO[inst, o_act + a1], second,
                                                              a2 >= 0)
-        nrs = SI[bl, Q_CNT + CNT_NRS]
+        nrs = SI[bl, LaneI.cnt + Count.n_robot_surface]
         done = ivec(0)
         unstable = ivec(0)
         for _sub in range(n_sub):
@@ -945,25 +934,25 @@ def step_block(n_sub: ti.i32, F: ti.template(), I: ti.template(), S: ti.template
                 if unstable[ln] != 0:
                     IO[inst, o_status] = UNSTABLE
                 else:
-                    n_pts = SI[bl, Q_CNT + CNT_NP][ln]
+                    n_pts = SI[bl, LaneI.cnt + Count.n_points][ln]
                     finite = True
                     for k in range(n_pts):
-                        nd = SI[bl, Q_BN + k][ln]
+                        nd = SI[bl, LaneI.body_slot + k][ln]
                         for c in ti.static(range(2)):
-                            if P.escaped(SF[bl, P_POS + 2 * nd + c][ln], SF[bl, P_VEL + 2 * nd + c][ln]):
+                            if P.escaped(SF[bl, LaneF.pos + 2 * nd + c][ln], SF[bl, LaneF.vel + 2 * nd + c][ln]):
                                 finite = False
                     if finite:
                         for k in range(n_pts):
-                            nd = SI[bl, Q_BN + k][ln]
+                            nd = SI[bl, LaneI.body_slot + k][ln]
                             for c in ti.static(range(2)):
-                                IO[inst, o_sp + 2 * k + c] = SF[bl, P_POS + 2 * nd + c][ln]
-                                IO[inst, o_sv + 2 * k + c] = SF[bl, P_VEL + 2 * nd + c][ln]
+                                IO[inst, o_sp + 2 * k + c] = SF[bl, LaneF.pos + 2 * nd + c][ln]
+                                IO[inst, o_sv + 2 * k + c] = SF[bl, LaneF.vel + 2 * nd + c][ln]
                     else:
                         IO[inst, o_status] = K.FAILED
-        for q in range(P_FC):  # state back (the scratch regions need not survive the step)
+        for q in range(LaneF.fc):  # state back (the scratch regions need not survive the step)
             F[b, q] = SF[bl, q]
         for s in range(NSPR):
-            F[b, P_GOAL + s] = SF[bl, P_GOAL + s]
+            F[b, LaneF.goal + s] = SF[bl, LaneF.goal + s]
 
 
 @ti.kernel
@@ -972,9 +961,9 @@ def profile_kernel(phase: ti.template(), reps: ti.i32, F: ti.types.ndarray(dtype
                    st_i: ti.types.ndarray(), st_f: ti.types.ndarray(), st_r: ti.types.ndarray(), nb: ti.i32):
     """One phase ``reps`` times in blocks 0..nb-1, all lanes on (benchmarks/sim_phases.py)."""
     for b in range(nb):
-        for q in range(WF):
+        for q in range(LANE_F_WIDTH):
             SF[b, q] = F[b, q]
-        for q in range(WI):
+        for q in range(LANE_I_WIDTH):
             SI[b, q] = I[b, q]
         run = ivec(1)
         for _ in range(reps):

@@ -9,7 +9,7 @@ a LANES-wide vector (one instance per SIMD lane).
 Bit-identity with the packed kernel: the packed kernel adds the springs' forces on a point in
 the order of the body's spring ids. Diagonals always come after the edges and in a fixed order
 (voxel scan order), but the order of a point's up to four edges depends on which of the four
-voxels around it exist. Each lane therefore carries, per point, the order of its edges (``ecode``)
+voxels around it exist. Each lane therefore carries, per point, the order of its edges (``edge_order``)
 and the kernel sums them in that order with selects: the same additions in the same order as the
 packed kernel, so the same bits.
 
@@ -26,11 +26,12 @@ the others, which run in the packed layout.
 from __future__ import annotations
 
 from dataclasses import dataclass
+from enum import IntEnum
 
 import numpy as np
 
 from ..body import RIGID
-from .layout import InstanceLayout, Plan
+from .layout import N_COUNTS, Count, InstanceLayout, Plan, count_row
 
 LANES = 8  # two AVX2 vectors per value: per-block overhead (indices, masks, branches) is shared by 8
 SIDE = 5  # voxels per side
@@ -113,45 +114,77 @@ if not all(set(INCIDENT_SIGN[INCIDENT[:, k] >= 0, k].tolist()) == {EDGE_SIGNS[k]
     raise RuntimeError("the dense topology's spring signs are not EDGE_SIGNS")
 
 
-def topology_table() -> np.ndarray:
-    """The uniform (all lanes, all blocks) topology as one int32 array; offsets in T_OFF."""
-    parts = [SPRINGS.ravel(), VOXEL_CORNERS.ravel(), VOXEL_EDGES.ravel(), INCIDENT.ravel(), INCIDENT_SIGN.ravel(),
-             TWIN, PNODE]
-    return np.concatenate(parts).astype(np.int32)
+# The dense topology, the same in every lane and block (the int32 table the kernels read as T,
+# one field): region -> its array, in table order; offsets in Topo.
+TOPOLOGY = {
+    "spring_ends": SPRINGS,  # (NSPR, 2) the two nodes of every dense spring
+    "voxel_corners": VOXEL_CORNERS,  # (NVOX, 4) the TL, TR, BR, BL nodes of every voxel slot
+    "voxel_edges": VOXEL_EDGES,  # (NVOX, 4) the springs of its top, right, bottom, left edges
+    "incident": INCIDENT,  # (NODES, 8) a node's springs: up, left, right, down, NW, NE, SW, SE (-1: none)
+    "incident_sign": INCIDENT_SIGN,  # (NODES, 8) -1 where the node is the spring's first end, +1 second
+    "twin": TWIN,  # (NODES,) an inner node's twin point slot (-1: none)
+    "slot_node": PNODE,  # (NPTS,) the node of every point slot
+}
 
 
-T_OFF = {"sab": 0, "vc": 2 * NSPR, "ve": 2 * NSPR + 4 * NVOX, "inc": 2 * NSPR + 8 * NVOX,
-         "sgn": 2 * NSPR + 8 * NVOX + 8 * NODES, "twin": 2 * NSPR + 8 * NVOX + 16 * NODES,
-         "pnode": 2 * NSPR + 8 * NVOX + 17 * NODES}
-
-# Per-lane float regions (one LANES-vector per entry), fixed offsets.
-# Regions from "fc" up to "pos0" are per-substep scratch: a launch neither copies them into its
-# scratch slots nor back ("cc": each voxel's corner positions, gathered once per substep for the
-# boxes and read by the pair tests). "tyr": the lowest bottom and highest top of the lane's
-# static-terrain cells (a voxel box outside that band meets no cell; +inf / -inf: no terrain).
-F_SIZES = {"pos": 2 * NPTS, "vel": 2 * NPTS, "vt": 2 * NPTS, "plast": 2 * NPTS, "fc": 2 * NPTS,
-           "ps": 2 * NPTS, "vs": 2 * NPTS, "accp": 2 * NPTS, "accv": 2 * NPTS,
-           "cc": 8 * NVOX,
-           "pos0": 2 * NPTS, "l0": NSPR, "k": NSPR, "goal": NSPR, "rest": NSPR, "sf": 2 * NSPR,
-           "bbox": 4 * NVOX, "tyr": 2}
-# Per-lane int regions: per point slot the order of its edges and which diagonals it has,
-# twin flags of spring ends and voxel corners, masks, counts, body point -> slot, actuated edges.
-I_SIZES = {"ecode": 4 * NPTS, "dm": 4 * NPTS, "stw": 2 * NSPR, "ctw": 4 * NVOX, "vsm": NVOX, "vrig": NVOX,
-           "pm": NPTS, "sm": NSPR, "cnt": 4, "bnode": NPTS, "act": 3 * MAX_ACT}
-CNT_NP, CNT_NRS, CNT_NACT, CNT_WORLD = range(4)
-
-
-def _offsets(sizes: dict) -> dict:
-    out, col = {}, 0
-    for name, n in sizes.items():
-        out[name] = col
+def _offsets(name: str, sizes: dict[str, int]) -> tuple[type[IntEnum], int]:
+    """The regions' column offsets as an IntEnum (members named as the regions), and the width."""
+    cols, col = [], 0
+    for region, n in sizes.items():
+        cols.append((region, col))
         col += n
-    out["_width"] = col
-    return out
+    return IntEnum(name, cols), col
 
 
-FO = _offsets(F_SIZES)
-IO_ = _offsets(I_SIZES)
+Topo, TOPOLOGY_SIZE = _offsets("Topo", {k: v.size for k, v in TOPOLOGY.items()})
+
+
+def topology_table() -> np.ndarray:
+    """The uniform (all lanes, all blocks) topology as one int32 array; offsets in Topo."""
+    return np.concatenate([a.ravel() for a in TOPOLOGY.values()]).astype(np.int32)
+
+
+# Per-lane float regions (one LANES-vector per entry), fixed offsets (LaneF).
+# Regions from "fc" up to "pos0" are per-substep scratch: a launch neither copies them into its
+# scratch slots nor back.
+F_SIZES = {
+    "pos": 2 * NPTS,  # x, y of every point slot
+    "vel": 2 * NPTS,  # velocities (RK4 state)
+    "vt": 2 * NPTS,  # finite-difference ("true") velocities of the last substep: what contacts read
+    "plast": 2 * NPTS,  # positions at the end of the previous substep (for vt)
+    "fc": 2 * NPTS,  # contact forces of this substep, frozen through RK4
+    "ps": 2 * NPTS,  # RK4 stage positions
+    "vs": 2 * NPTS,  # RK4 stage velocities
+    "accp": 2 * NPTS,  # RK4 accumulated position increments
+    "accv": 2 * NPTS,  # RK4 accumulated velocity increments
+    "corners": 8 * NVOX,  # each voxel slot's corner positions, gathered once per substep (boxes, pair tests)
+    "pos0": 2 * NPTS,  # initial positions (absent slots: their lattice positions)
+    "l0": NSPR,  # springs' rest lengths at rest (absent springs: 1)
+    "k": NSPR,  # springs' stiffness (absent springs: 0)
+    "goal": NSPR,  # springs' goal lengths (actuation)
+    "rest": NSPR,  # springs' current rest lengths
+    "spring_force": 2 * NSPR,  # every spring's force, or strain correction, before the per-point sums
+    "bbox": 4 * NVOX,  # voxel slots' boxes (xmin, ymin, xmax, ymax), start of the substep
+    # the lowest bottom and highest top of the lane's static-terrain cells (a voxel box outside
+    # that band meets no cell; +inf / -inf: no terrain)
+    "terrain_band": 2,
+}
+# Per-lane int regions, fixed offsets (LaneI).
+I_SIZES = {
+    "edge_order": 4 * NPTS,  # per point slot its edges (0 up, 1 left, 2 right, 3 down) in spring order, -1 after
+    "diagonals": 4 * NPTS,  # per point slot: which of its diagonals (NW, NE, SW, SE) the body has
+    "spring_twin": 2 * NSPR,  # per spring end: 1 where it uses its node's twin point
+    "corner_twin": 4 * NVOX,  # per voxel corner: 1 where it uses its node's twin point
+    "surface": NVOX,  # per voxel slot: its surface-edge mask (0: no surface voxel there)
+    "rigid": NVOX,  # per voxel slot: 1 if rigid
+    "point_used": NPTS,  # per point slot: 1 if the body has it
+    "spring_used": NSPR,  # per dense spring: 1 if the body has it
+    "cnt": N_COUNTS,  # the counts, layout.Count's columns (as the packed row's)
+    "body_slot": NPTS,  # body point id -> its point slot
+    "act": 3 * MAX_ACT,  # per actuated spring: its dense id and its one or two action columns (-1: none)
+}
+LaneF, LANE_F_WIDTH = _offsets("LaneF", F_SIZES)
+LaneI, LANE_I_WIDTH = _offsets("LaneI", I_SIZES)
 
 
 @dataclass
@@ -249,13 +282,13 @@ def lane_of(inst: InstanceLayout, plan: Plan) -> Lane | None:
     act = np.full((MAX_ACT, 3), -1, dtype=np.int32)
     act[: len(inst.act_edges), 0] = dense[inst.act_edges]
     act[: len(inst.act_edges), 1:] = inst.act_slots
-    cnt = np.array([n_pts, inst.n_robot_surface, len(inst.act_edges), plan.worlds[inst.world_key]], dtype=np.int32)
     bn = np.zeros(NPTS, dtype=np.int32)
     bn[:n_pts] = bslot
     return Lane(
         f={"pos0": pos0.ravel(), "l0": l0, "k": k},
-        i={"ecode": ecode.ravel(), "dm": dm.ravel(), "stw": stw.ravel(), "ctw": ctw.ravel(), "vsm": vsm, "vrig": vrig, "pm": pm, "sm": sm, "cnt": cnt, "bnode": bn,
-           "act": act.ravel()},
+        i={"edge_order": ecode.ravel(), "diagonals": dm.ravel(), "spring_twin": stw.ravel(),
+           "corner_twin": ctw.ravel(), "surface": vsm, "rigid": vrig, "point_used": pm, "spring_used": sm,
+           "cnt": count_row(plan, inst), "body_slot": bn, "act": act.ravel()},
         static_pos=inst.static_pos,
     )
 
@@ -266,11 +299,10 @@ def pack_lanes(lanes: list[Lane], n_static: int) -> tuple[np.ndarray, np.ndarray
     Lanes beyond the batch (the last block's padding) have every mask zero and are never live.
     """
     nb = (len(lanes) + LANES - 1) // LANES
-    F = np.zeros((nb, FO["_width"], LANES))
-    I = np.zeros((nb, IO_["_width"], LANES), dtype=np.int32)
+    F = np.zeros((nb, LANE_F_WIDTH, LANES))
+    I = np.zeros((nb, LANE_I_WIDTH, LANES), dtype=np.int32)
     S = np.zeros((nb, max(2 * n_static, 1), LANES))
-    l0 = FO["l0"]
-    F[:, l0: l0 + NSPR, :] = 1.0
+    F[:, LaneF.l0: LaneF.l0 + NSPR, :] = 1.0
     for idx, lane in enumerate(lanes):
         put_lane(F, I, S, idx, lane)
     return F, I, S
@@ -279,9 +311,9 @@ def pack_lanes(lanes: list[Lane], n_static: int) -> tuple[np.ndarray, np.ndarray
 def put_lane(F: np.ndarray, I: np.ndarray, S: np.ndarray, idx: int, lane: Lane) -> None:
     b, ln = divmod(idx, LANES)
     for name, v in lane.f.items():
-        F[b, FO[name]: FO[name] + len(v), ln] = v
+        F[b, LaneF[name]: LaneF[name] + len(v), ln] = v
     for name, v in lane.i.items():
-        I[b, IO_[name]: IO_[name] + len(v), ln] = v
+        I[b, LaneI[name]: LaneI[name] + len(v), ln] = v
     sp = lane.static_pos.ravel()
     if len(sp) > S.shape[1]:
         raise ValueError("instance does not fit the batch's static point capacity")
@@ -290,11 +322,11 @@ def put_lane(F: np.ndarray, I: np.ndarray, S: np.ndarray, idx: int, lane: Lane) 
 
 
 def put_terrain_band(F: np.ndarray, I: np.ndarray, static_i: np.ndarray, static_f: np.ndarray) -> None:
-    """Fill every lane's "tyr": the lowest bottom and highest top of its world's occupied
+    """Fill every lane's "terrain_band": the lowest bottom and highest top of its world's occupied
     static cells (``static_i``/``static_f``: layout.Plan's (W, GH, GW, ...) grid)."""
     occ = static_i[..., 0] != 0
     lo = np.where(occ, static_f[..., 1], np.inf).reshape(len(occ), -1).min(axis=1)
     hi = np.where(occ, static_f[..., 3], -np.inf).reshape(len(occ), -1).max(axis=1)
-    world = I[:, IO_["cnt"] + CNT_WORLD, :]
-    F[:, FO["tyr"], :] = lo[world]
-    F[:, FO["tyr"] + 1, :] = hi[world]
+    world = I[:, LaneI.cnt + Count.world, :]
+    F[:, LaneF.terrain_band, :] = lo[world]
+    F[:, LaneF.terrain_band + 1, :] = hi[world]

@@ -22,7 +22,7 @@ import numpy as np
 from . import kernel_cache
 from . import kernels as K
 from .launch import Launcher
-from .layout import C, InstanceLayout, build_instance, pack
+from .layout import N_COUNTS, Count, InstanceLayout, Region, build_instance, pack
 from .world import World
 
 SUBSTEPS = 30
@@ -90,12 +90,12 @@ class BatchSimulator:
             layout = auto_layout(len(worlds)) if self.arch == "cpu" else "packed"
         self.batch = len(worlds)
         a = self.arrays
-        cnt = a.I[:, a.offsets[K.OFF["cnt"]]: a.offsets[K.OFF["cnt"]] + K.N_COUNTS]
+        cnt = a.I[:, a.offsets[Region.cnt]: a.offsets[Region.cnt] + N_COUNTS]
         self.counts = cnt.copy()
-        self.n_actuators = cnt[:, C["n_actuators"]].copy()
+        self.n_actuators = cnt[:, Count.n_actuators].copy()
         self.max_actuators = int(max(1, self.n_actuators.max()))
-        self.n_points = cnt[:, C["n_points"]].copy()
-        self.n_robot_points = cnt[:, C["n_robot_points"]].copy()
+        self.n_points = cnt[:, Count.n_points].copy()
+        self.n_robot_points = cnt[:, Count.n_robot_points].copy()
         self.capacity = dict(a.capacity)
         import taichi as ti
 
@@ -112,7 +112,7 @@ class BatchSimulator:
         # IO stays a numpy array: Taichi reads and writes it in place on the CPU (and copies
         # it to and from the device on a GPU), so a step needs no separate transfers.
         self.io = a.IO
-        self._o = {name: int(a.offsets[i]) for name, i in K.OFF.items()}
+        self._o = {r.name: int(a.offsets[r]) for r in Region}
         self._np2 = 2 * a.capacity["NP"]
         self._live_np = np.zeros(self.batch, dtype=bool)
         self.layout = "packed"

@@ -38,7 +38,7 @@ def test_corner_only_body_uses_a_twin_point():
     inst = build_instance(place_robot(base, CORNER_ONLY, 1, 1))
     lane = SL.lane_of(inst, make_plan([inst]))
     assert lane is not None
-    pm = lane.i["pm"]
+    pm = lane.i["point_used"]
     assert pm[SL.NODES:].sum() == 1  # exactly one twin in use
     assert pm.sum() == inst.n_robot_points
 

@@ -3,7 +3,8 @@
 
 import numpy as np
 
-from aiea_service.sim.simd_layout import CNT_WORLD, FO, IO_, LANES, put_terrain_band
+from aiea_service.sim.layout import Count
+from aiea_service.sim.simd_layout import LANE_F_WIDTH, LANE_I_WIDTH, LANES, LaneF, LaneI, put_terrain_band
 
 
 def test_each_lane_gets_the_band_of_its_own_world_and_an_empty_world_gets_none():
@@ -17,11 +18,11 @@ def test_each_lane_gets_the_band_of_its_own_world_and_an_empty_world_gets_none()
     static_i[0, 2, 3, 0] = 1
     static_f[0, 1, 2] = (-5.0, -5.0, 5.0, 5.0)  # an unoccupied cell's box never counts
     nb = 2
-    F = np.zeros((nb, FO["_width"], LANES))
-    I = np.zeros((nb, IO_["_width"], LANES), dtype=np.int32)
-    I[1, IO_["cnt"] + CNT_WORLD, ::2] = 1  # block 1: even lanes in world 1
+    F = np.zeros((nb, LANE_F_WIDTH, LANES))
+    I = np.zeros((nb, LANE_I_WIDTH, LANES), dtype=np.int32)
+    I[1, LaneI.cnt + Count.world, ::2] = 1  # block 1: even lanes in world 1
     put_terrain_band(F, I, static_i, static_f)
-    lo, hi = F[:, FO["tyr"]], F[:, FO["tyr"] + 1]
+    lo, hi = F[:, LaneF.terrain_band], F[:, LaneF.terrain_band + 1]
     assert np.all(lo[0] == 0.0) and np.allclose(hi[0], 0.3)
     assert np.all(np.isinf(lo[1, ::2])) and np.all(lo[1, ::2] > 0)
     assert np.all(np.isinf(hi[1, ::2])) and np.all(hi[1, ::2] < 0)
