@@ -6,7 +6,7 @@ The same rollout as ``policy_rollout.rollout_kernel`` and the same per-instance 
 both layouts, so a body's rollout does too: which layout runs depends only on the group's size
 (``BatchSimulator``'s choice), never on the result. A block holds whole bodies (``n_envs``
 divides the lane count), so each body's statistics are updated by the one thread that steps it.
-Imported only after Taichi is initialised (``simd_kernels`` allocates its scratch fields).
+Its scratch fields are ``simd_kernels``' (allocated by the lane backend before any launch).
 """
 
 import taichi as ti

@@ -46,19 +46,33 @@ ivec4 = K.ivec4
 
 # Scratch slots in Taichi fields: stores to an ndarray make LLVM reload the array's pointer
 # and shape (no alias information) and so split every vector store into four scalar ones,
-# which undoes the vectorisation; field stores keep <4 x double> (docs/throughput.md). A launch copies its blocks in, steps them, and copies
-# their state out, MAX_BLOCKS blocks per launch. Fields need Taichi initialised (a no-op when
-# the simulator already did it).
+# which undoes the vectorisation; field stores keep <4 x double> (docs/throughput.md). A launch
+# copies its blocks in, steps them, and copies their state out, MAX_BLOCKS blocks per launch.
 MAX_BLOCKS = 64
 # A launch has at most MAX_BLOCKS blocks, too few for Taichi to use a second thread (kernels.
 # THREAD_GRAIN): the block loop runs over THREAD_GRAIN indices per block, each block at the first
 # of its own.
 THREAD_GRAIN = K.THREAD_GRAIN
-K.init()
-SF = ti.Vector.field(LANES, ti.f64, shape=(MAX_BLOCKS, LANE_F_WIDTH))
-SI = ti.Vector.field(LANES, ti.i32, shape=(MAX_BLOCKS, LANE_I_WIDTH))
-ST = ti.field(ti.i32, shape=len(topology_table()))
-ST.from_numpy(topology_table())
+# The scratch fields SF (floats) and SI (ints) and the topology table ST, allocated by
+# allocate_fields. The kernels read them as module globals, which Taichi looks up when it
+# compiles a kernel, so they must exist before the first lane kernel runs, not at import.
+SF = SI = ST = None
+
+
+def allocate_fields() -> None:
+    """Allocate the lanes' fields, once per process (the lane backend's constructor calls it).
+
+    Fields need Taichi initialised (kernels.init) and work only on the thread that did it."""
+    global SF, SI, ST
+    if ST is not None:
+        return
+    if not K.on_init_thread():
+        raise RuntimeError("the lane layout's fields need the thread that initialised Taichi")
+    SF = ti.Vector.field(LANES, ti.f64, shape=(MAX_BLOCKS, LANE_F_WIDTH))
+    SI = ti.Vector.field(LANES, ti.i32, shape=(MAX_BLOCKS, LANE_I_WIDTH))
+    table = topology_table()
+    ST = ti.field(ti.i32, shape=len(table))
+    ST.from_numpy(table)
 
 
 @ti.func

@@ -21,6 +21,7 @@ import numpy as np
 
 from . import kernel_cache
 from . import kernels as K
+from . import simd_kernels as SK
 from .launch import Launcher
 from .layout import N_COUNTS, Count, InstanceLayout, Region, build_instance, pack
 from .world import World
@@ -122,6 +123,7 @@ class BatchSimulator:
             self._lanes = self._simd_lanes(self.instances + reserved)
             if self._lanes is not None:
                 self.layout = "simd"
+                SK.allocate_fields()
                 self._setup_simd(self._lanes[: self.batch], nd)
         # Before the first launch: a clean-exiting child fills Taichi's offline cache once per
         # machine and code version, as Ray workers never write it (kernel_cache).
@@ -130,8 +132,6 @@ class BatchSimulator:
         self.kernel_cache_s = time.perf_counter() - t1  # a cold compile, when the child ran
         self.setup_s = t1 - t0
         if self.layout == "simd":
-            from . import simd_kernels as SK
-
             self._step_launch = Launcher(SK.step_kernel)  # launch.py: Taichi's per-call work once
         else:
             self._step_launch = Launcher(K.step_kernel)
@@ -203,8 +203,6 @@ class BatchSimulator:
         if m.shape != (self.batch,):
             raise ValueError(f"reset mask must have shape ({self.batch},), got {m.shape}")
         if self.layout == "simd":
-            from . import simd_kernels as SK
-
             SK.reset_kernel(self._sF, self._sI, self.io, m.astype(np.int32), self._o["status"],
                             self._o["snap_pos"], self._o["snap_vel"])
         else:
@@ -226,11 +224,9 @@ class BatchSimulator:
         self.io[:, o: o + self.max_actuators] = acts[:, : self.max_actuators]
         self.io[:, self._o["live"]] = self._live_np
         if self.layout == "simd":
-            from .simd_kernels import MAX_BLOCKS
-
             o = self._o
-            for b0 in range(0, self._n_blocks, MAX_BLOCKS):
-                nb = min(MAX_BLOCKS, self._n_blocks - b0)
+            for b0 in range(0, self._n_blocks, SK.MAX_BLOCKS):
+                nb = min(SK.MAX_BLOCKS, self._n_blocks - b0)
                 self._step_launch(SUBSTEPS, self._sF, self._sI, self._sS, self.io, self._st_i, self._st_f,
                                   self._st_r, b0, nb, o["actions"], o["live"], o["status"], o["done"], o["snap_pos"],
                                   o["snap_vel"])
