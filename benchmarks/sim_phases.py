@@ -41,18 +41,19 @@ def main() -> None:
     rng = np.random.default_rng(0)
     base = load_world("Walker-v0.json")
     sim = BatchSimulator([place_robot(base, random_body(rng), 1, 1) for _ in range(args.batch)], layout="simd")
-    nb = sim._n_blocks
+    lanes, rows = sim.backend, sim.backend.rows
+    nb = lanes.n_blocks
     sim.reset()
     for _ in range(args.warm_steps):
         sim.step(rng.uniform(0.6, 1.6, size=(args.batch, sim.max_actuators)))
     for name in args.phases or [p for p in SK.PHASES if not p.startswith("(")]:  # "(...)": folded into another
         ph = SK.PHASES.index(name)
         t0 = time.perf_counter()
-        SK.profile_kernel(ph, 1, sim._sF, sim._sI, sim._sS, sim._st_i, sim._st_f, sim._st_r, nb)
+        SK.profile_kernel(ph, 1, lanes.F, lanes.I, lanes.S, rows.st_i, rows.st_f, lanes.st_r, nb)
         ti.sync()
         compile_s = time.perf_counter() - t0
         c0 = time.process_time()
-        SK.profile_kernel(ph, args.reps, sim._sF, sim._sI, sim._sS, sim._st_i, sim._st_f, sim._st_r, nb)
+        SK.profile_kernel(ph, args.reps, lanes.F, lanes.I, lanes.S, rows.st_i, rows.st_f, lanes.st_r, nb)
         ti.sync()
         us = 1e6 * (time.process_time() - c0) / args.reps / nb
         print(f"{name:12s} {us:8.2f} us per block-substep (cpu)   first call {compile_s:6.1f} s", flush=True)

@@ -7,8 +7,8 @@ Usage::
     sim.step(actions)            # (B, max_actuators) float, NaN padding beyond each width
     state = sim.state()          # numpy views of the last good snapshot of every instance
 
-Everything here is numpy in and out; Taichi lives in ``kernels``. Nothing in ``step`` loops
-over instances in Python.
+Everything here is numpy in and out; Taichi lives in the layout's backend (backend.py: packed
+or lanes, the same bits). Nothing in ``step`` loops over instances in Python.
 """
 
 from __future__ import annotations
@@ -21,9 +21,9 @@ import numpy as np
 
 from . import kernel_cache
 from . import kernels as K
-from . import simd_kernels as SK
-from .launch import Launcher
+from .backend import Backend, open_backend
 from .layout import N_COUNTS, Count, InstanceLayout, Region, build_instance, pack
+from .simd_layout import LANES
 from .world import World
 
 SUBSTEPS = 30
@@ -44,8 +44,6 @@ SIMD_MAX_PADDING = 0.4
 
 
 def auto_layout(batch: int) -> str:
-    from .simd_layout import LANES
-
     lanes = -(-batch // LANES) * LANES
     return "simd" if batch >= SIMD_FROM_BATCH and lanes <= (1 + SIMD_MAX_PADDING) * batch else "packed"
 
@@ -98,93 +96,28 @@ class BatchSimulator:
         self.n_points = cnt[:, Count.n_points].copy()
         self.n_robot_points = cnt[:, Count.n_robot_points].copy()
         self.capacity = dict(a.capacity)
-        import taichi as ti
-
-        def nd(arr: np.ndarray):
-            out = ti.ndarray(ti.f64 if arr.dtype == np.float64 else ti.i32, arr.shape)
-            out.from_numpy(np.ascontiguousarray(arr))
-            return out
-
-        self._F = nd(a.F)
-        self._I = nd(a.I)
-        self._O = nd(np.asarray(a.offsets))
-        self._st_i = nd(a.plan.static_i)
-        self._st_f = nd(a.plan.static_f)
         # IO stays a numpy array: Taichi reads and writes it in place on the CPU (and copies
         # it to and from the device on a GPU), so a step needs no separate transfers.
         self.io = a.IO
         self._o = {r.name: int(a.offsets[r]) for r in Region}
         self._np2 = 2 * a.capacity["NP"]
         self._live_np = np.zeros(self.batch, dtype=bool)
-        self.layout = "packed"
-        # The lanes step in Taichi fields, which Taichi allows only on the thread that initialised
-        # it (another thread aborts the process); elsewhere run packed: the same bits.
-        if layout != "packed" and K.on_init_thread():
-            self._lanes = self._simd_lanes(self.instances + reserved)
-            if self._lanes is not None:
-                self.layout = "simd"
-                SK.allocate_fields()
-                self._setup_simd(self._lanes[: self.batch], nd)
+        self.backend: Backend = open_backend(layout, a, self.instances + reserved, self.batch, self.io)
+        self.layout = self.backend.layout
         # Before the first launch: a clean-exiting child fills Taichi's offline cache once per
         # machine and code version, as Ray workers never write it (kernel_cache).
         t1 = time.perf_counter()
         self.kernel_cache = kernel_cache.ensure_compiled(self.arch, self.layout)
         self.kernel_cache_s = time.perf_counter() - t1  # a cold compile, when the child ran
         self.setup_s = t1 - t0
-        if self.layout == "simd":
-            self._step_launch = Launcher(SK.step_kernel)  # launch.py: Taichi's per-call work once
-        else:
-            self._step_launch = Launcher(K.step_kernel)
         self.reset()
-
-    def _simd_lanes(self, insts: list[InstanceLayout]):
-        from .simd_layout import lane_of
-
-        lanes = [lane_of(inst, self.arrays.plan) for inst in insts]
-        return None if any(ln is None for ln in lanes) else lanes
-
-    def _setup_simd(self, lanes, nd) -> None:
-        import taichi as ti
-
-        from .simd_layout import LANES, pack_lanes, put_terrain_band
-
-        F, I, S = pack_lanes(lanes, self.capacity["NSTAT"])
-        put_terrain_band(F, I, self.arrays.plan.static_i, self.arrays.plan.static_f)
-
-        def vnd(arr: np.ndarray):
-            out = ti.Vector.ndarray(LANES, ti.f64 if arr.dtype == np.float64 else ti.i32, arr.shape[:-1])
-            out.from_numpy(np.ascontiguousarray(arr))
-            return out
-
-        self._sF, self._sI, self._sS = vnd(F), vnd(I), vnd(S)
-        occ = self.arrays.plan.static_i[..., 0] != 0  # (W, GH, GW)
-        cols = np.arange(occ.shape[2])
-        rows = np.stack([np.where(occ, cols, occ.shape[2]).min(axis=2), np.where(occ, cols, -1).max(axis=2)], axis=-1)
-        self._st_r = nd(rows.astype(np.int32))  # occupied columns of every static row (lo > hi: none)
-        self._n_blocks = F.shape[0]
 
     def replace(self, index: list[int], worlds: list[World]) -> None:
         """Give instances ``index`` new worlds (same robot; world reserved at construction, e.g.
         Catcher-v0's randomly placed package and pegs) and reset them."""
-        from .layout import pack_rows
-
         insts = [build_instance(w) for w in worlds]
-        F, I = pack_rows(self.arrays.plan, insts)
         idx = np.asarray(index, dtype=np.int32)
-        K.set_rows_kernel(self._F, self._I, F, I, idx)
-        if self.layout == "simd":
-            from .simd_layout import lane_of, put_lane, put_terrain_band
-
-            lanes = [lane_of(inst, self.arrays.plan) for inst in insts]
-            if any(ln is None for ln in lanes):
-                raise ValueError("a replacement world does not fit the lane layout it was reserved for")
-            sF, sI, sS = self._sF.to_numpy(), self._sI.to_numpy(), self._sS.to_numpy()
-            for i, ln in zip(index, lanes):
-                put_lane(sF, sI, sS, int(i), ln)
-            put_terrain_band(sF, sI, self.arrays.plan.static_i, self.arrays.plan.static_f)
-            self._sF.from_numpy(sF)
-            self._sI.from_numpy(sI)
-            self._sS.from_numpy(sS)
+        self.backend.replace(idx, insts)
         for i, inst in zip(index, insts):
             self.instances[i] = inst
         self.__dict__.pop("_masks", None)
@@ -202,11 +135,7 @@ class BatchSimulator:
         m = np.ones(self.batch, dtype=bool) if mask is None else np.asarray(mask, dtype=bool)
         if m.shape != (self.batch,):
             raise ValueError(f"reset mask must have shape ({self.batch},), got {m.shape}")
-        if self.layout == "simd":
-            SK.reset_kernel(self._sF, self._sI, self.io, m.astype(np.int32), self._o["status"],
-                            self._o["snap_pos"], self._o["snap_vel"])
-        else:
-            K.reset_kernel(self._F, self._I, self._O, self.io, m.astype(np.int32))
+        self.backend.reset(m.astype(np.int32))
         self._live_np = self._live_np | m
 
     def step(self, actions: np.ndarray, live: np.ndarray | None = None) -> np.ndarray:
@@ -223,15 +152,7 @@ class BatchSimulator:
         o = self._o["actions"]
         self.io[:, o: o + self.max_actuators] = acts[:, : self.max_actuators]
         self.io[:, self._o["live"]] = self._live_np
-        if self.layout == "simd":
-            o = self._o
-            for b0 in range(0, self._n_blocks, SK.MAX_BLOCKS):
-                nb = min(SK.MAX_BLOCKS, self._n_blocks - b0)
-                self._step_launch(SUBSTEPS, self._sF, self._sI, self._sS, self.io, self._st_i, self._st_f,
-                                  self._st_r, b0, nb, o["actions"], o["live"], o["status"], o["done"], o["snap_pos"],
-                                  o["snap_vel"])
-        else:
-            self._step_launch(SUBSTEPS, self._F, self._I, self._O, self.io, self._st_i, self._st_f)
+        self.backend.step(SUBSTEPS)
         status = self.io[:, self._o["status"]].astype(np.int32)
         self._live_np = self._live_np & (status == K.OK)
         return status

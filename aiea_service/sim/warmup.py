@@ -45,7 +45,7 @@ def compile_rollout(sim) -> None:
     the offline cache with it)."""
     import numpy as np
 
-    from .policy_rollout import N_R, rollout_kernel
+    from .policy_rollout import N_R
     from .simulator import SUBSTEPS
 
     b, op, ap, h, n = sim.batch, 8 * 12, 32, 64, 2
@@ -55,13 +55,7 @@ def compile_rollout(sim) -> None:
             np.zeros((n + 1, b, op), np.float32), np.zeros((n, b, ap), np.float32), np.zeros((n, b, ap), np.float32),
             np.zeros((n, b), np.float32), np.zeros((n, b), np.int32), np.zeros((n, b, op), np.float32),
             np.array([-1.0, 1.0, 0.6, 0.99, 10.0, 1e9, 1.0]), np.array([op, ap, h, h, 1000, 1, 1], np.int32))
-    if sim.layout == "simd":
-        from .policy_rollout_lanes import lanes_rollout_kernel
-
-        lanes_rollout_kernel(n, 1, SUBSTEPS, sim._sF, sim._sI, sim._sS, sim.io, sim._st_i, sim._st_f, sim._st_r,
-                             sim._O, sim._I, 0, sim._n_blocks, *rest)
-    else:
-        rollout_kernel(n, 1, SUBSTEPS, sim._F, sim._I, sim._O, sim.io, sim._st_i, sim._st_f, *rest)
+    sim.backend.rollout(n, 1, SUBSTEPS, rest)
     sim.reset()
 
 

@@ -24,8 +24,8 @@ def _run(monkeypatch, fast: bool, steps: int = 40):
 def test_fast_launch_matches_taichis_call_bit_for_bit(monkeypatch):
     fast, st_fast, s_fast = _run(monkeypatch, True)
     slow, st_slow, s_slow = _run(monkeypatch, False)
-    assert fast._step_launch.fast, "the fast path was not taken on this Taichi"
-    assert not slow._step_launch.fast
+    assert fast.backend.step_launch.fast, "the fast path was not taken on this Taichi"
+    assert not slow.backend.step_launch.fast
     np.testing.assert_array_equal(st_fast, st_slow)
     np.testing.assert_array_equal(s_fast.pos, s_slow.pos)  # bit for bit
     np.testing.assert_array_equal(s_fast.vel, s_slow.vel)
@@ -36,7 +36,8 @@ def test_launcher_rejects_a_wrong_argument_count():
     rng = np.random.default_rng(5)
     sim = BatchSimulator([place_robot(load_world("Walker-v0.json"), random_body(rng), 1, 1)], layout="packed")
     launch = Launcher(K.step_kernel)
-    args = (1, sim._F, sim._I, sim._O, sim.io, sim._st_i, sim._st_f)
+    r = sim.backend.rows
+    args = (1, r.F, r.I, r.O, sim.io, r.st_i, r.st_f)
     launch(*args)
     launch(*args)
     assert launch.fast

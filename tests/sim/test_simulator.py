@@ -34,12 +34,12 @@ def test_exploding_instance_is_flagged_and_others_continue():
     acts = np.full((3, sim.max_actuators), 1.2)
     # Instance 1 flies off to |x| > 1e6 (the "failed" guard); instance 2 gets a NaN coordinate,
     # which EvoGym's own self-intersection test also catches (NaN boxes overlap everything).
-    F = sim._F.to_numpy()
+    F = sim.backend.rows.F.to_numpy()
     n = 2 * sim.n_points[1]
     F[1, sim._o["pos"]: sim._o["pos"] + n: 2] += 2e6
     F[1, sim._o["plast"]: sim._o["plast"] + n: 2] += 2e6
     F[2, sim._o["pos"] + 3] = np.nan
-    sim._F.from_numpy(F)
+    sim.backend.rows.F.from_numpy(F)
     for _ in range(5):
         status = sim.step(acts)
         ref.step(acts)

@@ -2,7 +2,8 @@
 
 The same rollout as ``rollout.collect`` (SB3's arithmetic per body: VecNormalize's running
 statistics, the time-limit bootstrap, GAE), but the env steps, the actor's forward pass, the
-noise, the clip and the normalisation run inside ``sim.policy_rollout.rollout_kernel``: no
+noise, the clip and the normalisation run inside ``sim.policy_rollout.rollout_kernel`` (or its lane
+form, ``policy_rollout_lanes``, whichever layout the simulator's backend runs): no
 Python per env step. What needs the critic (values, the bootstrap of truncated episodes, the
 last value) and the log-probabilities is computed afterwards, in one batched pass over the
 whole rollout. The float32 forward pass sums in another order than numpy's matmul, so the
@@ -102,7 +103,6 @@ class KernelRollout:
         ``net``: the group's ``StackedActorCritic`` (weights of this moment); ``noise``:
         (n_steps, G, E, act_pad) standard normal, zero in padded dims. ``clock`` gets the seconds
         of the batched critic and log-probability pass added ("policy")."""
-        from ...sim.policy_rollout import rollout_kernel
         from ...sim.simulator import SUBSTEPS
 
         env, n = self.env, buf.n
@@ -115,15 +115,7 @@ class KernelRollout:
         rest = (self.W, self.dims_arr, noise, self.R, self.S, self.X, self.Z, self.obs, self.act, self.mean,
                 self.rew, self.flags, self.term, self.fcfg, self.icfg)
         t0 = time.perf_counter()
-        if sim.layout == "simd":  # blocks of 8 instances in SIMD lanes, at most MAX_BLOCKS per launch
-            from ...sim.policy_rollout_lanes import lanes_rollout_kernel
-            from ...sim.simd_kernels import MAX_BLOCKS
-
-            for b0 in range(0, sim._n_blocks, MAX_BLOCKS):
-                lanes_rollout_kernel(n, e, SUBSTEPS, sim._sF, sim._sI, sim._sS, sim.io, sim._st_i, sim._st_f,
-                                     sim._st_r, sim._O, sim._I, b0, min(MAX_BLOCKS, sim._n_blocks - b0), *rest)
-        else:
-            rollout_kernel(n, e, SUBSTEPS, sim._F, sim._I, sim._O, sim.io, sim._st_i, sim._st_f, *rest)
+        sim.backend.rollout(n, e, SUBSTEPS, rest)  # the layout's rollout kernel (packed or lanes)
         env.sim_s += time.perf_counter() - t0
         self._stats_out()
 
