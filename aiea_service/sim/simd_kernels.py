@@ -899,7 +899,7 @@ def step_block(n_sub: ti.i32, F: ti.template(), I: ti.template(), S: ti.template
                st_i: ti.template(), st_f: ti.template(), st_r: ti.template(), b: ti.i32, bl: ti.i32, o_act: ti.i32,
                o_live: ti.i32, o_status: ti.i32, o_done: ti.i32, o_sp: ti.i32, o_sv: ti.i32):
     """One env step of block b's live lanes (actions already in IO) in scratch slot bl: actuate,
-    n_sub substeps, status and snapshot out."""
+    n_sub substeps, finish (status and snapshot out)."""
     active = ivec(0)
     for ln in ti.static(range(LANES)):
         inst = b * LANES + ln
@@ -913,19 +913,7 @@ def step_block(n_sub: ti.i32, F: ti.template(), I: ti.template(), S: ti.template
             SF[bl, q] = F[b, q]
         for q in range(LANE_I_WIDTH):
             SI[bl, q] = I[b, q]
-        # Actuation (once per env step, scalar per lane): L_goal = L0 * mean of clipped actions.
-        for ln in range(LANES):
-            if active[ln] != 0:
-                inst = b * LANES + ln
-                for e in range(SI[bl, LaneI.cnt + Count.n_act_edges][ln]):
-                    sid = SI[bl, LaneI.act + 3 * e][ln]
-                    a1 = SI[bl, LaneI.act + 3 * e + 1][ln]
-                    a2 = SI[bl, LaneI.act + 3 * e + 2][ln]
-                    second = 0.0
-                    if a2 >= 0:
-                        second = IO[inst, o_act + a2]
-                    SF[bl, LaneF.goal + sid][ln] = P.goal_length(SF[bl, LaneF.l0 + sid][ln], IO[inst, o_act + a1], second,
-                                                             a2 >= 0)
+        actuate(SF, SI, IO, b, bl, active, o_act)
         nrs = SI[bl, LaneI.cnt + Count.n_robot_surface]
         done = ivec(0)
         unstable = ivec(0)
@@ -941,32 +929,59 @@ def step_block(n_sub: ti.i32, F: ti.template(), I: ti.template(), S: ti.template
                 now = run & (hits > nrs)
                 unstable = unstable | now
                 done += ti.select(run & (now == 0), ivec(1), ivec(0))
-        for ln in range(LANES):
-            if active[ln] != 0:
-                inst = b * LANES + ln
-                IO[inst, o_done] = done[ln]
-                if unstable[ln] != 0:
-                    IO[inst, o_status] = UNSTABLE
-                else:
-                    n_pts = SI[bl, LaneI.cnt + Count.n_points][ln]
-                    finite = True
-                    for k in range(n_pts):
-                        nd = SI[bl, LaneI.body_slot + k][ln]
-                        for c in ti.static(range(2)):
-                            if P.escaped(SF[bl, LaneF.pos + 2 * nd + c][ln], SF[bl, LaneF.vel + 2 * nd + c][ln]):
-                                finite = False
-                    if finite:
-                        for k in range(n_pts):
-                            nd = SI[bl, LaneI.body_slot + k][ln]
-                            for c in ti.static(range(2)):
-                                IO[inst, o_sp + 2 * k + c] = SF[bl, LaneF.pos + 2 * nd + c][ln]
-                                IO[inst, o_sv + 2 * k + c] = SF[bl, LaneF.vel + 2 * nd + c][ln]
-                    else:
-                        IO[inst, o_status] = K.FAILED
+        finish(SF, SI, IO, b, bl, active, done, unstable, o_status, o_done, o_sp, o_sv)
         for q in range(LaneF.fc):  # state back (the scratch regions need not survive the step)
             F[b, q] = SF[bl, q]
         for s in range(NSPR):
             F[b, LaneF.goal + s] = SF[bl, LaneF.goal + s]
+
+
+@ti.func
+def actuate(F: ti.template(), I: ti.template(), IO: ti.template(), b: ti.i32, bl: ti.i32, active: ivec,
+            o_act: ti.i32):
+    """Goal lengths of the actuated edges of block b's active lanes (scratch slot bl) from this
+    step's actions (docs/evogym-physics.md §4): once per env step, scalar per lane."""
+    for ln in range(LANES):
+        if active[ln] != 0:
+            inst = b * LANES + ln
+            for e in range(I[bl, LaneI.cnt + Count.n_act_edges][ln]):
+                sid = I[bl, LaneI.act + 3 * e][ln]
+                a1 = I[bl, LaneI.act + 3 * e + 1][ln]
+                a2 = I[bl, LaneI.act + 3 * e + 2][ln]
+                second = 0.0
+                if a2 >= 0:
+                    second = IO[inst, o_act + a2]
+                F[bl, LaneF.goal + sid][ln] = P.goal_length(F[bl, LaneF.l0 + sid][ln], IO[inst, o_act + a1], second,
+                                                            a2 >= 0)
+
+
+@ti.func
+def finish(F: ti.template(), I: ti.template(), IO: ti.template(), b: ti.i32, bl: ti.i32, active: ivec, done: ivec,
+           unstable: ivec, o_status: ti.i32, o_done: ti.i32, o_sp: ti.i32, o_sv: ti.i32):
+    """Substeps done and status out for block b's active lanes; the snapshot too (body points in
+    body order), unless the lane became unstable or exploded."""
+    for ln in range(LANES):
+        if active[ln] != 0:
+            inst = b * LANES + ln
+            IO[inst, o_done] = done[ln]
+            if unstable[ln] != 0:
+                IO[inst, o_status] = UNSTABLE
+            else:
+                n_pts = I[bl, LaneI.cnt + Count.n_points][ln]
+                finite = True
+                for k in range(n_pts):
+                    nd = I[bl, LaneI.body_slot + k][ln]
+                    for c in ti.static(range(2)):
+                        if P.escaped(F[bl, LaneF.pos + 2 * nd + c][ln], F[bl, LaneF.vel + 2 * nd + c][ln]):
+                            finite = False
+                if finite:
+                    for k in range(n_pts):
+                        nd = I[bl, LaneI.body_slot + k][ln]
+                        for c in ti.static(range(2)):
+                            IO[inst, o_sp + 2 * k + c] = F[bl, LaneF.pos + 2 * nd + c][ln]
+                            IO[inst, o_sv + 2 * k + c] = F[bl, LaneF.vel + 2 * nd + c][ln]
+                else:
+                    IO[inst, o_status] = K.FAILED
 
 
 @ti.kernel
