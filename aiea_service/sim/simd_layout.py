@@ -30,7 +30,7 @@ from enum import IntEnum
 
 import numpy as np
 
-from ..body import RIGID
+from ..body import RIGID, VOXEL_SIZE
 from .layout import N_COUNTS, Count, InstanceLayout, Plan, count_row
 
 LANES = 8  # two AVX2 vectors per value: per-block overhead (indices, masks, branches) is shared by 8
@@ -224,7 +224,7 @@ def lane_of(inst: InstanceLayout, plan: Plan) -> Lane | None:
     pos0 = np.zeros((NPTS, 2))
     for sl in range(NPTS):  # absent slots: lattice positions (never moved, never read)
         r, c = divmod(int(PNODE[sl]), SIDE + 1)
-        pos0[sl] = (c * 0.1, -r * 0.1)
+        pos0[sl] = (c * VOXEL_SIZE, -r * VOXEL_SIZE)
     pos0[bslot] = robot.pos
     pm = np.zeros(NPTS, dtype=np.int32)
     pm[bslot] = 1
