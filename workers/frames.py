@@ -3,8 +3,8 @@
 The coordinator never runs the simulator itself: it asks Ray for the frames of a stored design
 (its body replaying its a* open loop, as ``aiea verify`` does) and caches the answer.
 
-The task reserves :data:`FRAME_CPUS` of a CPU. With none reserved (as before issue 30), anonymous
-animation requests took about 0.9 CPU beside PPO that Ray believed it had to itself. A quarter is
+The task reserves :data:`FRAME_CPUS` of a CPU: with none reserved, anonymous animation requests
+took about 0.9 CPU beside PPO that Ray believed it had to itself. A quarter is
 accounted for, so Ray's scheduler sees the work, yet it still fits beside a generation of PPO
 trainings: the private instance's headroom CPU (``workers.cluster``) holds the simulator pool's
 0.25-CPU actors and these tasks, so a dashboard click does not queue behind every training; the

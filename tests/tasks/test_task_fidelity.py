@@ -1,4 +1,4 @@
-"""All 32 tasks against episodes recorded from EvoGym 2.0.0 itself (tests/fixtures/evogym_tasks,
+"""Every task of the catalogue (EvoGym's 32) against episodes recorded from EvoGym 2.0.0 itself (tests/fixtures/evogym_tasks,
 made by benchmarks/record_evogym_tasks.py): 2 random bodies x (sine, random, best-found
 sinusoid gait) per task.
 
