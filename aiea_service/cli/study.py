@@ -109,6 +109,8 @@ def _update_cost(args, spec):
         if args.seconds_per_update <= 0:
             raise CliError("--seconds-per-update must be positive")
         return args.seconds_per_update, "given (--seconds-per-update)"
+    if getattr(args, "cost_from", None):
+        return _cost_from(args.cost_from, spec)
     engine = _engine(spec)
     if getattr(args, "measure", False):  # ~25 s: Taichi's kernels compile for two batch sizes, then 3 updates each
         cost = (UpdateCost(measured_seconds_per_update()) if engine == "sb3" else
@@ -116,6 +118,31 @@ def _update_cost(args, spec):
         path = store_cost(engine, cost)
         return cost, f"measured now (kept in {path})"
     return default_cost(engine)
+
+
+def _cost_from(folder: str, spec):
+    """The cost model fitted to the trainings in a study's committed data (``*.parquet`` rows)."""
+    from pathlib import Path
+
+    import pyarrow.parquet as pq
+
+    from ..study.estimate import cost_from_rows
+    from ..tasks import get_task
+
+    files = sorted(Path(folder).glob("*.parquet"))
+    if not files:
+        raise CliError(f"--cost-from: no Parquet files in {folder}")
+    rows = [r for f in files for r in pq.read_table(f).to_pylist()]
+    task = get_task(spec.tasks[0])
+    updates = spec.ppo_updates or task.max_steps
+    every = min(spec.eval_every, updates)
+    evals = updates // every + (1 if updates % every else 0)
+    equivalents = spec.ppo_envs * updates + evals * task.max_steps / spec.ppo_steps
+    try:
+        cost, n = cost_from_rows(rows, equivalents)
+    except ValueError as exc:
+        raise CliError(f"--cost-from: {exc}") from None
+    return cost, f"fitted to {n} trainings in {folder} (their PPO and a* recording CPU)"
 
 
 def _engine(spec) -> str:
@@ -342,6 +369,9 @@ def add_parser(sub) -> None:
                        "besides its updates and evaluation episodes (default: batched 0.25, sb3 2)")
         s.add_argument("--cores", type=int, default=None, help="cost estimate: wall-clock over this many cores "
                        "(default: this machine's)")
+        s.add_argument("--cost-from", default=None, metavar="DIR",
+                       help="cost estimate: fit the cost model to the trainings in a study's committed data "
+                            "(e.g. docs/studies/paper-walker16/data), i.e. what its runs actually paid")
         s.add_argument("--measure", action="store_true", help="cost estimate: time a short PPO bench of the "
                        "study's engine on this machine first (25 s to 2 min: kernel compiles) and keep the figures for later "
                        "estimates")

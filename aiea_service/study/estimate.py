@@ -64,6 +64,30 @@ class UpdateCost:
                 "model": "seconds per body per update = per_body_s + per_group_s / G"}
 
 
+def cost_from_rows(rows: list[dict], update_equivalents: float) -> tuple[UpdateCost, int]:
+    """The cost model fitted to trainings that ran: ``(UpdateCost, trainings used)``.
+
+    ``rows``: real rows with ``ppo_cpu_s``, ``record_cpu_s`` (a training's CPU and its a*
+    recording), ``run_id`` and ``task_id`` (one Ray task = one training group, so G = the rows
+    sharing both). ``update_equivalents``: a training's updates plus its evaluation episodes'
+    steps in updates, as :func:`estimate_study` prices them. Each G's mean per body per update,
+    then :meth:`UpdateCost.fit`. Rows without a task id (an in-process run) count as groups of one
+    generation each."""
+    groups: dict[tuple, int] = {}
+    ok = [r for r in rows if r.get("kind") == "real" and r.get("status") == "ok" and r.get("ppo_cpu_s")]
+    for r in ok:
+        key = (r["run_id"], r.get("task_id") or f"generation {r.get('generation')}")
+        groups[key] = groups.get(key, 0) + 1
+    by_g: dict[int, list[float]] = {}
+    for r in ok:
+        g = groups[(r["run_id"], r.get("task_id") or f"generation {r.get('generation')}")]
+        cpu = float(r["ppo_cpu_s"]) + float(r.get("record_cpu_s") or 0.0)
+        by_g.setdefault(g, []).append(cpu / update_equivalents)
+    if not by_g:
+        raise ValueError("no finished real training among the rows")
+    return UpdateCost.fit({g: sum(v) / len(v) for g, v in sorted(by_g.items())}), len(ok)
+
+
 def generation_groups(algorithm: str, pop_size: int, budget: int, audit: tuple[int, ...] = (),
                       variant: str = "paper") -> list[tuple[int, bool]]:
     """``(trainings, audit?)`` of each evaluate call of one run, in order: generation 0 (the run

@@ -1,6 +1,7 @@
 """The study cost estimate: group sizes by the algorithms' rules, the batched cost model, presets."""
 
 import json
+from pathlib import Path
 
 import pytest
 
@@ -137,3 +138,34 @@ def test_run_estimate_is_the_study_estimate_of_one_member():
     assert rollout_steps("ga", 8, 16, 500) == 0 and rollout_steps("aiea", 8, 16, 500) > 16 * 500
     paper = estimate_run(RunConfig(task="Walker-v0"))
     assert paper["trainings"] == 100 and 20 < paper["cpu_minutes"] < 120 and "min CPU" in paper["text"]
+
+
+def test_cost_fitted_to_trainings_that_ran():
+    """Rows as a study's committed data holds them: G = rows sharing a run and a Ray task; a training's
+    CPU (PPO + a* recording) over its update equivalents recovers the model that made them."""
+    from aiea_service.study.estimate import cost_from_rows
+
+    rows, eq = [], 539.0
+    for run, sizes in (("a", (10, 5, 2, 1)), ("b", (8, 3, 1))):
+        for t, g in enumerate(sizes):
+            per = 0.02 + 0.06 / g  # seconds per body per update
+            rows += [{"kind": "real", "status": "ok", "run_id": run, "task_id": f"{run}{t}", "generation": t,
+                      "ppo_cpu_s": 0.9 * per * eq, "record_cpu_s": 0.1 * per * eq} for _ in range(g)]
+    rows.append({"kind": "real", "status": "failed", "run_id": "a", "task_id": "x", "ppo_cpu_s": 0.0})
+    rows.append({"kind": "surrogate", "run_id": "a"})
+    cost, n = cost_from_rows(rows, eq)
+    assert n == 30 and abs(cost.per_body_s - 0.02) < 1e-9 and abs(cost.per_group_s - 0.06) < 1e-9
+    with pytest.raises(ValueError, match="no finished real training"):
+        cost_from_rows([{"kind": "surrogate"}], eq)
+
+
+def test_cli_estimate_cost_from_committed_data(tmp_path, capsys):
+    from aiea_service.cli import main
+
+    assert main(["study", "estimate", "paper-walker16", "--cost-from", str(tmp_path)]) == 2
+    assert "--cost-from: no Parquet files in" in capsys.readouterr().err
+    data = Path(__file__).resolve().parents[2] / "docs" / "studies" / "paper-walker16" / "data"
+    assert main(["study", "estimate", "paper-walker16", "--seeds", "9", "--cores", "2", "--slots", "2",
+                 "--cost-from", str(data), "--json"]) == 0
+    est = json.loads(capsys.readouterr().out)
+    assert est["cost_source"].startswith("fitted to ") and est["update_cost"]["per_group_s"] > 0
