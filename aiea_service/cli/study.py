@@ -133,11 +133,12 @@ def _cost_from(folder: str, spec):
     if not files:
         raise CliError(f"--cost-from: no Parquet files in {folder}")
     rows = [r for f in files for r in pq.read_table(f).to_pylist()]
-    task = get_task(spec.tasks[0])
-    updates = spec.ppo_updates or task.max_steps
-    every = min(spec.eval_every, updates)
-    evals = updates // every + (1 if updates % every else 0)
-    equivalents = spec.ppo_envs * updates + evals * task.max_steps / spec.ppo_steps
+    equivalents = {}  # per member: its trainings' updates plus evaluation-episode steps, in updates
+    for cfg in spec.members():
+        updates, task = cfg.updates(), get_task(cfg.task)
+        every = min(cfg.eval_every, updates)
+        evals = updates // every + (1 if updates % every else 0)
+        equivalents[cfg.run_id] = cfg.ppo_envs * updates + evals * task.max_steps / cfg.ppo_steps
     try:
         cost, n = cost_from_rows(rows, equivalents)
     except ValueError as exc:

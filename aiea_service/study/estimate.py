@@ -64,27 +64,29 @@ class UpdateCost:
                 "model": "seconds per body per update = per_body_s + per_group_s / G"}
 
 
-def cost_from_rows(rows: list[dict], update_equivalents: float) -> tuple[UpdateCost, int]:
+def cost_from_rows(rows: list[dict], update_equivalents: dict[str, float]) -> tuple[UpdateCost, int]:
     """The cost model fitted to trainings that ran: ``(UpdateCost, trainings used)``.
 
     ``rows``: real rows with ``ppo_cpu_s``, ``record_cpu_s`` (a training's CPU and its a*
     recording), ``run_id`` and ``task_id`` (one Ray task = one training group, so G = the rows
-    sharing both). ``update_equivalents``: a training's updates plus its evaluation episodes'
-    steps in updates, as :func:`estimate_study` prices them. Each G's mean per body per update,
-    then :meth:`UpdateCost.fit`. Rows without a task id (an in-process run) count as groups of one
-    generation each."""
-    groups: dict[tuple, int] = {}
-    ok = [r for r in rows if r.get("kind") == "real" and r.get("status") == "ok" and r.get("ppo_cpu_s")]
+    sharing both; rows without a task id, an in-process run's, group by generation).
+    ``update_equivalents``: per run id, a training's updates plus its evaluation episodes' steps
+    in updates, as :func:`estimate_study` prices them (rows of other runs are left out). Each G's
+    mean per body per update, then :meth:`UpdateCost.fit`."""
+    def group(r: dict) -> tuple:
+        return r["run_id"], r.get("task_id") or f"generation {r.get('generation')}"
+
+    ok = [r for r in rows if r.get("kind") == "real" and r.get("status") == "ok" and r.get("ppo_cpu_s")
+          and r.get("run_id") in update_equivalents]
+    sizes: dict[tuple, int] = {}
     for r in ok:
-        key = (r["run_id"], r.get("task_id") or f"generation {r.get('generation')}")
-        groups[key] = groups.get(key, 0) + 1
+        sizes[group(r)] = sizes.get(group(r), 0) + 1
     by_g: dict[int, list[float]] = {}
     for r in ok:
-        g = groups[(r["run_id"], r.get("task_id") or f"generation {r.get('generation')}")]
         cpu = float(r["ppo_cpu_s"]) + float(r.get("record_cpu_s") or 0.0)
-        by_g.setdefault(g, []).append(cpu / update_equivalents)
+        by_g.setdefault(sizes[group(r)], []).append(cpu / update_equivalents[r["run_id"]])
     if not by_g:
-        raise ValueError("no finished real training among the rows")
+        raise ValueError("no finished real training of the study's members among the rows")
     return UpdateCost.fit({g: sum(v) / len(v) for g, v in sorted(by_g.items())}), len(ok)
 
 

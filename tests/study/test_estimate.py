@@ -145,17 +145,18 @@ def test_cost_fitted_to_trainings_that_ran():
     CPU (PPO + a* recording) over its update equivalents recovers the model that made them."""
     from aiea_service.study.estimate import cost_from_rows
 
-    rows, eq = [], 539.0
+    rows, eq = [], {"a": 539.0, "b": 539.0}
     for run, sizes in (("a", (10, 5, 2, 1)), ("b", (8, 3, 1))):
         for t, g in enumerate(sizes):
             per = 0.02 + 0.06 / g  # seconds per body per update
             rows += [{"kind": "real", "status": "ok", "run_id": run, "task_id": f"{run}{t}", "generation": t,
-                      "ppo_cpu_s": 0.9 * per * eq, "record_cpu_s": 0.1 * per * eq} for _ in range(g)]
+                      "ppo_cpu_s": 0.9 * per * 539, "record_cpu_s": 0.1 * per * 539} for _ in range(g)]
     rows.append({"kind": "real", "status": "failed", "run_id": "a", "task_id": "x", "ppo_cpu_s": 0.0})
     rows.append({"kind": "surrogate", "run_id": "a"})
+    rows.append({"kind": "real", "status": "ok", "run_id": "not-a-member", "task_id": "y", "ppo_cpu_s": 99.0})
     cost, n = cost_from_rows(rows, eq)
     assert n == 30 and abs(cost.per_body_s - 0.02) < 1e-9 and abs(cost.per_group_s - 0.06) < 1e-9
-    with pytest.raises(ValueError, match="no finished real training"):
+    with pytest.raises(ValueError, match="no finished real training of the study's members"):
         cost_from_rows([{"kind": "surrogate"}], eq)
 
 
