@@ -2,7 +2,7 @@
 
 A top-level field ``pop_size`` is ``--pop-size``; a field of the ``ppo`` part, ``learning_rate``,
 is ``--ppo-learning-rate``. Each flag's help is the field's description and default; a choice
-field (a ``Literal``) gets argparse's choices. A flag left out leaves the field to the preset
+field (an enum in the model's JSON schema) gets argparse's choices. A flag left out leaves the field to the preset
 (``--preset``) or to RunConfig's default, so a default lives only in the model. Values go to
 pydantic as text (``4``, ``2.5e-4``, ``true``; a tuple as ``64,64``; ``none`` for an optional).
 """
@@ -10,7 +10,6 @@ pydantic as text (``4``, ``2.5e-4``, ``true``; a tuple as ``64,64``; ``none`` fo
 from __future__ import annotations
 
 import argparse
-import types
 import typing
 from typing import Any
 
@@ -27,17 +26,6 @@ def _flag(name: str, prefix: str | None = None) -> str:
     return "--" + (f"{prefix}-" if prefix else "") + name.replace("_", "-")
 
 
-def _choices(annotation: Any) -> list[str] | None:
-    """The Literal's values (of ``Literal[...]`` or ``Literal[...] | None``), else None."""
-    if typing.get_origin(annotation) is typing.Literal:
-        return [str(v) for v in typing.get_args(annotation)]
-    if typing.get_origin(annotation) in (typing.Union, types.UnionType):
-        for arg in typing.get_args(annotation):
-            if typing.get_origin(arg) is typing.Literal:
-                return [str(v) for v in typing.get_args(arg)]
-    return None
-
-
 def _shown_default(info: FieldInfo) -> str:
     if info.default_factory is not None:
         return "see its fields"
@@ -49,9 +37,7 @@ def _shown_default(info: FieldInfo) -> str:
     return str(d).lower() if isinstance(d, bool) else str(d)
 
 
-def _metavar(info: FieldInfo) -> str | None:
-    if _choices(info.annotation):
-        return None  # argparse shows the choices
+def _metavar(info: FieldInfo) -> str:
     a = info.annotation
     if a is bool:
         return "true|false"
@@ -68,28 +54,34 @@ def _help(info: FieldInfo) -> str:
     return f"{text} (default {_shown_default(info)})".strip()
 
 
-def _schema_choices(model: type[BaseModel], name: str) -> list[str] | None:
-    """A field's allowed values as its JSON schema lists them (a registry-checked name has no
-    Literal, but its schema's enum is the registry's names, read now)."""
-    prop = model.model_json_schema()["properties"].get(name, {})
-    enum = prop.get("enum") or next((a["enum"] for a in prop.get("anyOf", ()) if "enum" in a), None)
-    return [str(v) for v in enum] if enum else None
+def _enums(model: type[BaseModel]) -> dict[str, list[str]]:
+    """Each field's allowed values as the model's JSON schema lists them (a Literal's, or a
+    registry-checked name's, whose enum is the registry read now), read once per model."""
+    out = {}
+    for name, prop in model.model_json_schema()["properties"].items():
+        enum = prop.get("enum") or next((a["enum"] for a in prop.get("anyOf", ()) if "enum" in a), None)
+        if enum:
+            out[name] = [str(v) for v in enum]
+    return out
+
+
+def _add(parser, flag: str, dest: str, info: FieldInfo, choices: list[str] | None) -> None:
+    parser.add_argument(flag, dest=dest, default=None, choices=choices,
+                        metavar=None if choices else _metavar(info), help=_help(info))
 
 
 def add_config_flags(parser: argparse.ArgumentParser, model: type[BaseModel]) -> None:
     """A flag for every field of ``model`` but OWN_FLAGS, and one per field of each nested part."""
+    enums = _enums(model)
     for name, info in model.model_fields.items():
-        if name in OWN_FLAGS:
-            continue
-        choices = _choices(info.annotation) or _schema_choices(model, name)
-        parser.add_argument(_flag(name), dest=name, default=None, choices=choices,
-                            metavar=None if choices else _metavar(info), help=_help(info))
+        if name not in OWN_FLAGS:
+            _add(parser, _flag(name), name, info, enums.get(name))
     for part, prefix in NESTED.items():
         sub = model.model_fields[part].annotation
         group = parser.add_argument_group(f"{part} settings", f"RunConfig.{part}: {sub.__doc__.strip()}")
+        sub_enums = _enums(sub)
         for name, info in sub.model_fields.items():
-            group.add_argument(_flag(name, prefix), dest=f"{part}.{name}", default=None,
-                               choices=_choices(info.annotation), metavar=_metavar(info), help=_help(info))
+            _add(group, _flag(name, prefix), f"{part}.{name}", info, sub_enums.get(name))
 
 
 def _value(text: str, info: FieldInfo) -> Any:
